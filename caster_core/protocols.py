@@ -1,0 +1,240 @@
+"""The interfaces plugins implement: plain ``typing.Protocol`` classes, no inheritance needed.
+
+Conventions (DESIGN.md section 2): SI units; the world frame ``W`` is the robot base frame with
+z up; ``X_AB`` is the pose of frame B in frame A; poses over time are ``(..., 7)`` =
+``[x, y, z, qw, qx, qy, qz]``; images ``uint8 (H, W, 3)``; depth ``float32 (H, W)`` metres.
+Shape letters: ``B`` batch, ``T`` time, ``M`` objects, ``J`` joints, ``K`` videos, ``D``
+decision-vector size.
+
+A plugin's constructor takes only its validated config (a :class:`~caster_core.specs.PluginConfig`);
+everything else arrives through method arguments. Every stochastic method takes a seed.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any, Protocol, TypeVar, runtime_checkable
+
+import numpy as np
+from numpy.typing import NDArray
+
+from caster_core.specs import SceneSpec, TaskSpec
+from caster_core.types import (
+    Bounds,
+    Evaluation,
+    FeatureReference,
+    ObjectTrack,
+    Observation,
+    OptResult,
+    Relation,
+    RolloutBatch,
+    Verdict,
+    Video,
+)
+
+T = TypeVar("T")
+R = TypeVar("R")
+
+
+@runtime_checkable
+class VideoGenerator(Protocol):
+    """Imagines the task being done in the observed scene."""
+
+    def generate(
+        self, task: TaskSpec, observation: Observation, seed: int, num_frames: int, fps: float
+    ) -> Video:
+        """One video of ``num_frames`` frames at ``fps``, the same size as ``observation.rgb``,
+        whose first frame shows the observed scene. Same arguments -> same video."""
+        ...
+
+
+@runtime_checkable
+class Validator(Protocol):
+    """Judges whether a video shows the task done."""
+
+    def validate(self, video: Video, task: TaskSpec) -> Verdict:
+        """A score in [0, 1]; ``passed`` applies the validator's own threshold."""
+        ...
+
+
+@runtime_checkable
+class DepthEstimator(Protocol):
+    """Estimates per-frame depth of a video."""
+
+    def estimate(self, video: Video) -> NDArray[np.float32]:
+        """Depth ``float32 (T, H, W)``, 0 where unknown. May be relative (up to an affine map);
+        the tracker aligns it to the observed depth over the static background."""
+        ...
+
+
+@runtime_checkable
+class Segmenter(Protocol):
+    """Finds the named objects in the observation."""
+
+    def segment(self, observation: Observation, object_names: Sequence[str]) -> Mapping[str, NDArray[np.bool_]]:
+        """First-frame masks ``bool (H, W)`` per object name; a missing object maps to an
+        all-false mask."""
+        ...
+
+
+@runtime_checkable
+class Tracker(Protocol):
+    """Recovers the 6-DoF motion of the task's objects from a video."""
+
+    def track(self, video: Video, observation: Observation, task: TaskSpec) -> Mapping[str, ObjectTrack]:
+        """Per object name its track in ``W`` on the video clock (``T`` = ``video.num_frames``),
+        with visibility and confidence per frame. Lost tracking lowers confidence; it does not
+        raise."""
+        ...
+
+
+@runtime_checkable
+class FeatureExtractor(Protocol):
+    """Turns object motion into the features the optimizer matches."""
+
+    def fit(self, tracks: Sequence[Mapping[str, ObjectTrack]], task: TaskSpec) -> FeatureReference:
+        """The reference ``(T, k)`` and weights ``(T,)`` from the tracks of ``K`` videos."""
+        ...
+
+    def features(
+        self, object_poses: NDArray[np.float64], object_names: Sequence[str], reference: FeatureReference
+    ) -> NDArray[np.float64]:
+        """Features ``(B, T, k)`` of object poses ``(B, T, M, 7)`` in ``W``, laid out like
+        ``reference.reference``."""
+        ...
+
+
+@runtime_checkable
+class Simulator(Protocol):
+    """A physics twin of the scene. Stateful: ``load`` builds it, ``snapshot``/``restore`` save
+    and put back its full physical state."""
+
+    @property
+    def object_names(self) -> tuple[str, ...]:
+        """The ``M`` movable objects, in the order rollouts report them."""
+        ...
+
+    @property
+    def num_joints(self) -> int:
+        """``J``, the arm's joint count; gripper commands are separate."""
+        ...
+
+    def load(self, scene: SceneSpec) -> None:
+        """Build the twin from ``scene``; resets state to the scene's initial poses."""
+        ...
+
+    def snapshot(self) -> bytes:
+        """The complete physical state, restorable with :meth:`restore`."""
+        ...
+
+    def restore(self, state: bytes) -> None:
+        """Put back a state from :meth:`snapshot`; the next rollout is then identical."""
+        ...
+
+    def rollout(
+        self, joint_targets: NDArray[np.float64], gripper_targets: NDArray[np.float64], fps: float
+    ) -> RolloutBatch:
+        """Run ``B`` trajectories from the current state (which is left unchanged).
+
+        ``joint_targets`` ``(B, T, J)`` rad and ``gripper_targets`` ``(B, T)`` in [0, 1]
+        (0 open, 1 closed) are held over each frame of the video clock at ``fps``. A candidate
+        that diverges is flagged in ``unstable``, never raised.
+        """
+        ...
+
+    def render(self, camera: str) -> Observation:
+        """Optional (capability ``render``): RGB, depth and segmentation from a named camera."""
+        ...
+
+
+@runtime_checkable
+class Problem(Protocol):
+    """What an optimizer sees: a box-bounded vector, a batched cost and constraint violations."""
+
+    @property
+    def dimension(self) -> int:
+        """``D``."""
+        ...
+
+    @property
+    def bounds(self) -> Bounds:
+        """Box bounds ``(D,)``; candidates outside them are never evaluated."""
+        ...
+
+    def evaluate(self, candidates: NDArray[np.float64]) -> Evaluation:
+        """Costs ``(B,)`` and violations ``(B, C)`` of candidates ``(B, D)``."""
+        ...
+
+
+@runtime_checkable
+class Optimizer(Protocol):
+    """Minimizes a :class:`Problem`; never sees a simulator."""
+
+    def minimize(self, problem: Problem, init: NDArray[np.float64], seed: int) -> OptResult:
+        """Search from the initial guess ``init`` ``(D,)`` (inside the bounds). Any feasible
+        candidate ranks ahead of every infeasible one; infeasible ones rank by total violation.
+        Same problem, init and seed -> bit-identical result."""
+        ...
+
+
+@runtime_checkable
+class TwinBuilder(Protocol):
+    """Builds a twin scene from what the robot sees."""
+
+    def build(self, observation: Observation, masks: Mapping[str, NDArray[np.bool_]]) -> SceneSpec:
+        """A scene whose objects match the masked regions of the observation, in ``W``."""
+        ...
+
+
+@runtime_checkable
+class RelationProposer(Protocol):
+    """Says which relations between objects matter for a task."""
+
+    def propose(self, task: TaskSpec) -> tuple[Relation, ...]:
+        """Relations (target, context, dimensions) over the task's objects."""
+        ...
+
+
+@runtime_checkable
+class TaskSuite(Protocol):
+    """A named collection of tasks that others can pip-install."""
+
+    def names(self) -> tuple[str, ...]:
+        """The task names, sorted."""
+        ...
+
+    def load(self, name: str) -> TaskSpec:
+        """The task with that name."""
+        ...
+
+
+@runtime_checkable
+class Executor(Protocol):
+    """Runs independent work items, possibly in parallel."""
+
+    @property
+    def max_workers(self) -> int:
+        """How many items may run at once."""
+        ...
+
+    def map(self, fn: Callable[[T], R], items: Sequence[T]) -> list[R]:
+        """``[fn(item) for item in items]`` in order. ``fn`` and items must pickle for
+        process-based executors; the first exception raised by ``fn`` propagates."""
+        ...
+
+
+PROTOCOLS: dict[str, type[Any]] = {
+    "video_generator": VideoGenerator,
+    "validator": Validator,
+    "depth_estimator": DepthEstimator,
+    "segmenter": Segmenter,
+    "tracker": Tracker,
+    "feature_extractor": FeatureExtractor,
+    "simulator": Simulator,
+    "optimizer": Optimizer,
+    "twin_builder": TwinBuilder,
+    "relation_proposer": RelationProposer,
+    "task_suite": TaskSuite,
+    "executor": Executor,
+}
+"""Protocol per plugin kind."""

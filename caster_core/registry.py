@@ -1,0 +1,145 @@
+"""Discovery of installed plugins through entry points, one group per kind.
+
+Loading an entry point imports only the plugin's spec module. A plugin whose module raises on
+import, or whose entry point does not name a valid :class:`PluginSpec`, is kept as a *broken*
+entry with its distribution and the error; it never breaks other plugins or commands.
+"""
+
+from __future__ import annotations
+
+import difflib
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+from importlib import metadata
+from typing import Any
+
+from caster_core.errors import PluginLoadError, UnknownPluginError
+from caster_core.plugin import CONTRACT_VERSION, ENTRY_POINT_GROUPS, Kind, PluginSpec
+from caster_core.specs import PluginConfig
+
+
+@dataclass(frozen=True)
+class PluginEntry:
+    """One installed plugin as found: its spec, or the reason it could not be loaded."""
+
+    kind: Kind
+    name: str
+    distribution: str
+    version: str
+    target: str
+    spec: PluginSpec | None = None
+    error: str | None = None
+
+    @property
+    def ok(self) -> bool:
+        return self.spec is not None
+
+    @property
+    def status(self) -> str:
+        return "ok" if self.ok else "broken"
+
+
+def _load_entry(kind: Kind, entry_point: metadata.EntryPoint) -> PluginEntry:
+    dist = getattr(entry_point, "dist", None)
+    base = dict(
+        kind=kind,
+        name=entry_point.name,
+        distribution=dist.name if dist else "(unknown)",
+        version=dist.version if dist else "",
+        target=entry_point.value,
+    )
+    try:
+        spec = entry_point.load()
+    except BaseException as exc:  # noqa: BLE001 - a plugin's import must never take us down
+        if isinstance(exc, KeyboardInterrupt):
+            raise
+        return PluginEntry(**base, error=f"import failed: {type(exc).__name__}: {exc}")
+    if not isinstance(spec, PluginSpec):
+        return PluginEntry(**base, error=f"entry point names a {type(spec).__name__}, not a PluginSpec")
+    if spec.kind != kind or spec.name != entry_point.name:
+        return PluginEntry(
+            **base,
+            error=f"spec says {spec.kind.value} '{spec.name}' but the entry point is {kind.value} '{entry_point.name}'",
+        )
+    if spec.contract_version > CONTRACT_VERSION:
+        return PluginEntry(
+            **base,
+            error=f"implements contract v{spec.contract_version}; this caster-core checks v{CONTRACT_VERSION}: upgrade caster-core",
+        )
+    return PluginEntry(**base, spec=spec)
+
+
+class Registry:
+    """The plugins available to a run, by kind and name."""
+
+    def __init__(self, entries: Iterable[PluginEntry]) -> None:
+        self._entries: dict[tuple[Kind, str], PluginEntry] = {}
+        for entry in entries:
+            self._entries.setdefault((entry.kind, entry.name), entry)
+
+    @classmethod
+    def discover(cls) -> Registry:
+        """Every plugin installed in this environment."""
+        entries = []
+        for kind, group in ENTRY_POINT_GROUPS.items():
+            for entry_point in sorted(metadata.entry_points(group=group), key=lambda e: e.name):
+                entries.append(_load_entry(kind, entry_point))
+        return cls(entries)
+
+    @classmethod
+    def from_specs(cls, specs: Iterable[PluginSpec], distribution: str = "(in-process)") -> Registry:
+        """A registry of specs given directly (tests, notebooks)."""
+        return cls(
+            PluginEntry(kind=s.kind, name=s.name, distribution=distribution, version="", target=repr(s.factory), spec=s)
+            for s in specs
+        )
+
+    def merged(self, other: Registry) -> Registry:
+        """This registry with ``other``'s entries added (``other`` wins on a name clash)."""
+        return Registry([*other.entries(), *self.entries()])
+
+    def entries(self, kind: Kind | str | None = None) -> list[PluginEntry]:
+        """Entries sorted by kind then name, ok and broken alike."""
+        kinds = list(Kind) if kind is None else [Kind(kind)]
+        order = {k: i for i, k in enumerate(kinds)}
+        found = [e for e in self._entries.values() if e.kind in order]
+        return sorted(found, key=lambda e: (order[e.kind], e.name))
+
+    def names(self, kind: Kind | str) -> list[str]:
+        """Names of the loadable plugins of ``kind``."""
+        return [e.name for e in self.entries(kind) if e.ok]
+
+    def find(self, name: str, kind: Kind | str | None = None) -> PluginEntry:
+        """The entry called ``name`` (``KIND/NAME`` or ``kind=`` disambiguates)."""
+        if "/" in name and kind is None:
+            kind, name = name.split("/", 1)
+        candidates = [e for e in self.entries(kind) if e.name == name]
+        if len(candidates) == 1:
+            return candidates[0]
+        if len(candidates) > 1:
+            options = ", ".join(f"{e.kind.value}/{e.name}" for e in candidates)
+            raise UnknownPluginError(f"'{name}' names several plugins: {options}", f"write one of: {options}")
+        raise self._unknown(name, kind)
+
+    def get(self, kind: Kind | str, name: str) -> PluginSpec:
+        """The loadable spec of ``kind``/``name``; raises a clear error otherwise."""
+        entry = self.find(name, Kind(kind))
+        if entry.spec is None:
+            raise PluginLoadError(
+                f"{entry.kind.value} '{name}' from {entry.distribution} {entry.version} is broken: {entry.error}",
+                f"reinstall {entry.distribution}, or see `caster plugins show {entry.kind.value}/{name}`",
+            )
+        return entry.spec
+
+    def create(self, kind: Kind | str, name: str, config: PluginConfig | Mapping[str, Any] | None = None) -> Any:
+        """Build the plugin ``kind``/``name`` from ``config``."""
+        return self.get(kind, name).create(config)
+
+    def _unknown(self, name: str, kind: Kind | str | None) -> UnknownPluginError:
+        pool = self.entries(kind)
+        installed = sorted({e.name for e in pool})
+        what = f"{Kind(kind).value} plugin" if kind is not None else "plugin"
+        close = difflib.get_close_matches(name, installed, n=1, cutoff=0.5)
+        hint = f"did you mean '{close[0]}'? " if close else ""
+        hint += f"installed: {', '.join(installed) or 'none'}"
+        return UnknownPluginError(f"no {what} named '{name}'", hint)
