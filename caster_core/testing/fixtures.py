@@ -1,0 +1,66 @@
+"""Tiny inputs generated in code for contract checks and tests; nothing is read from disk."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from caster_core.specs import BoxShape, CameraSpec, CylinderShape, ObjectSpec, RelationSpec, SceneSpec, TaskSpec
+from caster_core.types import CameraIntrinsics, Observation
+
+
+def tiny_scene() -> SceneSpec:
+    """A table with a 5 cm block, a bowl-sized cylinder and a mug to leave alone."""
+    return SceneSpec(
+        objects=(
+            ObjectSpec(name="block", shape=BoxShape(type="box", size=(0.05, 0.05, 0.05)),
+                       pose=(0.45, -0.10, 0.025, 1.0, 0.0, 0.0, 0.0), mass_kg=0.1, rgba=(0.8, 0.2, 0.2, 1.0)),
+            ObjectSpec(name="bowl", shape=CylinderShape(type="cylinder", radius=0.08, height=0.04),
+                       pose=(0.50, 0.15, 0.02, 1.0, 0.0, 0.0, 0.0), mass_kg=0.3, rgba=(0.2, 0.4, 0.8, 1.0)),
+            ObjectSpec(name="mug", shape=CylinderShape(type="cylinder", radius=0.04, height=0.10),
+                       pose=(0.65, 0.0, 0.05, 1.0, 0.0, 0.0, 0.0), mass_kg=0.3, rgba=(0.9, 0.9, 0.3, 1.0)),
+        ),
+        cameras=(CameraSpec(name="front", width=64, height=48, position=(1.2, 0.0, 0.6), look_at=(0.5, 0.0, 0.0)),),
+    )
+
+
+def tiny_task() -> TaskSpec:
+    """Put the block in the bowl without touching the mug."""
+    return TaskSpec(
+        name="tiny_block_in_bowl",
+        prompt="a person puts the red block into the blue bowl",
+        scene=tiny_scene(),
+        targets=("block",),
+        context=("bowl",),
+        irrelevant=("mug",),
+        relations=(RelationSpec(target="block", context="bowl", dimensions=("x", "y", "z")),),
+        horizon_s=1.0,
+    )
+
+
+def look_at(position: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """``X_WC`` (4x4) of a camera at ``position`` whose optical axis (+z) passes through
+    ``target``, image x to the right and y down (OpenCV axes), world z up."""
+    z = target - position
+    z = z / np.linalg.norm(z)
+    x = np.cross(z, np.array([0.0, 0.0, 1.0]))
+    x = x / np.linalg.norm(x)
+    y = np.cross(z, x)
+    X_WC = np.eye(4)
+    X_WC[:3, :3] = np.stack([x, y, z], axis=1)
+    X_WC[:3, 3] = position
+    return X_WC
+
+
+def tiny_observation(width: int = 64, height: int = 48, seed: int = 0) -> Observation:
+    """A textured RGB-D picture of a plane 1 m in front of a camera looking along world -x."""
+    rng = np.random.default_rng(seed)
+    texture = rng.integers(40, 216, size=(height // 4 + 1, width // 4 + 1, 3), dtype=np.uint8)
+    rgb = np.repeat(np.repeat(texture, 4, axis=0), 4, axis=1)[:height, :width]
+    depth = np.full((height, width), 1.0, dtype=np.float32)
+    X_WC = look_at(np.array([1.5, 0.0, 0.5]), np.array([0.5, 0.0, 0.5]))
+    return Observation(
+        rgb=rgb,
+        depth=depth,
+        intrinsics=CameraIntrinsics.from_fov(width, height, np.deg2rad(45.0)),
+        X_WC=X_WC,
+    )
