@@ -1,0 +1,63 @@
+"""``caster pipeline``: run, validate and describe pipeline specs."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import typer
+
+from caster_core.cli.main import state
+from caster_core.pipeline.rundir import json_dumps, write_text
+from caster_core.pipeline.spec import load_pipeline
+
+app = typer.Typer(help="Run and validate pipeline specs.", no_args_is_help=True)
+
+SPEC = typer.Argument(..., help="Pipeline spec (YAML).", show_default=False)
+SET = typer.Option([], "--set", help="Override a field before validation: a.b=c (repeatable).")
+
+
+@app.command("validate")
+def validate(ctx: typer.Context, spec: Path = SPEC, overrides: list[str] = SET) -> None:
+    """Check a spec against the installed plugins without running it."""
+    resolved = load_pipeline(spec, state(ctx).registry, overrides)
+    stages = ", ".join(f"{s.key}={s.spec.name}" for s in resolved.stages) or "no stages"
+    typer.echo(f"ok: {resolved.spec.name} ({stages})")
+
+
+@app.command("run")
+def run(
+    ctx: typer.Context,
+    spec: Path = SPEC,
+    overrides: list[str] = SET,
+    out: Path | None = typer.Option(None, "--out", help="Run directory (default: runs/<pipeline name>)."),
+    resume: bool = typer.Option(False, "--resume", help="Continue a run directory: redo only what did not finish."),
+) -> None:
+    """Run a pipeline, writing every artifact to the run directory."""
+    from caster_core.pipeline.progress import NoProgress, RichProgress
+    from caster_core.pipeline.runner import default_run_dir, run_pipeline
+
+    registry = state(ctx).registry
+    resolved = load_pipeline(spec, registry, overrides)
+    progress = RichProgress() if sys.stderr.isatty() else NoProgress()
+    result = run_pipeline(resolved, registry, out or default_run_dir(resolved), resume=resume, progress=progress)
+    typer.echo(f"run directory: {result.run_dir}")
+    typer.echo(json.dumps(result.summary))
+
+
+@app.command("schema")
+def schema(
+    ctx: typer.Context,
+    out: Path | None = typer.Option(None, "--out", help="Write pipeline, task and scene schemas here (default: print the pipeline schema)."),
+) -> None:
+    """JSON Schemas of the pipeline (with the installed plugins), task and scene formats."""
+    from caster_core.schemas import generate_schemas
+
+    schemas = generate_schemas(state(ctx).registry)
+    if out is None:
+        typer.echo(json_dumps(schemas["pipeline.schema.json"]), nl=False)
+        return
+    for name, content in schemas.items():
+        write_text(out / name, json_dumps(content))
+        typer.echo(f"wrote {out / name}")

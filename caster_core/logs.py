@@ -1,0 +1,33 @@
+"""Structured logging. Library code only calls :func:`get_logger`; the CLI alone configures
+output (:func:`configure`): a console renderer on a TTY, one JSON object per line otherwise."""
+
+from __future__ import annotations
+
+import logging
+import sys
+from typing import Any, TextIO
+
+import structlog
+
+
+def get_logger(**bound: Any) -> Any:
+    """A structlog logger with ``bound`` key/values (run, stage, plugin, ...)."""
+    return structlog.get_logger("caster").bind(**bound)
+
+
+def configure(level: str = "info", json: bool | None = None, stream: TextIO | None = None) -> None:
+    """Send logs to ``stream`` (stderr): JSON lines unless ``stream`` is a TTY or ``json`` is False."""
+    stream = stream or sys.stderr
+    use_json = (not stream.isatty()) if json is None else json
+    renderer: Any = structlog.processors.JSONRenderer() if use_json else structlog.dev.ConsoleRenderer(colors=stream.isatty())
+    structlog.configure(
+        processors=[
+            structlog.contextvars.merge_contextvars,
+            structlog.processors.add_log_level,
+            structlog.processors.TimeStamper(fmt="iso", utc=True),
+            renderer,
+        ],
+        wrapper_class=structlog.make_filtering_bound_logger(logging.getLevelNamesMapping()[level.upper()]),
+        logger_factory=structlog.PrintLoggerFactory(file=stream),
+        cache_logger_on_first_use=False,
+    )

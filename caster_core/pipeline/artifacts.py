@@ -1,0 +1,155 @@
+"""File formats of the run directory's artifacts. Each ``save_*`` writes atomically and returns
+the files it wrote; each ``load_*`` reads them back. Downstream stages always read what was
+saved, so a resumed run sees exactly what a fresh run sees.
+
+- observation: ``observation.npz`` (``rgb``, ``depth``, ``K``, ``size``, ``X_WC``, optional
+  ``segmentation`` and ``labels``) and ``observation.png`` to look at;
+- video: ``<stem>.mp4`` (frames), ``<stem>.json`` (fps, provenance), ``<stem>.depth.npz``
+  (``depth`` float32 (T, H, W) m) when the video has depth;
+- verdict: ``<stem>.json``; tracks: ``<stem>.npz`` with ``<object>/poses_W`` (T, 7),
+  ``<object>/visibility`` (T,), ``<object>/confidence`` (T,); masks: ``<stem>.npz`` bool (H, W)
+  per object; feature reference: ``reference.npz`` plus ``reference.json``.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from caster_core.errors import BadInputError, MissingFileError
+from caster_core.pipeline.rundir import atomic_path, read_json, write_json, write_npz
+from caster_core.types import CameraIntrinsics, FeatureReference, ObjectTrack, Observation, Relation, Verdict, Video
+from caster_core.videofile import read_video, write_mp4
+
+
+def save_observation(folder: Path, observation: Observation) -> list[Path]:
+    import cv2
+
+    arrays: dict[str, NDArray] = dict(
+        rgb=observation.rgb,
+        depth=observation.depth,
+        K=observation.intrinsics.K,
+        size=np.array([observation.intrinsics.width, observation.intrinsics.height]),
+        X_WC=observation.X_WC,
+    )
+    if observation.segmentation is not None:
+        arrays["segmentation"] = observation.segmentation
+        arrays["labels"] = np.array(json.dumps({str(k): v for k, v in observation.labels.items()}))
+    npz, png = folder / "observation.npz", folder / "observation.png"
+    write_npz(npz, **arrays)
+    with atomic_path(png) as tmp:
+        cv2.imwrite(str(tmp), cv2.cvtColor(observation.rgb, cv2.COLOR_RGB2BGR))
+    return [npz, png]
+
+
+def load_observation(path: Path) -> Observation:
+    """An observation from an ``.npz`` with ``rgb`` (H, W, 3) uint8, ``depth`` (H, W) m,
+    ``K`` (3, 3), ``X_WC`` (4, 4), and optionally ``segmentation`` and ``labels`` (JSON)."""
+    if not path.is_file():
+        raise MissingFileError(f"observation file not found: {path}")
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            missing = [k for k in ("rgb", "depth", "K", "X_WC") if k not in data]
+            if missing:
+                raise BadInputError(f"observation {path} lacks {missing}", "an observation .npz holds rgb, depth, K and X_WC")
+            rgb, K = data["rgb"], data["K"]
+            intrinsics = CameraIntrinsics(
+                fx=float(K[0, 0]), fy=float(K[1, 1]), cx=float(K[0, 2]), cy=float(K[1, 2]),
+                width=int(rgb.shape[1]), height=int(rgb.shape[0]),
+            )
+            labels = {int(k): v for k, v in json.loads(str(data["labels"])).items()} if "labels" in data else {}
+            return Observation(
+                rgb=rgb, depth=data["depth"], intrinsics=intrinsics, X_WC=data["X_WC"],
+                segmentation=data["segmentation"] if "segmentation" in data else None, labels=labels,
+            )
+    except (OSError, ValueError) as exc:
+        raise BadInputError(f"cannot read observation {path}: {exc}", "an observation .npz holds rgb, depth, K and X_WC") from exc
+
+
+def save_video(folder: Path, stem: str, video: Video) -> list[Path]:
+    mp4, meta = folder / f"{stem}.mp4", folder / f"{stem}.json"
+    with atomic_path(mp4) as tmp:
+        write_mp4(tmp, video.frames, video.fps)
+    files = [mp4]
+    if video.depth is not None:
+        depth = folder / f"{stem}.depth.npz"
+        write_npz(depth, depth=video.depth)
+        files.append(depth)
+    write_json(meta, {"fps": video.fps, "num_frames": video.num_frames, "provenance": dict(video.provenance)})
+    return [*files, meta]
+
+
+def load_video(folder: Path, stem: str) -> Video:
+    meta = read_json(folder / f"{stem}.json")
+    frames, _ = read_video(folder / f"{stem}.mp4")
+    depth_path = folder / f"{stem}.depth.npz"
+    depth = None
+    if depth_path.is_file():
+        with np.load(depth_path) as data:
+            depth = data["depth"]
+    return Video(frames=frames, fps=meta["fps"], depth=depth, provenance=meta["provenance"])
+
+
+def save_verdict(folder: Path, stem: str, verdict: Verdict) -> list[Path]:
+    path = folder / f"{stem}.json"
+    write_json(path, {"score": verdict.score, "passed": verdict.passed, "reasons": list(verdict.reasons)})
+    return [path]
+
+
+def load_verdict(folder: Path, stem: str) -> Verdict:
+    data = read_json(folder / f"{stem}.json")
+    return Verdict(score=data["score"], passed=data["passed"], reasons=tuple(data["reasons"]))
+
+
+def save_tracks(folder: Path, stem: str, tracks: Mapping[str, ObjectTrack]) -> list[Path]:
+    arrays: dict[str, NDArray] = {}
+    for name, track in tracks.items():
+        arrays[f"{name}/poses_W"] = track.poses_W
+        arrays[f"{name}/visibility"] = track.visibility
+        arrays[f"{name}/confidence"] = track.confidence
+    path = folder / f"{stem}.npz"
+    write_npz(path, **arrays)
+    return [path]
+
+
+def load_tracks(folder: Path, stem: str) -> dict[str, ObjectTrack]:
+    with np.load(folder / f"{stem}.npz") as data:
+        names = sorted({key.rsplit("/", 1)[0] for key in data.files})
+        return {
+            n: ObjectTrack(poses_W=data[f"{n}/poses_W"], visibility=data[f"{n}/visibility"], confidence=data[f"{n}/confidence"])
+            for n in names
+        }
+
+
+def save_masks(folder: Path, stem: str, masks: Mapping[str, NDArray[np.bool_]]) -> list[Path]:
+    path = folder / f"{stem}.npz"
+    write_npz(path, **{name: np.asarray(mask, dtype=bool) for name, mask in masks.items()})
+    return [path]
+
+
+def load_masks(folder: Path, stem: str) -> dict[str, NDArray[np.bool_]]:
+    with np.load(folder / f"{stem}.npz") as data:
+        return {name: data[name] for name in data.files}
+
+
+def save_reference(folder: Path, stem: str, reference: FeatureReference) -> list[Path]:
+    npz, meta = folder / f"{stem}.npz", folder / f"{stem}.json"
+    write_npz(npz, reference=reference.reference, weights=reference.weights)
+    relations = [{"target": r.target, "context": r.context, "dimensions": list(r.dimensions)} for r in reference.relations]
+    write_json(meta, {"relations": relations, "metadata": dict(reference.metadata)})
+    return [npz, meta]
+
+
+def load_reference(folder: Path, stem: str) -> FeatureReference:
+    meta = read_json(folder / f"{stem}.json")
+    with np.load(folder / f"{stem}.npz") as data:
+        return FeatureReference(
+            reference=data["reference"],
+            weights=data["weights"],
+            relations=tuple(Relation(r["target"], r["context"], tuple(r["dimensions"])) for r in meta["relations"]),
+            metadata=meta["metadata"],
+        )

@@ -1,0 +1,347 @@
+"""The pipeline runner: builds each configured stage's plugin and runs the stages in order,
+writing everything to a run directory.
+
+Run directory::
+
+    spec.yaml            the resolved spec (defaults filled, paths absolute)
+    task.yaml            the resolved task
+    manifest.json        plugins (name, distribution, version), seed, core version, stage status
+    observation.npz/png  what the robot sees (``observation`` stage)
+    <stage>/             each stage's artifacts, one item per video seed (seed_000, ...), with
+                         ``<item>.record.json`` cache records (see :mod:`.rundir`)
+    summary.json         counts, verdicts, kept videos, per-stage timings
+
+Items are cached by a content hash of their inputs, so ``resume=True`` reads back what finished
+and computes the rest; downstream stages always read the saved artifacts, so a resumed run gives
+the same result as an uninterrupted one.
+"""
+
+from __future__ import annotations
+
+import platform
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+import caster_core
+from caster_core.errors import BadInputError, CasterError, SpecError, StageError
+from caster_core.pipeline import artifacts
+from caster_core.pipeline.progress import NoProgress, Progress
+from caster_core.pipeline.rundir import ItemRecords, content_hash, file_hash, read_json, write_json, write_npz, write_text
+from caster_core.pipeline.spec import ResolvedPipeline, StagePlan
+from caster_core.registry import Registry
+from caster_core.specs import TaskSpec
+from caster_core.tasks import resolve_task
+from caster_core.types import FeatureReference, ObjectTrack, Observation, Verdict, Video
+
+Item = str
+
+
+@dataclass
+class RunResult:
+    """What a run produced, as read back from the run directory."""
+
+    run_dir: Path
+    task: TaskSpec
+    observation: Observation
+    videos: dict[int, Video] = field(default_factory=dict)
+    verdicts: dict[int, Verdict] = field(default_factory=dict)
+    kept: list[int] = field(default_factory=list)
+    tracks: dict[int, dict[str, ObjectTrack]] = field(default_factory=dict)
+    reference: FeatureReference | None = None
+    summary: dict[str, Any] = field(default_factory=dict)
+
+
+def seed_item(seed: int) -> Item:
+    return f"seed_{seed:03d}"
+
+
+class _Run:
+    def __init__(self, resolved: ResolvedPipeline, registry: Registry, run_dir: Path, resume: bool, hooks: Any, progress: Progress) -> None:
+        self.resolved = resolved
+        self.spec = resolved.spec
+        self.registry = registry
+        self.run_dir = run_dir
+        self.resume = resume
+        self.hooks = hooks
+        self.progress = progress
+        self.plugins: dict[str, Any] = {}
+        self.manifest: dict[str, Any] = {}
+        self.stage_stats: dict[str, dict[str, Any]] = {}
+
+    # --- bookkeeping -------------------------------------------------------------------------
+
+    def _plugin_info(self, plan: StagePlan) -> dict[str, Any]:
+        entry = self.registry.find(plan.spec.name, plan.key)
+        return {"plugin": plan.spec.name, "kind": plan.spec.kind.value, "distribution": entry.distribution, "version": entry.version}
+
+    def _fingerprint(self, plan: StagePlan) -> str:
+        info = self._plugin_info(plan)
+        return content_hash(plan.key, info, plan.config.model_dump(mode="json"), plan.spec.contract_version)
+
+    def _write_manifest(self, status: str) -> None:
+        self.manifest.update(status=status, stages=self.stage_stats)
+        write_json(self.run_dir / "manifest.json", self.manifest)
+
+    def _plugin(self, plan: StagePlan) -> Any:
+        if plan.key not in self.plugins:
+            self.plugins[plan.key] = plan.spec.create(plan.config)
+        return self.plugins[plan.key]
+
+    # --- the generic per-item stage ----------------------------------------------------------
+
+    def _stage(
+        self,
+        plan: StagePlan,
+        items: Sequence[Item],
+        key_inputs: Callable[[Item], Any],
+        compute: Callable[[Any, Item], list[Path]],
+        load: Callable[[Path, Item], Any],
+    ) -> dict[Item, Any]:
+        """Run ``compute(plugin, item)`` for every item not already done, then load every item.
+
+        ``key_inputs(item)`` gives the content hashes the item depends on; ``compute`` writes
+        the item's files into the stage folder and returns them.
+        """
+        folder = self.run_dir / plan.key
+        folder.mkdir(parents=True, exist_ok=True)
+        records = ItemRecords(folder)
+        fingerprint = self._fingerprint(plan)
+        name = plan.spec.name
+        self.hooks.hook.caster_stage_started(run_dir=self.run_dir, stage=plan.key, plugin=name)
+        self.stage_stats[plan.key] = {"plugin": name, "status": "running", "items": len(items)}
+        self._write_manifest("running")
+        start = time.perf_counter()
+        cached = computed = 0
+        results: dict[Item, Any] = {}
+        with self.progress.track(f"{plan.key} ({name})", total=len(items)) as advance:
+            for item in items:
+                key = content_hash(fingerprint, item, key_inputs(item))
+                if self.resume and records.is_done(item, key):
+                    cached += 1
+                else:
+                    try:
+                        files = compute(self._plugin(plan), item)
+                    except KeyboardInterrupt:
+                        self.stage_stats[plan.key]["status"] = "interrupted"
+                        self._write_manifest("interrupted")
+                        raise
+                    except Exception as exc:  # noqa: BLE001 - reported with stage and plugin
+                        error = StageError(plan.key, name, exc)
+                        self.stage_stats[plan.key].update(status="failed", error=error.message, failed_item=item)
+                        self._write_manifest("failed")
+                        raise error from exc
+                    records.mark_done(item, key, files)
+                    computed += 1
+                results[item] = load(folder, item)
+                advance()
+        duration = time.perf_counter() - start
+        self.stage_stats[plan.key].update(status="finished", cached=cached, computed=computed, duration_s=round(duration, 3))
+        self._write_manifest("running")
+        self.hooks.hook.caster_stage_finished(
+            run_dir=self.run_dir, stage=plan.key, plugin=name, duration_s=duration, cached=cached, computed=computed
+        )
+        return results
+
+    def _item_hashes(self, stage: str, item: Item) -> dict[str, str]:
+        return read_json(self.run_dir / stage / f"{item}.record.json")["files"]
+
+    # --- stages ------------------------------------------------------------------------------
+
+    def _observation(self, task: TaskSpec) -> tuple[Observation, str]:
+        if self.spec.observation is not None:
+            observation = artifacts.load_observation(self.spec.observation)
+            source = file_hash(self.spec.observation)
+        else:
+            plan = self.resolved.stage("simulator")
+            if plan is None or "render" not in plan.spec.capabilities or not task.scene.cameras:
+                raise SpecError(
+                    "observation: no observation file is given and no twin can render one",
+                    "set observation: PATH.npz, or a stages.simulator that renders and a camera in the task's scene",
+                )
+            simulator = self._plugin(plan)
+            simulator.load(task.scene)
+            observation = simulator.render(task.scene.cameras[0].name)
+            source = content_hash(self._fingerprint(plan), task.model_dump(mode="json"))
+        artifacts.save_observation(self.run_dir, observation)
+        return artifacts.load_observation(self.run_dir / "observation.npz"), source
+
+    def _segment(self, plan: StagePlan, task: TaskSpec, observation: Observation, observation_hash: str) -> tuple[Observation, str]:
+        names = task.scene.object_names()
+
+        def compute(segmenter: Any, item: Item) -> list[Path]:
+            masks = segmenter.segment(observation, names)
+            missing = sorted(set(names) - set(masks))
+            if missing:
+                raise BadInputError(f"the segmenter returned no masks for {missing}")
+            return artifacts.save_masks(self.run_dir / plan.key, item, masks)
+
+        masks = self._stage(plan, ["masks"], lambda item: observation_hash, compute, artifacts.load_masks)["masks"]
+        segmentation = np.zeros(observation.depth.shape, dtype=np.int32)
+        labels = {}
+        for index, name in enumerate(names, start=1):
+            segmentation[masks[name]] = index
+            labels[index] = name
+        segmented = Observation(
+            rgb=observation.rgb, depth=observation.depth, intrinsics=observation.intrinsics,
+            X_WC=observation.X_WC, segmentation=segmentation, labels=labels,
+        )
+        return segmented, content_hash(observation_hash, self._item_hashes(plan.key, "masks"))
+
+    def execute(self) -> RunResult:
+        spec = self.spec
+        started = time.perf_counter()
+        self.manifest = {
+            "pipeline": spec.name,
+            "seed": spec.seed,
+            "caster_core_version": caster_core.__version__,
+            "python": platform.python_version(),
+            "platform": platform.platform(),
+            "plugins": {plan.key: self._plugin_info(plan) for plan in self.resolved.stages},
+        }
+        write_text(self.run_dir / "spec.yaml", yaml.safe_dump(self.resolved.to_data(), sort_keys=False))
+        self._write_manifest("running")
+
+        task = resolve_task(spec.task, self.registry)
+        task_data = task.model_dump(mode="json")
+        write_text(self.run_dir / "task.yaml", yaml.safe_dump(task_data, sort_keys=False))
+        self.manifest["task"] = task.name
+        task_hash = content_hash(task_data)
+        clock = spec.clock.model_dump()
+
+        observation, observation_hash = self._observation(task)
+        if (plan := self.resolved.stage("segmenter")) is not None:
+            observation, observation_hash = self._segment(plan, task, observation, observation_hash)
+        result = RunResult(run_dir=self.run_dir, task=task, observation=observation)
+
+        seeds = list(range(spec.num_videos))
+        items = [seed_item(s) for s in seeds]
+        seed_of = dict(zip(items, seeds, strict=True))
+        video_plan = self.resolved.stage("video_generator")
+        if video_plan is not None:
+            folder = self.run_dir / video_plan.key
+
+            def generate(generator: Any, item: Item) -> list[Path]:
+                video = generator.generate(task, observation, seed_of[item], spec.clock.num_frames, spec.clock.fps)
+                if not isinstance(video, Video) or video.num_frames != spec.clock.num_frames:
+                    got = video.num_frames if isinstance(video, Video) else type(video).__name__
+                    raise CasterError(f"expected a Video of {spec.clock.num_frames} frames, got {got}")
+                return artifacts.save_video(folder, item, video)
+
+            videos = self._stage(
+                video_plan, items, lambda item: (task_hash, observation_hash, clock), generate, artifacts.load_video
+            )
+            result.videos = {seed_of[i]: v for i, v in videos.items()}
+            kept = list(items)
+            inputs: dict[Item, Any] = {i: self._item_hashes(video_plan.key, i) for i in items}
+
+            if (plan := self.resolved.stage("validator")) is not None:
+                verdicts = self._stage(
+                    plan, items, lambda item: (inputs[item], task_hash),
+                    lambda validator, item: artifacts.save_verdict(self.run_dir / plan.key, item, validator.validate(videos[item], task)),
+                    artifacts.load_verdict,
+                )
+                result.verdicts = {seed_of[i]: v for i, v in verdicts.items()}
+                kept = [i for i in items if verdicts[i].passed]
+            result.kept = [seed_of[i] for i in kept]
+
+            if (plan := self.resolved.stage("depth_estimator")) is not None:
+                without = [i for i in kept if videos[i].depth is None]
+
+                def estimate(estimator: Any, item: Item) -> list[Path]:
+                    video = videos[item]
+                    depth = np.asarray(estimator.estimate(video), dtype=np.float32)
+                    if depth.shape != video.frames.shape[:3]:
+                        raise CasterError(f"depth must be {video.frames.shape[:3]}, got {depth.shape}")
+                    path = self.run_dir / plan.key / f"{item}.depth.npz"
+                    write_npz(path, depth=depth)
+                    return [path]
+
+                def with_depth(folder: Path, item: Item) -> Video:
+                    with np.load(folder / f"{item}.depth.npz") as data:
+                        video = videos[item]
+                        return Video(frames=video.frames, fps=video.fps, depth=data["depth"], provenance=video.provenance)
+
+                videos.update(self._stage(plan, without, lambda item: inputs[item], estimate, with_depth))
+                for item in without:
+                    inputs[item] = (inputs[item], self._item_hashes(plan.key, item))
+
+            if (plan := self.resolved.stage("tracker")) is not None:
+                tracks = self._stage(
+                    plan, kept, lambda item: (inputs[item], observation_hash, task_hash),
+                    lambda tracker, item: artifacts.save_tracks(self.run_dir / plan.key, item, tracker.track(videos[item], observation, task)),
+                    artifacts.load_tracks,
+                )
+                result.tracks = {seed_of[i]: t for i, t in tracks.items()}
+
+                if (plan := self.resolved.stage("feature_extractor")) is not None:
+                    if not kept:
+                        raise StageError(plan.key, plan.spec.name, CasterError(
+                            "no video passed validation, so there is nothing to extract features from",
+                            "generate more videos (num_videos) or relax the validator's threshold",
+                        ))
+                    track_hashes = [self._item_hashes("tracker", i) for i in kept]
+                    result.reference = self._stage(
+                        plan, ["reference"], lambda item: (track_hashes, task_hash),
+                        lambda extractor, item: artifacts.save_reference(
+                            self.run_dir / plan.key, item, extractor.fit([tracks[i] for i in kept], task)
+                        ),
+                        artifacts.load_reference,
+                    )["reference"]
+
+        result.summary = self._summary(result, time.perf_counter() - started)
+        write_json(self.run_dir / "summary.json", result.summary)
+        self._write_manifest("finished")
+        self.hooks.hook.caster_run_finished(run_dir=self.run_dir, summary=result.summary)
+        return result
+
+    def _summary(self, result: RunResult, duration_s: float) -> dict[str, Any]:
+        return {
+            "pipeline": self.spec.name,
+            "task": result.task.name,
+            "videos": len(result.videos),
+            "verdicts": {seed_item(s): {"score": v.score, "passed": v.passed} for s, v in result.verdicts.items()},
+            "kept": result.kept,
+            "tracked": sorted(result.tracks),
+            "reference_shape": list(result.reference.reference.shape) if result.reference is not None else None,
+            "stages": {k: {"cached": v.get("cached"), "computed": v.get("computed"), "duration_s": v.get("duration_s")} for k, v in self.stage_stats.items()},
+            "duration_s": round(duration_s, 3),
+        }
+
+
+def prepare_run_dir(out: Path, resume: bool) -> Path:
+    """Create ``out``; refuse to write into a non-empty folder unless resuming."""
+    if out.exists() and not out.is_dir():
+        raise BadInputError(f"--out {out} is a file", "choose a folder for the run")
+    if out.is_dir() and any(out.iterdir()) and not resume:
+        raise BadInputError(f"run directory {out} already holds a run", "pass --resume to continue it, or choose another --out")
+    out.mkdir(parents=True, exist_ok=True)
+    return out
+
+
+def run_pipeline(
+    resolved: ResolvedPipeline,
+    registry: Registry,
+    out: Path,
+    *,
+    resume: bool = False,
+    hooks: Any | None = None,
+    progress: Progress | None = None,
+) -> RunResult:
+    """Run ``resolved`` into the run directory ``out`` (see the module docstring)."""
+    from caster_core.hooks import plugin_manager
+
+    run_dir = prepare_run_dir(out, resume)
+    run = _Run(resolved, registry, run_dir, resume, hooks or plugin_manager(), progress or NoProgress())
+    return run.execute()
+
+
+def default_run_dir(resolved: ResolvedPipeline, root: Path = Path("runs")) -> Path:
+    """``runs/<pipeline name>``."""
+    return root / resolved.spec.name
+
