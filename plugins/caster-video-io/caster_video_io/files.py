@@ -56,7 +56,7 @@ class FilesVideoGenerator:
         self._config = config
         base = Path.cwd()
         self._paths = None if config.paths is None else tuple(base / p.expanduser() for p in config.paths)
-        self._pattern = None if config.pattern is None else os.fspath(base / Path(config.pattern).expanduser())
+        self._pattern = None if config.pattern is None else os.fspath(base / config.pattern.expanduser())
 
     @property
     def config(self) -> FilesConfig:

@@ -36,15 +36,13 @@ class FilesConfig(PluginConfig):
             "directory (a pipeline spec's loader resolves them against the spec's folder)."
         ),
     )
-    pattern: str | None = Field(
+    pattern: Path | None = Field(
         default=None,
-        min_length=1,
         description=(
             "Path of seed N's video as a Python format string with the field {seed}, e.g. "
             "'videos/seed_{seed:03d}.mp4' (seed 7 -> videos/seed_007.mp4); the path may name a "
             "video file or a frame folder. Resolved like paths."
         ),
-        json_schema_extra={"format": "path"},
     )
     frames_fps: float = Field(
         default=24.0, gt=0, description="Frame rate (frames/s) of frame folders, which carry none of their own."
@@ -60,21 +58,22 @@ class FilesConfig(PluginConfig):
 
     @field_validator("pattern")
     @classmethod
-    def _pattern_uses_seed(cls, pattern: str | None) -> str | None:
-        if pattern is None:
+    def _pattern_uses_seed(cls, value: Path | None) -> Path | None:
+        if value is None:
             return None
+        pattern = str(value)
+        example = "write e.g. 'videos/seed_{seed:03d}.mp4'"
         try:
             fields = pattern_fields(pattern)
+        except ValueError as exc:
+            raise ValueError(f"pattern {pattern!r} is not a valid format string ({exc}); {example}") from None
+        if not fields or any(name != "seed" for name in fields):
+            raise ValueError(f"pattern {pattern!r} must use the field {{seed}} and no other; {example}")
+        try:
             pattern.format(seed=0)
-        except (ValueError, KeyError, IndexError, AttributeError) as exc:
-            raise ValueError(
-                f"pattern {pattern!r} is not a valid format string ({exc}); write e.g. 'videos/seed_{{seed:03d}}.mp4'"
-            ) from None
-        if fields.count("seed") != len(fields) or not fields:
-            raise ValueError(
-                f"pattern {pattern!r} must use the field {{seed}} and no other, e.g. 'videos/seed_{{seed:03d}}.mp4'"
-            )
-        return pattern
+        except (ValueError, KeyError, IndexError, AttributeError, TypeError) as exc:
+            raise ValueError(f"pattern {pattern!r} is not a valid format string ({exc}); {example}") from None
+        return value
 
     @model_validator(mode="after")
     def _exactly_one_source(self) -> FilesConfig:
