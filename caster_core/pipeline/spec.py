@@ -44,7 +44,6 @@ STAGES: tuple[StageInfo, ...] = (
     StageInfo("depth_estimator", ("video_generator",), "per-frame depth for videos without it"),
     StageInfo("tracker", ("video_generator",), "6-DoF object tracks of each kept video"),
     StageInfo("feature_extractor", ("tracker",), "the feature reference and weights across videos"),
-    StageInfo("executor", (), "runs independent work items (local pool by default)"),
 )
 STAGE_KEYS = tuple(s.key for s in STAGES)
 
