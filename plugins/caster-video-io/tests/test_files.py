@@ -283,3 +283,10 @@ def test_entry_point_is_installed_and_ok() -> None:
 def test_spec_module_imports_nothing_heavy() -> None:
     code = "import sys, caster_video_io.specs; sys.exit(bool({'cv2', 'caster_video_io.files'} & set(sys.modules)))"
     assert subprocess.run([sys.executable, "-c", code]).returncode == 0
+
+
+def test_folder_with_frames_of_different_sizes(tmp_path: Path) -> None:
+    folder = write_indexed_folder(tmp_path / "mixed", 2)
+    cv2.imwrite(str(folder / "frame_0009.png"), np.zeros((10, 10, 3), dtype=np.uint8))
+    with pytest.raises(BadInputError, match=r"^seed 0: images in .*mixed differ in size"):
+        generate(build(paths=[str(folder)]))
