@@ -1,0 +1,73 @@
+"""The cross-entropy method over a box-bounded vector, with feasible-first elites."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from caster_core.protocols import Problem
+from caster_core.types import OptResult
+
+from caster_optim.common import RunLog, check_init, check_seed, evaluate, into_bounds
+from caster_optim.specs import CEMConfig
+
+
+class CrossEntropyOptimizer:
+    """Diagonal-Gaussian CEM.
+
+    Per iteration: draw the generation around ``mean`` with per-dimension ``std`` (sample 0 is
+    the mean itself, so iteration 0 evaluates ``init``), move the samples into the box
+    (``config.boundary``), evaluate them, rank feasible-first
+    (:mod:`caster_optim.ranking`), and refit on the ``ceil(elite_fraction * population)``
+    best: ``mean = (1 - a) * elite_mean + a * mean``, likewise ``std`` from the elites'
+    standard deviation, then ``std >= min_std * width``. The ``keep_elites`` best of a
+    generation join the next one with their known costs (not evaluated again), so an
+    iteration evaluates ``population - keep_elites`` new candidates (the first: all).
+
+    Randomness comes only from ``numpy.random.default_rng(seed)``: same problem, init and seed
+    give a bit-identical result.
+    """
+
+    def __init__(self, config: CEMConfig) -> None:
+        self.config = config
+
+    @property
+    def num_elites(self) -> int:
+        return max(1, math.ceil(self.config.elite_fraction * self.config.population - 1e-9))
+
+    def minimize(self, problem: Problem, init: NDArray[np.float64], seed: int) -> OptResult:
+        """Minimize ``problem`` from ``init`` ``(D,)``; the result's population is the last
+        generation ``(population, D)`` sorted best first."""
+        cfg = self.config
+        bounds = problem.bounds
+        mean = check_init(init, bounds)
+        rng = np.random.default_rng(check_seed(seed))
+        width = bounds.upper - bounds.lower
+        std = cfg.init_std * width
+        floor = cfg.min_std * width
+        a = cfg.momentum
+        log = RunLog(bounds.dimension)
+
+        kept_x = np.zeros((0, bounds.dimension))
+        kept_c = np.zeros(0)
+        kept_v = np.zeros(0)
+        for _ in range(cfg.iterations):
+            fresh = cfg.population - kept_x.shape[0]
+            samples = mean + std * rng.standard_normal((fresh, bounds.dimension))
+            samples[0] = mean
+            samples = into_bounds(samples, bounds, cfg.boundary)
+            costs, violations = evaluate(problem, samples)
+            x = np.concatenate([kept_x, samples])
+            c = np.concatenate([kept_c, costs])
+            v = np.concatenate([kept_v, violations])
+            order = log.record(x, c, v, fresh)
+
+            elites = x[order[: self.num_elites]]
+            spread = np.sqrt(np.mean((elites - mean) ** 2, axis=0))
+            mean = (1.0 - a) * elites.mean(axis=0) + a * mean
+            std = np.maximum((1.0 - a) * spread + a * std, floor)
+            keep = order[: cfg.keep_elites]
+            kept_x, kept_c, kept_v = x[keep], c[keep], v[keep]
+        return log.result(x, c, v, order)

@@ -1,0 +1,127 @@
+"""Pieces the optimizers share: input checks, keeping samples in the box, run bookkeeping."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from caster_core.protocols import Problem
+from caster_core.types import Bounds, OptHistory, OptResult
+
+from caster_optim.ranking import rank_order, ranks_ahead, total_violation
+
+BoundaryMode = Literal["reflect", "clip"]
+
+
+def check_init(init: NDArray[np.float64], bounds: Bounds) -> NDArray[np.float64]:
+    """``init`` as a fresh float64 ``(D,)`` array; ``ValueError`` unless it is finite, of the
+    problem's dimension and inside the bounds."""
+    x = np.array(init, dtype=np.float64, copy=True)
+    if x.shape != (bounds.dimension,):
+        raise ValueError(f"init must be ({bounds.dimension},), got {x.shape}")
+    if not np.all(np.isfinite(x)):
+        raise ValueError("init must be finite")
+    if not bounds.contains(x):
+        worst = int(np.argmax(np.maximum(bounds.lower - x, x - bounds.upper)))
+        raise ValueError(
+            f"init is outside the bounds (dimension {worst}: {float(x[worst])} not in "
+            f"[{float(bounds.lower[worst])}, {float(bounds.upper[worst])}]); clip it before optimizing"
+        )
+    return x
+
+
+def check_seed(seed: int) -> int:
+    """``seed`` as an int >= 0 (what ``numpy.random.default_rng`` accepts)."""
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"seed must be an int >= 0, got {seed!r}")
+    return int(seed)
+
+
+def into_bounds(x: NDArray[np.float64], bounds: Bounds, mode: BoundaryMode) -> NDArray[np.float64]:
+    """Candidates ``(B, D)`` moved inside the box.
+
+    ``reflect`` mirrors a coordinate at the face it crossed, repeatedly (a triangle wave of
+    period twice the width), so every sample stays distinct and the density near a face has
+    no spike; ``clip`` moves it onto the face. Dimensions of zero width become ``lower``. A
+    final clip removes rounding overshoot, so the result is always inside.
+    """
+    lower, upper = bounds.lower, bounds.upper
+    if mode == "reflect":
+        width = upper - lower
+        safe = np.where(width > 0, width, 1.0)
+        y = np.mod(x - lower, 2.0 * safe)
+        y = np.where(y > safe, 2.0 * safe - y, y)
+        x = np.where(width > 0, lower + y, lower)
+    elif mode != "clip":
+        raise ValueError(f"unknown boundary mode {mode!r}")
+    return np.clip(x, lower, upper)
+
+
+@dataclass
+class RunLog:
+    """Tracks the best candidate over a run (feasible-first) and the per-iteration history."""
+
+    dimension: int
+    best: NDArray[np.float64] | None = None
+    best_cost: float = np.inf
+    best_violation: float = np.inf
+    evaluations: int = 0
+    _rows: list[tuple[float, float, float, float, int]] = field(default_factory=list)
+
+    def record(
+        self, candidates: NDArray[np.float64], costs: NDArray[np.float64], violations: NDArray[np.float64],
+        new_evaluations: int,
+    ) -> NDArray[np.intp]:
+        """Log one generation ``(N, D)`` with costs ``(N,)`` and total violations ``(N,)``, of
+        which ``new_evaluations`` were evaluated this iteration; returns its rank order."""
+        order = rank_order(costs, violations)
+        top = int(order[0])
+        if self.best is None or ranks_ahead(costs[top], violations[top], self.best_cost, self.best_violation):
+            self.best = candidates[top].copy()
+            self.best_cost = float(costs[top])
+            self.best_violation = float(violations[top])
+        self.evaluations += int(new_evaluations)
+        finite = costs[np.isfinite(costs)]
+        mean_cost = float(finite.mean()) if finite.size else float("nan")
+        feasible = float(np.mean(total_violation(costs, violations) == 0.0))
+        self._rows.append((self.best_cost, self.best_violation, mean_cost, feasible, self.evaluations))
+        return order
+
+    def history(self) -> OptHistory:
+        rows = self._rows
+        return OptHistory(
+            best_cost=np.array([r[0] for r in rows], dtype=np.float64),
+            best_violation=np.array([r[1] for r in rows], dtype=np.float64),
+            mean_cost=np.array([r[2] for r in rows], dtype=np.float64),
+            feasible_fraction=np.array([r[3] for r in rows], dtype=np.float64),
+            evaluations=np.array([r[4] for r in rows], dtype=np.int64),
+        )
+
+    def result(
+        self, population: NDArray[np.float64], costs: NDArray[np.float64], violations: NDArray[np.float64],
+        order: NDArray[np.intp],
+    ) -> OptResult:
+        """The result: the last generation sorted best first, the run's best, the history."""
+        if self.best is None:
+            raise RuntimeError("no generation was recorded")
+        return OptResult(
+            population=population[order],
+            costs=costs[order],
+            violations=violations[order],
+            best=self.best,
+            best_cost=self.best_cost,
+            best_violation=self.best_violation,
+            history=self.history(),
+        )
+
+
+def evaluate(problem: Problem, candidates: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Costs ``(B,)`` and total violations ``(B,)`` (``inf`` where the cost is not finite)."""
+    evaluation = problem.evaluate(candidates)
+    costs = np.asarray(evaluation.costs, dtype=np.float64)
+    if costs.shape != (candidates.shape[0],):
+        raise ValueError(f"the problem returned costs {costs.shape} for {candidates.shape[0]} candidates")
+    return costs, total_violation(costs, evaluation.violations)

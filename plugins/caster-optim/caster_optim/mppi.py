@@ -1,0 +1,95 @@
+"""Model-predictive path integral (MPPI) style search over a box-bounded vector."""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from caster_core.protocols import Problem
+from caster_core.types import OptResult
+
+from caster_optim.common import RunLog, check_init, check_seed, evaluate, into_bounds
+from caster_optim.specs import MPPIConfig
+
+
+def path_integral_weights(
+    costs: NDArray[np.float64], violations: NDArray[np.float64], temperature: float
+) -> NDArray[np.float64] | None:
+    """Softmax weights ``(B,)`` over the ranking-adjusted cost, or ``None`` when no candidate
+    carries information (every cost and violation is non-finite).
+
+    The ranking-adjusted cost ``s`` maps feasible-first ranking onto one number:
+
+    - if any candidate is feasible, ``s = cost`` for feasible candidates and ``s = +inf``
+      (weight 0) for infeasible ones, so every feasible candidate outweighs every infeasible
+      one;
+    - if none is, ``s = total violation`` (``+inf`` where that is not finite), so the mean moves
+      towards feasibility.
+
+    Then ``w = softmax(-(s - min s) / (temperature * range))`` where ``range`` is
+    ``max s - min s`` over the finite ``s`` of the batch (1 when that is 0): the temperature is
+    a fraction of the batch's spread, so the same setting works whatever the cost's unit.
+    """
+    c = np.asarray(costs, dtype=np.float64)
+    v = np.asarray(violations, dtype=np.float64)
+    feasible = np.isfinite(c) & (v == 0.0)
+    if feasible.any():
+        s = np.where(feasible, c, np.inf)
+    else:
+        s = np.where(np.isfinite(v), v, np.inf)
+    finite = np.isfinite(s)
+    if not finite.any():
+        return None
+    low, high = s[finite].min(), s[finite].max()
+    spread = high - low if high > low else 1.0
+    logits = np.where(finite, -(s - low) / (temperature * spread), -np.inf)
+    w = np.exp(logits - logits[finite].max())
+    return w / w.sum()
+
+
+class MPPIOptimizer:
+    """Path-integral search: a weighted-mean update of a diagonal Gaussian.
+
+    Per iteration: draw ``population`` samples around ``mean`` with per-dimension ``std``
+    (sample 0 is the mean itself, so iteration 0 evaluates ``init``), move them into the box
+    (``config.boundary``), evaluate, and weight them with :func:`path_integral_weights`. Then
+    ``mean = (1 - a) * sum_i w_i x_i + a * mean``; with ``update_std`` also
+    ``std = (1 - a) * sqrt(sum_i w_i (x_i - new weighted mean)^2) + a * std``, floored at
+    ``min_std * width``; without it ``std`` stays at ``init_std * width``.
+
+    Randomness comes only from ``numpy.random.default_rng(seed)``: same problem, init and seed
+    give a bit-identical result.
+    """
+
+    def __init__(self, config: MPPIConfig) -> None:
+        self.config = config
+
+    def minimize(self, problem: Problem, init: NDArray[np.float64], seed: int) -> OptResult:
+        """Minimize ``problem`` from ``init`` ``(D,)``; the result's population is the last
+        generation ``(population, D)`` sorted best first (feasible-first ranking)."""
+        cfg = self.config
+        bounds = problem.bounds
+        mean = check_init(init, bounds)
+        rng = np.random.default_rng(check_seed(seed))
+        width = bounds.upper - bounds.lower
+        std = cfg.init_std * width
+        floor = cfg.min_std * width
+        a = cfg.momentum
+        log = RunLog(bounds.dimension)
+
+        for _ in range(cfg.iterations):
+            x = mean + std * rng.standard_normal((cfg.population, bounds.dimension))
+            x[0] = mean
+            x = into_bounds(x, bounds, cfg.boundary)
+            c, v = evaluate(problem, x)
+            order = log.record(x, c, v, cfg.population)
+
+            w = path_integral_weights(c, v, cfg.temperature)
+            if w is None:
+                continue
+            weighted_mean = w @ x
+            if cfg.update_std:
+                spread = np.sqrt(w @ (x - mean) ** 2)
+                std = np.maximum((1.0 - a) * spread + a * std, floor)
+            mean = (1.0 - a) * weighted_mean + a * mean
+        return log.result(x, c, v, order)
