@@ -1,0 +1,195 @@
+"""Checks for Simulators, on the tiny scene (:func:`caster_core.testing.fixtures.tiny_scene`).
+
+Joint targets are smooth random curves of 0.3 (joint units) amplitude around 0, with a gripper
+that closes part-way; the checks never assume what the joints mean.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from caster_core.geometry import is_valid_pose
+from caster_core.plugin import Kind
+from caster_core.specs import SceneSpec
+from caster_core.testing.contracts.base import CheckContext, contract, require
+from caster_core.testing.fixtures import tiny_scene
+from caster_core.testing.synthetic import expect_clear_error
+from caster_core.types import Observation, RolloutBatch
+
+FPS = 24.0
+NUM_FRAMES = 16
+FIELDS = ("object_poses", "ee_poses", "joint_positions", "peak_contact_force_n", "joint_limit_margin", "unstable")
+
+
+def _loaded(ctx: CheckContext, scene: SceneSpec | None = None) -> Any:
+    simulator = ctx.build()
+    simulator.load(scene if scene is not None else tiny_scene())
+    return simulator
+
+
+def _moved_scene() -> SceneSpec:
+    """The tiny scene with every object 3 cm further along y."""
+    scene = tiny_scene()
+    objects = tuple(o.model_copy(update={"pose": (o.pose[0], o.pose[1] + 0.03, *o.pose[2:])}) for o in scene.objects)
+    return scene.model_copy(update={"objects": objects})
+
+
+def _targets(num_joints: int, batch: int = 3, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Joint targets ``(B, T, J)`` and gripper targets ``(B, T)`` (open, then closed)."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(NUM_FRAMES) / FPS
+    frequency = rng.uniform(0.5, 2.0, size=(batch, 1, num_joints))
+    phase = rng.uniform(0.0, 2.0 * np.pi, size=(batch, 1, num_joints))
+    joints = 0.3 * np.sin(2.0 * np.pi * frequency * t[None, :, None] + phase)
+    switch = rng.integers(NUM_FRAMES // 4, 3 * NUM_FRAMES // 4, size=batch)
+    gripper = (np.arange(NUM_FRAMES)[None, :] >= switch[:, None]).astype(float)
+    return joints, gripper
+
+
+def _difference(a: RolloutBatch, b: RolloutBatch, atol: float = 0.0, rows: slice | None = None) -> str | None:
+    """The first field in which ``a`` and ``b`` (rows ``rows`` of ``a``) differ, or None."""
+    if tuple(a.object_names) != tuple(b.object_names):
+        return f"object_names {a.object_names} vs {b.object_names}"
+    for name in FIELDS:
+        x = np.asarray(getattr(a, name))
+        x = x[rows] if rows is not None else x
+        y = np.asarray(getattr(b, name))
+        if x.shape != y.shape:
+            return f"{name} shapes {x.shape} vs {y.shape}"
+        same = np.array_equal(x, y, equal_nan=True) if atol == 0 else np.allclose(x, y, rtol=0, atol=atol, equal_nan=True)
+        if not same:
+            return f"{name} (largest difference {float(np.nanmax(np.abs(x.astype(float) - y.astype(float)))):.3g})"
+    return None
+
+
+@contract(Kind.SIMULATOR)
+def loads_scene(ctx: CheckContext) -> None:
+    """After load, object_names are the scene's movable objects and num_joints is >= 1."""
+    simulator = _loaded(ctx)
+    scene = tiny_scene()
+    names = tuple(simulator.object_names)
+    movable = {o.name for o in scene.objects if not o.fixed}
+    require(len(set(names)) == len(names), f"object_names repeat a name: {names}")
+    require(set(names) <= set(scene.object_names()), f"object_names {names} include names not in the scene")
+    require(movable <= set(names), f"object_names {names} miss movable objects {sorted(movable - set(names))}")
+    require(isinstance(simulator.num_joints, int) and simulator.num_joints >= 1, f"num_joints is {simulator.num_joints!r}")
+
+
+@contract(Kind.SIMULATOR)
+def rollout_shapes(ctx: CheckContext) -> None:
+    """rollout of (B, T, J) targets is a RolloutBatch (B, T, ...) of valid, finite values."""
+    simulator = _loaded(ctx)
+    joints, gripper = _targets(simulator.num_joints)
+    result = simulator.rollout(joints, gripper, FPS)
+    require(isinstance(result, RolloutBatch), f"rollout returned a {type(result).__name__}, not a RolloutBatch")
+    B, T, M = joints.shape[0], NUM_FRAMES, len(simulator.object_names)
+    require(tuple(result.object_names) == tuple(simulator.object_names), f"rollout reports {result.object_names}, the simulator {simulator.object_names}")
+    require(result.object_poses.shape == (B, T, M, 7), f"object_poses are {result.object_poses.shape}, expected {(B, T, M, 7)}")
+    require(result.joint_positions.shape[:2] == (B, T), f"joint_positions are {result.joint_positions.shape}")
+    require(not result.unstable.any(), f"smooth small targets were flagged unstable: {result.unstable}")
+    require(is_valid_pose(result.object_poses), "object_poses are not finite poses with unit quaternions")
+    require(is_valid_pose(result.ee_poses), "ee_poses are not finite poses with unit quaternions")
+    require(bool(np.all(np.isfinite(result.joint_positions))), "joint_positions are not finite")
+    force = result.peak_contact_force_n
+    require(bool(np.all(np.isfinite(force) & (force >= 0))), f"peak contact forces must be finite and >= 0: {force}")
+    require(bool(np.all(np.isfinite(result.joint_limit_margin))), "joint_limit_margin is not finite")
+
+
+@contract(Kind.SIMULATOR)
+def rollout_leaves_state_unchanged(ctx: CheckContext) -> None:
+    """A second rollout of the same targets is identical to the first."""
+    simulator = _loaded(ctx)
+    joints, gripper = _targets(simulator.num_joints)
+    first = simulator.rollout(joints, gripper, FPS)
+    second = simulator.rollout(joints, gripper, FPS)
+    difference = _difference(first, second)
+    require(difference is None, f"the second rollout differs from the first in {difference}: rollout changed the state")
+
+
+@contract(Kind.SIMULATOR)
+def snapshot_restore_reproduces_rollout(ctx: CheckContext) -> None:
+    """restore(snapshot) after loading another scene reproduces a rollout exactly, in the same
+    instance and in a fresh one."""
+    simulator = _loaded(ctx)
+    joints, gripper = _targets(simulator.num_joints)
+    state = simulator.snapshot()
+    require(isinstance(state, bytes), f"snapshot returned a {type(state).__name__}, not bytes")
+    expected = simulator.rollout(joints, gripper, FPS)
+    simulator.load(_moved_scene())
+    moved = simulator.rollout(joints, gripper, FPS)
+    require(_difference(expected, moved) is not None, "loading a scene with moved objects did not change the rollout")
+    simulator.restore(state)
+    difference = _difference(expected, simulator.rollout(joints, gripper, FPS))
+    require(difference is None, f"after restore the rollout differs in {difference}")
+    fresh = _loaded(ctx, _moved_scene())
+    fresh.restore(state)
+    difference = _difference(expected, fresh.rollout(joints, gripper, FPS))
+    require(difference is None, f"restored into a fresh instance, the rollout differs in {difference}")
+
+
+@contract(Kind.SIMULATOR)
+def batched_equals_sequential(ctx: CheckContext) -> None:
+    """Row b of a batched rollout equals rolling out row b alone from the same state."""
+    simulator = _loaded(ctx)
+    joints, gripper = _targets(simulator.num_joints, batch=4, seed=1)
+    state = simulator.snapshot()
+    batch = simulator.rollout(joints, gripper, FPS)
+    for b in range(joints.shape[0]):
+        simulator.restore(state)
+        alone = simulator.rollout(joints[b:b + 1], gripper[b:b + 1], FPS)
+        difference = _difference(batch, alone, atol=1e-9, rows=slice(b, b + 1))
+        require(difference is None, f"row {b} of the batch differs from rolling it out alone in {difference}")
+
+
+@contract(Kind.SIMULATOR)
+def deterministic(ctx: CheckContext) -> None:
+    """Two fresh instances of the same scene give identical rollouts."""
+    a, b = _loaded(ctx), _loaded(ctx)
+    joints, gripper = _targets(a.num_joints, seed=2)
+    difference = _difference(a.rollout(joints, gripper, FPS), b.rollout(joints, gripper, FPS))
+    require(difference is None, f"two instances differ in {difference}")
+
+
+@contract(Kind.SIMULATOR)
+def unstable_flagged_not_raised(ctx: CheckContext) -> None:
+    """NaN joint targets or an infinite gripper target flag their row unstable (no exception);
+    the finite row is unaffected and valid."""
+    simulator = _loaded(ctx)
+    joints, gripper = _targets(simulator.num_joints, batch=3, seed=3)
+    joints[1, NUM_FRAMES // 2] = np.nan
+    gripper[2, NUM_FRAMES // 3] = np.inf
+    result = simulator.rollout(joints, gripper, FPS)
+    flags = np.asarray(result.unstable)
+    require(flags.tolist() == [False, True, True], f"unstable is {flags.tolist()}, expected [False, True, True]")
+    require(is_valid_pose(result.object_poses[0]) and is_valid_pose(result.ee_poses[0]), "the finite row's poses are not valid")
+    require(bool(np.all(np.isfinite(result.joint_positions[0]))), "the finite row's joint positions are not finite")
+
+
+@contract(Kind.SIMULATOR)
+def bad_targets_are_a_clear_error(ctx: CheckContext) -> None:
+    """Joint targets with the wrong joint count, or gripper targets of the wrong shape, raise an
+    error (a caster error or ValueError)."""
+    simulator = _loaded(ctx)
+    joints, gripper = _targets(simulator.num_joints)
+    wrong = np.zeros(joints.shape[:2] + (simulator.num_joints + 1,))
+    expect_clear_error(lambda: simulator.rollout(wrong, gripper, FPS), f"joint targets with {simulator.num_joints + 1} joints")
+    expect_clear_error(lambda: simulator.rollout(joints, gripper[:, :-1], FPS), "gripper targets one frame short")
+
+
+@contract(Kind.SIMULATOR, requires={"render"})
+def render_shapes(ctx: CheckContext) -> None:
+    """render of a scene camera gives an Observation of the camera's size with segmentation
+    labelled by scene objects; an unknown camera is a clear error."""
+    simulator = _loaded(ctx)
+    scene = tiny_scene()
+    camera = scene.cameras[0]
+    observation = simulator.render(camera.name)
+    require(isinstance(observation, Observation), f"render returned a {type(observation).__name__}, not an Observation")
+    require(observation.rgb.shape == (camera.height, camera.width, 3), f"rgb is {observation.rgb.shape}, the camera is {camera.width}x{camera.height}")
+    require(bool(np.all(np.isfinite(observation.depth) & (observation.depth >= 0))), "depth must be finite and >= 0")
+    require(observation.segmentation is not None, "render gave no segmentation")
+    unknown = sorted(set(observation.labels.values()) - set(scene.object_names()))
+    require(not unknown, f"segmentation labels {unknown} are not scene objects")
+    expect_clear_error(lambda: simulator.render("no_such_camera"), "render('no_such_camera')")
