@@ -3,11 +3,17 @@
 Loading an entry point imports only the plugin's spec module. A plugin whose module raises on
 import, or whose entry point does not name a valid :class:`PluginSpec`, is kept as a *broken*
 entry with its distribution and the error; it never breaks other plugins or commands.
+
+Plugins under development can be used without installing a distribution:
+``CASTER_PLUGINS="my_module:SPEC,other_module:specs"`` adds each named :class:`PluginSpec`
+(or iterable of specs, or function returning them) to what the entry points provide.
 """
 
 from __future__ import annotations
 
 import difflib
+import importlib
+import os
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from importlib import metadata
@@ -69,6 +75,31 @@ def _load_entry(kind: Kind, entry_point: metadata.EntryPoint) -> PluginEntry:
     return PluginEntry(**base, spec=spec)
 
 
+EXTRA_PLUGINS_ENV = "CASTER_PLUGINS"
+
+
+def _extra_entries(value: str) -> list[PluginEntry]:
+    """Entries for the ``module:attribute`` items of a ``CASTER_PLUGINS`` value."""
+    entries = []
+    for target in filter(None, (item.strip() for item in value.split(","))):
+        module_name, _, attribute = target.partition(":")
+        base = dict(distribution=f"({EXTRA_PLUGINS_ENV})", version="", target=target)
+        try:
+            found = getattr(importlib.import_module(module_name), attribute)
+        except BaseException as exc:  # noqa: BLE001 - reported like a broken entry point
+            if isinstance(exc, KeyboardInterrupt):
+                raise
+            entries.append(PluginEntry(kind=Kind.EXECUTOR, name=target, **base, error=f"import failed: {type(exc).__name__}: {exc}"))
+            continue
+        if callable(found) and not isinstance(found, PluginSpec):
+            found = found()
+        specs = [found] if isinstance(found, PluginSpec) else list(found)
+        for spec in specs:
+            if isinstance(spec, PluginSpec):
+                entries.append(PluginEntry(kind=spec.kind, name=spec.name, **base, spec=spec))
+    return entries
+
+
 class Registry:
     """The plugins available to a run, by kind and name."""
 
@@ -79,8 +110,9 @@ class Registry:
 
     @classmethod
     def discover(cls) -> Registry:
-        """Every plugin installed in this environment."""
-        entries = []
+        """Every plugin installed in this environment, plus those ``CASTER_PLUGINS`` names
+        (which win on a name clash)."""
+        entries = _extra_entries(os.environ.get(EXTRA_PLUGINS_ENV, ""))
         for kind, group in ENTRY_POINT_GROUPS.items():
             for entry_point in sorted(metadata.entry_points(group=group), key=lambda e: e.name):
                 entries.append(_load_entry(kind, entry_point))

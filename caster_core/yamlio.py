@@ -40,10 +40,11 @@ def format_location(loc: tuple[Any, ...]) -> str:
     return out or "(top level)"
 
 
-def validation_message(exc: ValidationError, source: str) -> str:
-    """One line for the first error of ``exc``: ``source: dotted.path: what is wrong``."""
+def validation_message(exc: ValidationError, source: str, prefix: tuple[str, ...] = ()) -> str:
+    """One line for the first error of ``exc``: ``source: dotted.path: what is wrong``;
+    ``prefix`` is where the validated data sits in the file."""
     first = exc.errors()[0]
-    loc = tuple(first["loc"])
+    loc = prefix + tuple(first["loc"])
     message = first["msg"]
     if first["type"] == "extra_forbidden":
         message = f"unknown field '{loc[-1]}'"
@@ -56,12 +57,12 @@ def validation_message(exc: ValidationError, source: str) -> str:
     return f"{source}: {format_location(loc)}: {message}{suffix}"
 
 
-def validate(model: type[M], data: Any, source: str, hint: str | None = None) -> M:
+def validate(model: type[M], data: Any, source: str, hint: str | None = None, prefix: tuple[str, ...] = ()) -> M:
     """``model.model_validate(data)`` raising :class:`SpecError` with the field's dotted path."""
     try:
         return model.model_validate(data)
     except ValidationError as exc:
-        raise SpecError(validation_message(exc, source), hint) from exc
+        raise SpecError(validation_message(exc, source, prefix), hint) from exc
 
 
 def load_model(model: type[M], path: Path, hint: str | None = None) -> M:

@@ -29,8 +29,7 @@ def make_distribution(root: Path, name: str, entry_points: dict[str, dict[str, s
 
 def run_caster(*args: str, extra_path: Path | None = None, env: dict[str, str] | None = None, cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
     """Run the ``caster`` CLI in a subprocess, optionally with ``extra_path`` on PYTHONPATH."""
-    full_env = {**os.environ, **(env or {})}
-    full_env.pop("CASTER_DEBUG", None)
+    full_env = {k: v for k, v in os.environ.items() if k != "CASTER_DEBUG"} | (env or {})
     if extra_path is not None:
         full_env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(extra_path), full_env.get("PYTHONPATH", "")]))
     return subprocess.run(

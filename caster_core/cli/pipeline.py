@@ -9,6 +9,7 @@ from pathlib import Path
 import typer
 
 from caster_core.cli.main import state
+from caster_core.errors import MissingFileError
 from caster_core.pipeline.rundir import json_dumps, write_text
 from caster_core.pipeline.spec import load_pipeline
 
@@ -20,8 +21,14 @@ SET = typer.Option([], "--set", help="Override a field before validation: a.b=c 
 
 @app.command("validate")
 def validate(ctx: typer.Context, spec: Path = SPEC, overrides: list[str] = SET) -> None:
-    """Check a spec against the installed plugins without running it."""
-    resolved = load_pipeline(spec, state(ctx).registry, overrides)
+    """Check a spec against the installed plugins, and find its task, without running it."""
+    from caster_core.tasks import resolve_task
+
+    registry = state(ctx).registry
+    resolved = load_pipeline(spec, registry, overrides)
+    resolve_task(resolved.spec.task, registry)
+    if resolved.spec.observation is not None and not resolved.spec.observation.is_file():
+        raise MissingFileError(f"observation: file not found: {resolved.spec.observation}")
     stages = ", ".join(f"{s.key}={s.spec.name}" for s in resolved.stages) or "no stages"
     typer.echo(f"ok: {resolved.spec.name} ({stages})")
 

@@ -21,6 +21,9 @@ from typing import Any
 
 import numpy as np
 
+TEMP_PREFIX = ".tmp-"
+"""Temporary files start with this; those a crash left behind are removed on ``--resume``."""
+
 
 def json_dumps(data: Any) -> str:
     """Canonical JSON (sorted keys) for hashing and for files people read."""
@@ -60,7 +63,7 @@ def atomic_path(path: Path) -> Iterator[Path]:
     """A temporary path next to ``path`` (same suffix, so writers pick the format) that is
     renamed to ``path`` when the block succeeds and removed when it fails."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
+    fd, tmp = tempfile.mkstemp(prefix=f"{TEMP_PREFIX}{path.stem}.", suffix=path.suffix, dir=path.parent)
     os.close(fd)
     tmp_path = Path(tmp)
     try:

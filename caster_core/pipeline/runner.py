@@ -32,7 +32,7 @@ import caster_core
 from caster_core.errors import BadInputError, CasterError, SpecError, StageError
 from caster_core.pipeline import artifacts
 from caster_core.pipeline.progress import NoProgress, Progress
-from caster_core.pipeline.rundir import ItemRecords, content_hash, file_hash, read_json, write_json, write_npz, write_text
+from caster_core.pipeline.rundir import TEMP_PREFIX, ItemRecords, content_hash, file_hash, read_json, write_json, write_npz, write_text
 from caster_core.pipeline.spec import ResolvedPipeline, StagePlan
 from caster_core.registry import Registry
 from caster_core.specs import TaskSpec
@@ -321,6 +321,9 @@ def prepare_run_dir(out: Path, resume: bool) -> Path:
     if out.is_dir() and any(out.iterdir()) and not resume:
         raise BadInputError(f"run directory {out} already holds a run", "pass --resume to continue it, or choose another --out")
     out.mkdir(parents=True, exist_ok=True)
+    for leftover in out.glob(f"**/{TEMP_PREFIX}*"):
+        if leftover.is_file():  # a write that a crash interrupted
+            leftover.unlink()
     return out
 
 

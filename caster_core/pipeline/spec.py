@@ -154,6 +154,7 @@ def _check_stage_names(stages: Any, registry: Registry) -> None:
 
 def _absolute(value: Any, base: Path) -> Any:
     if isinstance(value, Path):
+        value = value.expanduser()
         return value if value.is_absolute() else base / value
     if isinstance(value, (list, tuple)):
         return type(value)(_absolute(v, base) for v in value)
@@ -171,20 +172,26 @@ def _resolve_paths(config: PluginConfig, base: Path) -> PluginConfig:
 
 
 def resolve(data: Any, registry: Registry, source: str = "spec", base_dir: Path | None = None) -> ResolvedPipeline:
-    """Validate spec data against the installed plugins."""
+    """Validate spec data against the installed plugins.
+
+    Each stage block is validated against its own plugin's config, so an error's dotted path
+    is the path in the YAML file (``stages.optimizer.population``).
+    """
     if not isinstance(data, Mapping):
         raise SpecError(f"{source}: the spec must be a mapping at the top level", "see pipelines/ for examples")
-    _check_stage_names(data.get("stages", {}), registry)
-    model = pipeline_model(registry)
-    validated = validate(model, data, source)
+    stages = data.get("stages", {})
+    _check_stage_names(stages, registry)
+    validated = validate(PipelineSpec, data, source)
     base = (base_dir or Path.cwd()).resolve()
     plans = []
     for stage in STAGES:
-        block = getattr(validated.stages, stage.key, None)
-        if block is None:
+        if stage.key not in stages:
             continue
-        plugin = registry.get(stage.key, block.plugin)
-        config = plugin.config.model_validate(block.model_dump(exclude={"plugin"}))
+        block = dict(stages[stage.key])
+        plugin = registry.get(stage.key, str(block.pop("plugin")))
+        config = validate(
+            plugin.config, block, source, f"run `caster plugins show {plugin.name}` to see its fields", ("stages", stage.key)
+        )
         plans.append(StagePlan(stage.key, plugin, _resolve_paths(config, base)))
     updates: dict[str, Any] = {"stages": {}}
     if validated.observation is not None:
@@ -192,8 +199,7 @@ def resolve(data: Any, registry: Registry, source: str = "spec", base_dir: Path 
     task = validated.task
     if isinstance(task, Path) or str(task).endswith((".yaml", ".yml")):
         updates["task"] = _absolute(Path(task), base)
-    plain = PipelineSpec.model_validate(validated.model_dump(exclude={"stages"}) | updates)
-    return ResolvedPipeline(spec=plain, stages=tuple(plans), base_dir=base)
+    return ResolvedPipeline(spec=validated.model_copy(update=updates), stages=tuple(plans), base_dir=base)
 
 
 def load_pipeline(path: Path, registry: Registry, overrides: Iterable[str] = ()) -> ResolvedPipeline:
