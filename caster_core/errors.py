@@ -45,7 +45,7 @@ class ConfigError(BadInputError):
 class MissingFileError(BadInputError):
     """A file the input names does not exist or cannot be read."""
 
-    default_hint = "check the path; relative paths are resolved against the spec's folder"
+    default_hint = "check the path (paths inside a spec are relative to the spec's folder)"
 
 
 class UnknownPluginError(BadInputError):

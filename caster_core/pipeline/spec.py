@@ -78,7 +78,7 @@ class ResolvedPipeline:
 def apply_overrides(data: Any, overrides: Iterable[str]) -> dict[str, Any]:
     """Apply ``a.b=c`` overrides (``c`` parsed as a YAML value) to a copy of ``data``."""
     if not isinstance(data, dict):
-        raise SpecError("the spec must be a mapping at the top level", "see pipelines/ for examples")
+        raise SpecError("the spec must be a mapping at the top level", "see docs/concepts.md for the spec format")
     result = yaml.safe_load(yaml.safe_dump(data))
     for override in overrides:
         key, sep, raw = override.partition("=")
@@ -130,26 +130,26 @@ def pipeline_model(registry: Registry) -> type[PipelineSpec]:
     )
 
 
-def _check_stage_names(stages: Any, registry: Registry) -> None:
+def _check_stage_names(stages: Any, registry: Registry, source: str) -> None:
     """Plugin names and stage keys, checked before pydantic so errors can suggest names."""
     if not isinstance(stages, Mapping):
-        raise SpecError("stages: expected a mapping of stage -> {plugin: NAME, ...}", "see pipelines/ for examples")
+        raise SpecError(f"{source}: stages: expected a mapping of stage -> {{plugin: NAME, ...}}", "see docs/concepts.md for the stages")
     for key, block in stages.items():
         if key not in STAGE_KEYS:
             close = difflib.get_close_matches(str(key), STAGE_KEYS, n=1)
             hint = (f"did you mean '{close[0]}'? " if close else "") + f"stages: {', '.join(STAGE_KEYS)}"
-            raise SpecError(f"stages.{key}: unknown stage", hint)
+            raise SpecError(f"{source}: stages.{key}: unknown stage", hint)
         if not isinstance(block, Mapping) or "plugin" not in block:
-            raise SpecError(f"stages.{key}: expected {{plugin: NAME, ...config}}", f"name one of: {', '.join(registry.names(key)) or 'none installed'}")
+            raise SpecError(f"{source}: stages.{key}: expected {{plugin: NAME, ...config}}", f"name one of: {', '.join(registry.names(key)) or 'none installed'}")
         try:
             registry.get(key, str(block["plugin"]))
         except UnknownPluginError as exc:
-            raise UnknownPluginError(f"stages.{key}.plugin: {exc.message}", exc.hint) from exc
+            raise UnknownPluginError(f"{source}: stages.{key}.plugin: {exc.message}", exc.hint) from exc
     for stage in STAGES:
         if stage.key in stages:
             missing = [r for r in stage.requires if r not in stages]
             if missing:
-                raise SpecError(f"stages.{stage.key}: needs stage {', '.join(missing)}", f"add a stages.{missing[0]} block")
+                raise SpecError(f"{source}: stages.{stage.key}: needs stage {', '.join(missing)}", f"add a stages.{missing[0]} block")
 
 
 def _absolute(value: Any, base: Path) -> Any:
@@ -178,9 +178,9 @@ def resolve(data: Any, registry: Registry, source: str = "spec", base_dir: Path 
     is the path in the YAML file (``stages.optimizer.population``).
     """
     if not isinstance(data, Mapping):
-        raise SpecError(f"{source}: the spec must be a mapping at the top level", "see pipelines/ for examples")
+        raise SpecError(f"{source}: the spec must be a mapping at the top level", "see docs/concepts.md for the spec format")
     stages = data.get("stages", {})
-    _check_stage_names(stages, registry)
+    _check_stage_names(stages, registry, source)
     validated = validate(PipelineSpec, data, source)
     base = (base_dir or Path.cwd()).resolve()
     plans = []
