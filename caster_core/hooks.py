@@ -48,9 +48,10 @@ class CasterHookSpecs:
 
 def plugin_manager(extra: list[object] | None = None, load_entry_points: bool = True) -> pluggy.PluginManager:
     """A manager with the hook specs, the core's observers, ``extra`` implementations, and the
-    installed ``caster.hooks`` entry points. An entry point that fails to load is skipped and
-    listed in ``manager.caster_broken`` as ``(name, distribution, error)``."""
+    installed ``caster.hooks`` entry points. An entry point that fails to load is skipped with
+    a warning and listed in ``manager.caster_broken`` as ``(name, distribution, error)``."""
     from caster_core import observers
+    from caster_core.logs import get_logger
 
     manager = pluggy.PluginManager(PROJECT)
     manager.add_hookspecs(CasterHookSpecs)
@@ -63,6 +64,7 @@ def plugin_manager(extra: list[object] | None = None, load_entry_points: bool = 
                 manager.register(entry_point.load(), name=entry_point.name)
             except Exception as exc:  # noqa: BLE001 - a broken hook plugin must not break caster
                 broken.append((entry_point.name, dist.name if dist else "(unknown)", f"{type(exc).__name__}: {exc}"))
+                get_logger().warning("hook plugin skipped", hook=broken[-1][0], distribution=broken[-1][1], error=broken[-1][2])
     for implementation in extra or []:
         manager.register(implementation)
     manager.caster_broken = broken  # type: ignore[attr-defined]

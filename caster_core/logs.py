@@ -9,6 +9,8 @@ from typing import Any, TextIO
 
 import structlog
 
+from caster_core.errors import BadInputError
+
 
 def get_logger(**bound: Any) -> Any:
     """A structlog logger with ``bound`` key/values (run, stage, plugin, ...)."""
@@ -17,6 +19,9 @@ def get_logger(**bound: Any) -> Any:
 
 def configure(level: str = "info", json: bool | None = None, stream: TextIO | None = None) -> None:
     """Send logs to ``stream`` (stderr): JSON lines unless ``stream`` is a TTY or ``json`` is False."""
+    levels = ("debug", "info", "warning", "error")
+    if level.lower() not in levels:
+        raise BadInputError(f"log level {level!r} is not a level", f"use one of {', '.join(levels)} (--log-level or CASTER_LOG_LEVEL)")
     stream = stream or sys.stderr
     use_json = (not stream.isatty()) if json is None else json
     renderer: Any = structlog.processors.JSONRenderer() if use_json else structlog.dev.ConsoleRenderer(colors=stream.isatty())

@@ -54,8 +54,6 @@ def build_app() -> typer.Typer:
         log_json: bool | None = typer.Option(None, "--log-json/--log-console", help="Log format; default: console on a terminal, JSON otherwise."),
     ) -> None:
         """caster: video-to-trajectory transfer by constrained optimization in a digital twin."""
-        if log_level.upper() not in ("DEBUG", "INFO", "WARNING", "ERROR"):
-            raise CasterError(f"--log-level {log_level!r} is not a level", "use debug, info, warning or error") from None
         configure(log_level, json=log_json)
 
     @app.command()
@@ -79,6 +77,7 @@ def main(argv: Sequence[str] | None = None, registry_factory: Callable[[], Regis
     debug = os.environ.get("CASTER_DEBUG", "") not in ("", "0")
     obj = CliState(registry_factory) if registry_factory else CliState()
     try:
+        configure(os.environ.get("CASTER_LOG_LEVEL", "info"))  # until the options are parsed
         command = typer.main.get_command(build_app())
         result = command.main(args=list(sys.argv[1:] if argv is None else argv), prog_name="caster", standalone_mode=False, obj=obj)
         return result if isinstance(result, int) else 0
