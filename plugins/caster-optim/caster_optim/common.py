@@ -45,8 +45,9 @@ def into_bounds(x: NDArray[np.float64], bounds: Bounds, mode: BoundaryMode) -> N
 
     ``reflect`` mirrors a coordinate at the face it crossed, repeatedly (a triangle wave of
     period twice the width), so every sample stays distinct and the density near a face has
-    no spike; ``clip`` moves it onto the face. Dimensions of zero width become ``lower``. A
-    final clip removes rounding overshoot, so the result is always inside.
+    no spike; ``clip`` moves it onto the face. Coordinates already inside are returned bit for
+    bit; dimensions of zero width become ``lower``. A final clip removes rounding overshoot, so
+    the result is always inside.
     """
     lower, upper = bounds.lower, bounds.upper
     if mode == "reflect":
@@ -54,7 +55,8 @@ def into_bounds(x: NDArray[np.float64], bounds: Bounds, mode: BoundaryMode) -> N
         safe = np.where(width > 0, width, 1.0)
         y = np.mod(x - lower, 2.0 * safe)
         y = np.where(y > safe, 2.0 * safe - y, y)
-        x = np.where(width > 0, lower + y, lower)
+        outside = (x < lower) | (x > upper)
+        x = np.where(outside, np.where(width > 0, lower + y, lower), x)
     elif mode != "clip":
         raise ValueError(f"unknown boundary mode {mode!r}")
     return np.clip(x, lower, upper)

@@ -9,6 +9,7 @@ from caster_core.protocols import Problem
 from caster_core.types import OptResult
 
 from caster_optim.common import RunLog, check_init, check_seed, evaluate, into_bounds
+from caster_optim.ranking import total_violation
 from caster_optim.specs import MPPIConfig
 
 
@@ -16,27 +17,27 @@ def path_integral_weights(
     costs: NDArray[np.float64], violations: NDArray[np.float64], temperature: float
 ) -> NDArray[np.float64] | None:
     """Softmax weights ``(B,)`` over the ranking-adjusted cost, or ``None`` when no candidate
-    carries information (every cost and violation is non-finite).
+    carries information (every cost or violation is non-finite). Costs ``(B,)``, violations
+    ``(B,)`` total or ``(B, C)``; a non-finite cost counts as an infinite violation.
 
     The ranking-adjusted cost ``s`` maps feasible-first ranking onto one number:
 
     - if any candidate is feasible, ``s = cost`` for feasible candidates and ``s = +inf``
       (weight 0) for infeasible ones, so every feasible candidate outweighs every infeasible
       one;
-    - if none is, ``s = total violation`` (``+inf`` where that is not finite), so the mean moves
-      towards feasibility.
+    - if none is, ``s = total violation``, so the mean moves towards feasibility.
 
     Then ``w = softmax(-(s - min s) / (temperature * range))`` where ``range`` is
     ``max s - min s`` over the finite ``s`` of the batch (1 when that is 0): the temperature is
     a fraction of the batch's spread, so the same setting works whatever the cost's unit.
     """
     c = np.asarray(costs, dtype=np.float64)
-    v = np.asarray(violations, dtype=np.float64)
-    feasible = np.isfinite(c) & (v == 0.0)
+    v = total_violation(c, violations)
+    feasible = v == 0.0
     if feasible.any():
         s = np.where(feasible, c, np.inf)
     else:
-        s = np.where(np.isfinite(v), v, np.inf)
+        s = v
     finite = np.isfinite(s)
     if not finite.any():
         return None
