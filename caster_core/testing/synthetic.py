@@ -117,7 +117,8 @@ def render_scene(
     The table top is the plane ``z = table.height`` (flat :data:`TABLE_RGB`, or a random 4x4-px
     texture in 40..215 when ``texture_seed`` is given); depth is 0 where a ray misses it. Each
     object is a disc of radius :func:`object_radius` at its centre (``positions_W`` ``(M, 3)``,
-    default the scene poses), at the centre's depth, z-buffered. Segmentation ids are the
+    default the scene poses), at the centre's depth, drawn over the table and z-buffered
+    against the other objects (the table, which objects stand on, never hides them). Segmentation ids are the
     object's index + 1 (0 = background), ``labels`` maps them to names.
     """
     intrinsics, X_WC = camera_of(scene, camera)
@@ -137,7 +138,7 @@ def render_scene(
     labels: dict[int, str] = {}
     names, poses = scene_poses(scene)
     centres = poses[:, :3] if positions_W is None else np.asarray(positions_W, float).reshape(-1, 3)
-    zbuffer = np.where(depth > 0, depth, np.inf)
+    zbuffer = np.full((H, W), np.inf)
     uv, z = project(centres, intrinsics, X_WC)
     for index, obj in enumerate(scene.objects):
         labels[index + 1] = names[index]
@@ -148,7 +149,7 @@ def render_scene(
         rgb[disc] = np.round(np.asarray(obj.rgba[:3]) * 255).astype(np.uint8)
         zbuffer[disc] = z[index]
         segmentation[disc] = index + 1
-    depth = np.where(np.isfinite(zbuffer), zbuffer, 0.0).astype(np.float32)
+    depth = np.where(np.isfinite(zbuffer), zbuffer, depth).astype(np.float32)
     return Observation(rgb=rgb, depth=depth, intrinsics=intrinsics, X_WC=X_WC, segmentation=segmentation, labels=labels)
 
 

@@ -85,7 +85,10 @@ def rollout_shapes(ctx: CheckContext) -> None:
     result = simulator.rollout(joints, gripper, FPS)
     require(isinstance(result, RolloutBatch), f"rollout returned a {type(result).__name__}, not a RolloutBatch")
     B, T, M = joints.shape[0], NUM_FRAMES, len(simulator.object_names)
-    require(tuple(result.object_names) == tuple(simulator.object_names), f"rollout reports {result.object_names}, the simulator {simulator.object_names}")
+    require(
+        tuple(result.object_names) == tuple(simulator.object_names),
+        f"rollout reports {result.object_names}, the simulator {simulator.object_names}",
+    )
     require(result.object_poses.shape == (B, T, M, 7), f"object_poses are {result.object_poses.shape}, expected {(B, T, M, 7)}")
     require(result.joint_positions.shape[:2] == (B, T), f"joint_positions are {result.joint_positions.shape}")
     require(not result.unstable.any(), f"smooth small targets were flagged unstable: {result.unstable}")
@@ -187,7 +190,10 @@ def render_shapes(ctx: CheckContext) -> None:
     camera = scene.cameras[0]
     observation = simulator.render(camera.name)
     require(isinstance(observation, Observation), f"render returned a {type(observation).__name__}, not an Observation")
-    require(observation.rgb.shape == (camera.height, camera.width, 3), f"rgb is {observation.rgb.shape}, the camera is {camera.width}x{camera.height}")
+    require(
+        observation.rgb.shape == (camera.height, camera.width, 3),
+        f"rgb is {observation.rgb.shape}, the camera is {camera.width}x{camera.height}",
+    )
     require(bool(np.all(np.isfinite(observation.depth) & (observation.depth >= 0))), "depth must be finite and >= 0")
     require(observation.segmentation is not None, "render gave no segmentation")
     unknown = sorted(set(observation.labels.values()) - set(scene.object_names()))

@@ -8,6 +8,7 @@ lifted in the middle, and the video carries exact per-frame depth.
 from __future__ import annotations
 
 from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 
@@ -26,11 +27,11 @@ def _case() -> SquareScene:
     return square_scene(seed=CASE_SEED, num_frames=24, fps=24.0)
 
 
-def _target_track(tracks: object, case: SquareScene, what: str) -> ObjectTrack:
+def _target_track(tracks: Any, case: SquareScene, what: str) -> ObjectTrack:
     require(isinstance(tracks, Mapping), f"{what}: track returned a {type(tracks).__name__}, not a mapping")
     target = case.task.targets[0]
-    require(target in tracks, f"{what}: no track for the target '{target}' (got {sorted(tracks)})")  # type: ignore[arg-type]
-    track = tracks[target]  # type: ignore[index]
+    require(target in tracks, f"{what}: no track for the target '{target}' (got {sorted(tracks)})")
+    track = tracks[target]
     require(isinstance(track, ObjectTrack), f"{what}: the track is a {type(track).__name__}, not an ObjectTrack")
     return track
 

@@ -36,9 +36,9 @@ class FakeFeatureExtractor:
     the target's position minus the context's (0 for the world frame), in ``W`` axes, metres,
     only along the relation's x/y/z dimensions, so ``k`` <= 3 in x, y, z order.
 
-    ``fit`` takes the per-time median (or mean, per ``aggregate``) over the ``K`` videos; the context's position is its
-    track when tracked, else its scene position. Weights are uniform (1). ``features`` reads
-    both objects from the given poses.
+    ``fit`` takes the per-time median (or mean, per ``aggregate``) over the ``K`` videos of
+    equal length ``T``; the context's position is its track when tracked, else its scene
+    position. Weights are uniform (1). ``features`` reads both objects from the given poses.
     """
 
     def __init__(self, config: FakeFeatureExtractorConfig) -> None:
@@ -50,7 +50,7 @@ class FakeFeatureExtractor:
         relation = relations_of(task)[0]
         axes = _axes(relation)
         scene = {o.name: np.asarray(o.pose[:3], float) for o in task.scene.objects}
-        values = []
+        values: list[NDArray[np.float64]] = []
         for k, video in enumerate(tracks):
             if relation.target not in video:
                 raise BadInputError(f"video {k} has no track of '{relation.target}' (tracks: {sorted(video)})")

@@ -93,7 +93,7 @@ class FakeTrackerConfig(PluginConfig):
     tolerance: int = Field(default=30, ge=0, le=255, description="Largest per-channel difference still counted as the square's colour.")
     min_pixels: int = Field(default=2, ge=1, description="Pixels of the colour a frame needs for the square to count as seen.")
     lost_confidence: float = Field(
-        default=0.1, ge=0, le=1, description="Confidence while holding the last pose of a lost square."
+        default=0.1, ge=0, lt=1, description="Confidence while holding the last pose of a lost square (below 1, that of a seen one)."
     )
 
 

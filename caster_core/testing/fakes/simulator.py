@@ -36,7 +36,7 @@ class FakeSimulatorConfig(PluginConfig):
 
     @model_validator(mode="after")
     def _ordered_limits(self) -> FakeSimulatorConfig:
-        if not all(lo < hi for lo, hi in zip(self.joint_lower, self.joint_upper)):
+        if not all(lo < hi for lo, hi in zip(self.joint_lower, self.joint_upper, strict=True)):
             raise ValueError("joint_lower must be below joint_upper in every joint")
         return self
 

@@ -120,20 +120,21 @@ class FakeTwinBuilder:
             centre = back_project(np.array([[cols.mean(), rows.mean()]]), np.array([z]), intrinsics, observation.X_WC)[0]
             extent_px = max(cols.max() - cols.min() + 1, rows.max() - rows.min() + 1)
             edge = float(np.clip(extent_px * z / intrinsics.fx, self.config.min_size_m, self.config.max_size_m))
-            rgb = observation.rgb[mask].mean(axis=0) / 255.0
+            r, g, b = (float(c) for c in observation.rgb[mask].mean(axis=0) / 255.0)
+            x, y, z_W = (float(c) for c in centre)
             objects.append(ObjectSpec(
                 name=name,
                 shape=BoxShape(type="box", size=(edge, edge, edge)),
-                pose=(*(float(c) for c in centre), 1.0, 0.0, 0.0, 0.0),
+                pose=(x, y, z_W, 1.0, 0.0, 0.0, 0.0),
                 mass_kg=self.config.mass_kg,
-                rgba=(*(float(c) for c in rgb), 1.0),
+                rgba=(r, g, b, 1.0),
             ))
-        X_WC = observation.X_WC
+        position, ahead = observation.X_WC[:3, 3], observation.X_WC[:3, 3] + observation.X_WC[:3, 2]
         camera = CameraSpec(
             name="observation", width=W, height=H,
             fovy_deg=float(np.rad2deg(2.0 * np.arctan(0.5 * H / intrinsics.fy))),
-            position=tuple(float(c) for c in X_WC[:3, 3]),
-            look_at=tuple(float(c) for c in X_WC[:3, 3] + X_WC[:3, 2]),
+            position=(float(position[0]), float(position[1]), float(position[2])),
+            look_at=(float(ahead[0]), float(ahead[1]), float(ahead[2])),
         )
         return SceneSpec(objects=tuple(objects), cameras=(camera,))
 

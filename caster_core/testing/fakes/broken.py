@@ -1,0 +1,284 @@
+"""Deliberately broken fakes: each breaks exactly one contract check (see :data:`INTENDED_FAILURES`).
+
+They exist so the contract suite can test itself: every broken fake must fail its check and
+pass every other one. Each is an honest fake with one realistic bug.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, replace
+
+import numpy as np
+from numpy.typing import NDArray
+
+from caster_core.plugin import PluginSpec
+from caster_core.specs import SceneSpec, TaskSpec
+from caster_core.testing.fakes.features import FAKE_FEATURE_EXTRACTOR, FakeFeatureExtractor
+from caster_core.testing.fakes.perception import (
+    FAKE_DEPTH_ESTIMATOR,
+    FAKE_SEGMENTER,
+    FAKE_TRACKER,
+    FakeDepthEstimator,
+    FakeSegmenter,
+    FakeTracker,
+)
+from caster_core.testing.fakes.simulator import FAKE_SIMULATOR, FakeSimulator
+from caster_core.testing.fakes.tasks import (
+    FAKE_RELATION_PROPOSER,
+    FAKE_TASK_SUITE,
+    FAKE_TWIN_BUILDER,
+    FakeRelationProposer,
+    FakeTaskSuite,
+    FakeTwinBuilder,
+)
+from caster_core.testing.fakes.validator import FAKE_VALIDATOR, FakeValidator
+from caster_core.types import FeatureReference, ObjectTrack, Observation, Relation, RolloutBatch, Verdict, Video
+
+F = NDArray[np.float64]
+
+
+def _broken(honest: PluginSpec, name: str, factory: type, summary: str) -> PluginSpec:
+    return PluginSpec(
+        kind=honest.kind, name=name, factory=factory, config=honest.config,
+        capabilities=honest.capabilities, summary=f"Broken on purpose: {summary}",
+    )
+
+
+# --- validators -------------------------------------------------------------------------------
+
+
+class BrokenNondeterministicValidator(FakeValidator):
+    """Jitters the score with an unseeded random number."""
+
+    def validate(self, video: Video, task: TaskSpec) -> Verdict:
+        score, reasons = self._score(video)
+        jitter = float(np.random.default_rng().uniform(0.001, 0.01))
+        score = score + jitter if score < 0.5 else score - jitter
+        return Verdict(score=score, passed=score >= self.config.threshold, reasons=reasons)
+
+
+@dataclass(frozen=True)
+class PercentVerdict:
+    """A verdict-lookalike whose score is a percentage."""
+
+    score: float
+    passed: bool
+    reasons: tuple[str, ...] = ()
+
+
+class BrokenPercentValidator(FakeValidator):
+    """Reports the score in percent (0-100) in its own verdict type."""
+
+    def validate(self, video: Video, task: TaskSpec) -> PercentVerdict:  # type: ignore[override]
+        score, reasons = self._score(video)
+        return PercentVerdict(score=100.0 * score, passed=score >= self.config.threshold, reasons=reasons)
+
+
+BROKEN_NONDETERMINISTIC_VALIDATOR = _broken(
+    FAKE_VALIDATOR, "broken_fake_validator_nondeterministic", BrokenNondeterministicValidator, "random jitter on the score.",
+)
+BROKEN_PERCENT_VALIDATOR = _broken(
+    FAKE_VALIDATOR, "broken_fake_validator_percent", BrokenPercentValidator, "scores in percent, not in [0, 1].",
+)
+
+
+# --- perception -------------------------------------------------------------------------------
+
+
+class BrokenFloat64DepthEstimator(FakeDepthEstimator):
+    """Returns float64 depth."""
+
+    def estimate(self, video: Video) -> NDArray[np.float64]:  # type: ignore[override]
+        return super().estimate(video).astype(np.float64)
+
+
+class BrokenBackgroundSegmenter(FakeSegmenter):
+    """Looks unknown names up as id 0, so a missing object's mask is the background."""
+
+    def segment(self, observation: Observation, object_names: Sequence[str]) -> Mapping[str, NDArray[np.bool_]]:
+        masks = dict(super().segment(observation, object_names))
+        if observation.segmentation is not None:
+            labelled = set(observation.labels.values())
+            masks.update({name: observation.segmentation == 0 for name in object_names if name not in labelled})
+        return masks
+
+
+class BrokenOffsetTracker(FakeTracker):
+    """Reports positions 20 cm too high (a camera-height mix-up)."""
+
+    def track(self, video: Video, observation: Observation, task: TaskSpec) -> Mapping[str, ObjectTrack]:
+        out = {}
+        for name, track in super().track(video, observation, task).items():
+            poses = np.array(track.poses_W)
+            poses[:, 2] += 0.20
+            out[name] = ObjectTrack(poses_W=poses, visibility=track.visibility, confidence=track.confidence)
+        return out
+
+
+class BrokenOverconfidentTracker(FakeTracker):
+    """Reports full confidence on every frame, even while the target is lost."""
+
+    def track(self, video: Video, observation: Observation, task: TaskSpec) -> Mapping[str, ObjectTrack]:
+        return {
+            name: ObjectTrack(poses_W=track.poses_W, visibility=track.visibility, confidence=np.ones(track.num_frames))
+            for name, track in super().track(video, observation, task).items()
+        }
+
+
+BROKEN_FLOAT64_DEPTH_ESTIMATOR = _broken(
+    FAKE_DEPTH_ESTIMATOR, "broken_fake_depth_float64", BrokenFloat64DepthEstimator, "float64 depth.",
+)
+BROKEN_BACKGROUND_SEGMENTER = _broken(
+    FAKE_SEGMENTER, "broken_fake_segmenter_background", BrokenBackgroundSegmenter, "a missing object gets the background mask.",
+)
+BROKEN_OFFSET_TRACKER = _broken(
+    FAKE_TRACKER, "broken_fake_tracker_offset", BrokenOffsetTracker, "positions 20 cm too high.",
+)
+BROKEN_OVERCONFIDENT_TRACKER = _broken(
+    FAKE_TRACKER, "broken_fake_tracker_overconfident", BrokenOverconfidentTracker, "full confidence when lost.",
+)
+
+
+# --- features ---------------------------------------------------------------------------------
+
+
+class BrokenLaggingFeatureExtractor(FakeFeatureExtractor):
+    """Features lag the poses by one frame (an off-by-one in time)."""
+
+    def features(self, object_poses: F, object_names: Sequence[str], reference: FeatureReference) -> F:
+        current = super().features(object_poses, object_names, reference)
+        return np.concatenate([current[:, :1], current[:, :-1]], axis=1)
+
+
+BROKEN_LAGGING_FEATURE_EXTRACTOR = _broken(
+    FAKE_FEATURE_EXTRACTOR, "broken_fake_features_lagging", BrokenLaggingFeatureExtractor, "features one frame late.",
+)
+
+
+# --- simulators -------------------------------------------------------------------------------
+
+
+class BrokenRestoreSimulator(FakeSimulator):
+    """restore puts back the tool and gripper but keeps the current object poses."""
+
+    def restore(self, state: bytes) -> None:
+        current = self._loaded()
+        super().restore(state)
+        self._state = replace(self._loaded(), scene=current.scene, positions=current.positions, quats=current.quats)
+
+
+class BrokenChainedBatchSimulator(FakeSimulator):
+    """Runs batch rows one after another without resetting: each row starts where the
+    previous one ended (the state is put back afterwards)."""
+
+    def rollout(self, joint_targets: F, gripper_targets: F, fps: float) -> RolloutBatch:
+        start = self._loaded()
+        rows = []
+        try:
+            for b in range(np.asarray(joint_targets).shape[0]):
+                row = super().rollout(joint_targets[b:b + 1], gripper_targets[b:b + 1], fps)
+                rows.append(row)
+                if not row.unstable[0]:
+                    self._state = replace(self._loaded(), tool=np.array(row.joint_positions[0, -1]))
+        finally:
+            self._state = start
+        fields = ("object_poses", "ee_poses", "joint_positions", "peak_contact_force_n", "joint_limit_margin", "unstable")
+        stacked = {f: np.concatenate([getattr(r, f) for r in rows]) for f in fields}
+        return RolloutBatch(object_names=self.object_names, **stacked)
+
+
+class BrokenLeakySimulator(FakeSimulator):
+    """Keeps the tool where the first row of the last rollout left it."""
+
+    def rollout(self, joint_targets: F, gripper_targets: F, fps: float) -> RolloutBatch:
+        result = super().rollout(joint_targets, gripper_targets, fps)
+        if not result.unstable[0]:
+            self._state = replace(self._loaded(), tool=np.array(result.joint_positions[0, -1]))
+        return result
+
+
+class BrokenRaisingSimulator(FakeSimulator):
+    """Raises on non-finite targets instead of flagging the row unstable."""
+
+    def rollout(self, joint_targets: F, gripper_targets: F, fps: float) -> RolloutBatch:
+        if not (np.isfinite(joint_targets).all() and np.isfinite(gripper_targets).all()):
+            raise FloatingPointError("the simulation diverged")
+        return super().rollout(joint_targets, gripper_targets, fps)
+
+
+BROKEN_RESTORE_SIMULATOR = _broken(
+    FAKE_SIMULATOR, "broken_fake_simulator_restore", BrokenRestoreSimulator, "restore keeps the current object poses.",
+)
+BROKEN_CHAINED_BATCH_SIMULATOR = _broken(
+    FAKE_SIMULATOR, "broken_fake_simulator_chained_batch", BrokenChainedBatchSimulator, "batch rows start where the previous row ended.",
+)
+BROKEN_LEAKY_SIMULATOR = _broken(
+    FAKE_SIMULATOR, "broken_fake_simulator_leaky", BrokenLeakySimulator, "rollout moves the tool for good.",
+)
+BROKEN_RAISING_SIMULATOR = _broken(
+    FAKE_SIMULATOR, "broken_fake_simulator_raising", BrokenRaisingSimulator, "raises on non-finite targets.",
+)
+
+
+# --- tasks, relations, twins ------------------------------------------------------------------
+
+
+class BrokenKeyErrorTaskSuite(FakeTaskSuite):
+    """An unknown task name surfaces as a bare KeyError."""
+
+    def load(self, name: str) -> TaskSpec:
+        return self._TASKS[name]()
+
+
+class BrokenTableRelationProposer(FakeRelationProposer):
+    """Relates targets to "table", which is not an object of the scene."""
+
+    def propose(self, task: TaskSpec) -> tuple[Relation, ...]:
+        return tuple(Relation(r.target, "table", r.dimensions) for r in super().propose(task))
+
+
+class BrokenCameraFrameTwinBuilder(FakeTwinBuilder):
+    """Places objects in the camera frame (forgets X_WC)."""
+
+    def build(self, observation: Observation, masks: Mapping[str, NDArray[np.bool_]]) -> SceneSpec:
+        in_camera = Observation(
+            rgb=observation.rgb, depth=observation.depth, intrinsics=observation.intrinsics, X_WC=np.eye(4),
+            segmentation=observation.segmentation, labels=observation.labels,
+        )
+        return super().build(in_camera, masks)
+
+
+BROKEN_KEYERROR_TASK_SUITE = _broken(
+    FAKE_TASK_SUITE, "broken_fake_tasks_keyerror", BrokenKeyErrorTaskSuite, "KeyError for unknown names.",
+)
+BROKEN_TABLE_RELATION_PROPOSER = _broken(
+    FAKE_RELATION_PROPOSER, "broken_fake_relations_table", BrokenTableRelationProposer, "relations to a non-object.",
+)
+BROKEN_CAMERA_FRAME_TWIN_BUILDER = _broken(
+    FAKE_TWIN_BUILDER, "broken_fake_twin_camera_frame", BrokenCameraFrameTwinBuilder, "objects placed in the camera frame.",
+)
+
+
+INTENDED_FAILURES: dict[str, str] = {
+    BROKEN_NONDETERMINISTIC_VALIDATOR.name: "validator.deterministic",
+    BROKEN_PERCENT_VALIDATOR.name: "validator.returns_verdict_in_range",
+    BROKEN_FLOAT64_DEPTH_ESTIMATOR.name: "depth_estimator.returns_float32_depth",
+    BROKEN_BACKGROUND_SEGMENTER.name: "segmenter.missing_object_gives_empty_mask",
+    BROKEN_OFFSET_TRACKER.name: "tracker.recovers_synthetic_motion",
+    BROKEN_OVERCONFIDENT_TRACKER.name: "tracker.lost_target_lowers_confidence",
+    BROKEN_LAGGING_FEATURE_EXTRACTOR.name: "feature_extractor.reference_has_zero_cost",
+    BROKEN_RESTORE_SIMULATOR.name: "simulator.snapshot_restore_reproduces_rollout",
+    BROKEN_CHAINED_BATCH_SIMULATOR.name: "simulator.batched_equals_sequential",
+    BROKEN_LEAKY_SIMULATOR.name: "simulator.rollout_leaves_state_unchanged",
+    BROKEN_RAISING_SIMULATOR.name: "simulator.unstable_flagged_not_raised",
+    BROKEN_KEYERROR_TASK_SUITE.name: "task_suite.unknown_name_is_a_clear_error",
+    BROKEN_TABLE_RELATION_PROPOSER.name: "relation_proposer.relations_name_task_objects",
+    BROKEN_CAMERA_FRAME_TWIN_BUILDER.name: "twin_builder.places_objects_where_seen",
+}
+"""Broken fake's spec name -> the one check it must fail."""
+
+BROKEN_SPECS: tuple[PluginSpec, ...] = tuple(
+    spec for spec in globals().copy().values() if isinstance(spec, PluginSpec) and spec.name in INTENDED_FAILURES
+)
+"""Every broken fake's spec."""
