@@ -193,3 +193,24 @@ def test_killed_run_resumes_to_the_same_result(tmp_path):
     assert summary["stages"]["video_generator"]["cached"] == finished
     assert summary["stages"]["video_generator"]["computed"] == 6 - finished
     assert artifact_hashes(tmp_path / "victim") == artifact_hashes(tmp_path / "reference")
+
+
+def test_observation_from_a_file(tmp_path, registry):
+    from caster_core.pipeline.artifacts import save_observation
+    from caster_core.testing.fixtures import tiny_task
+
+    twin = registry.create("simulator", "fake_simulator")
+    twin.load(tiny_task().scene)
+    observation = twin.render("front")
+    save_observation(tmp_path, observation)
+    spec = yaml.safe_load(write_spec(tmp_path, num_videos=2).read_text())
+    del spec["stages"]["simulator"]
+    spec["observation"] = "observation.npz"
+    path = tmp_path / "from-file.yaml"
+    path.write_text(yaml.safe_dump(spec))
+    resolved = load_pipeline(path, registry)
+    assert resolved.spec.observation == tmp_path / "observation.npz"
+    result = run_pipeline(resolved, registry, tmp_path / "run")
+    assert (result.observation.rgb == observation.rgb).all()
+    assert result.videos[0].frames.shape == (24, *observation.rgb.shape)
+    assert result.reference is not None
