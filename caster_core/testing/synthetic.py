@@ -10,17 +10,16 @@ axes; pixel ``(row i, column j)`` has its centre at image coordinates ``(u, v) =
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from caster_core.errors import BadInputError, CasterError
+from caster_core.errors import BadInputError
 from caster_core.geometry import invert_pose, matrix_to_pose, transform_points
 from caster_core.specs import CameraSpec, SceneSpec, TaskSpec
-from caster_core.testing.contracts.base import ContractFailure, require
 from caster_core.testing.fixtures import look_at, tiny_task
 from caster_core.types import CameraIntrinsics, ObjectTrack, Observation, Video
 
@@ -30,7 +29,6 @@ __all__ = [
     "SquareScene",
     "back_project",
     "camera_of",
-    "expect_clear_error",
     "lifted_path",
     "object_radius",
     "path_track",
@@ -267,16 +265,3 @@ def poses_over_time(scene: SceneSpec, tracks: Mapping[str, ObjectTrack], num_fra
 
 
 # --- expectations -----------------------------------------------------------------------------
-
-
-def expect_clear_error(call: Callable[[], Any], what: str, *words: str) -> None:
-    """Require ``call()`` to raise a caster error or ``ValueError`` whose text (message and
-    hint) mentions every one of ``words``; any other exception propagates."""
-    try:
-        call()
-    except (CasterError, ValueError) as exc:
-        text = f"{exc} {getattr(exc, 'hint', '')}"
-        missing = [word for word in words if word not in text]
-        require(not missing, f"{what}: the error does not mention {missing}: {type(exc).__name__}: {exc}")
-        return
-    raise ContractFailure(f"{what}: no error was raised")

@@ -20,7 +20,6 @@ from caster_core.pipeline.runner import run_pipeline
 from caster_core.pipeline.spec import load_pipeline
 from caster_core.plugin import Kind, PluginSpec
 from caster_core.registry import Registry
-from caster_core.specs import EmptyConfig
 from caster_core.testing.fakes import fake_specs
 from caster_core.testing.fakes.perception import FakeTracker, FakeTrackerConfig
 

@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from caster_core.errors import CasterError
 from caster_core.plugin import Kind, PluginSpec
 from caster_core.specs import PluginConfig
 
@@ -35,6 +36,19 @@ def require(condition: Any, message: str) -> None:
     """Fail the running check with ``message`` unless ``condition`` holds."""
     if not condition:
         raise ContractFailure(message)
+
+
+def expect_clear_error(call: Callable[[], Any], what: str, *words: str) -> None:
+    """Require ``call()`` to raise a caster error or ``ValueError`` whose text (message and
+    hint) mentions every one of ``words``; any other exception propagates."""
+    try:
+        call()
+    except (CasterError, ValueError) as exc:
+        text = f"{exc} {getattr(exc, 'hint', '')}"
+        missing = [word for word in words if word not in text]
+        require(not missing, f"{what}: the error does not mention {missing}: {type(exc).__name__}: {exc}")
+        return
+    raise ContractFailure(f"{what}: no error was raised")
 
 
 @dataclass

@@ -9,7 +9,8 @@ from caster_core.plugin import Kind
 from caster_core.specs import SceneSpec
 from caster_core.testing.contracts.base import CheckContext, contract, require
 from caster_core.testing.fixtures import tiny_scene
-from caster_core.testing.synthetic import expect_clear_error, render_scene
+from caster_core.testing.contracts.base import expect_clear_error
+from caster_core.testing.synthetic import render_scene
 from caster_core.types import Observation
 
 PLACEMENT_TOLERANCE_M = 0.05
