@@ -54,7 +54,7 @@ def shifted_quadratic(dimension: int = 24, seed: int = 0) -> KnownProblem:
 
     The curvatures ``h_i`` run evenly from 1 to 10 (condition number 10, dimensions shuffled);
     ``x*`` is drawn uniformly in ``[-1.2, 1.2]^D`` (off-centre, inside the bounds) and
-    ``f* = 0.5``. The guess is the box centre, at distance ~3.4 from ``x*`` for ``D = 24``.
+    ``f* = 0.5``. The guess is the box centre, at distance ~3.8 from ``x*`` for ``D = 24``.
     Accepted: ``||x - x*||_2 <= 0.1`` (under 3 % of the starting distance; the cost gap is then
     at most 0.1, from ~73 at the guess). No constraints.
     """
@@ -104,9 +104,9 @@ def boundary_optimum(dimension: int = 8, seed: int = 1) -> KnownProblem:
 def mostly_infeasible(dimension: int = 6) -> KnownProblem:
     """Feasible only in a ball of radius 0.3 around ``p`` inside the box ``[-1, 1]^D``.
 
-    The ball fills well under 1 % of the box for ``D = 6``. The cost ``sum(x)`` falls away from
-    the ball, so every infeasible candidate on the low side is cheaper than any feasible one:
-    an optimizer that ranks by cost alone returns an infeasible best. The violation column is
+    The ball fills about 0.006 % of the box for ``D = 6``. The cost ``sum(x)`` falls away from
+    the ball towards the lower corner, so the cheapest candidates are infeasible: an optimizer
+    that ranks by cost alone returns an infeasible best. The violation column is
     ``max(||x - p|| - 0.3, 0)``; the guess lies 0.4 outside the ball. ``x_star`` is ``None``:
     only the ranking is judged (any feasible best is accepted).
     """

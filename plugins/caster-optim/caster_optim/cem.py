@@ -21,10 +21,16 @@ class CrossEntropyOptimizer:
     the mean itself, so iteration 0 evaluates ``init``), move the samples into the box
     (``config.boundary``), evaluate them, rank feasible-first
     (:mod:`caster_optim.ranking`), and refit on the ``ceil(elite_fraction * population)``
-    best: ``mean = (1 - a) * elite_mean + a * mean``, likewise ``std`` from the elites'
-    standard deviation, then ``std >= min_std * width``. The ``keep_elites`` best of a
-    generation join the next one with their known costs (not evaluated again), so an
-    iteration evaluates ``population - keep_elites`` new candidates (the first: all).
+    best: ``mean = (1 - a) * elite_mean + a * mean`` and
+    ``std = max((1 - a) * spread + a * std, min_std * width)``, where ``spread`` is the elites'
+    root-mean-square deviation from the mean they were drawn around (not from their own
+    mean, which collapses the std while the mean is still travelling). The ``keep_elites``
+    best of a generation join the next one with their known costs (not evaluated again), so
+    an iteration evaluates ``population - keep_elites`` new candidates (the first: all).
+
+    Samples outside the box are reflected at its faces by default (``boundary="reflect"``):
+    clipping would pile many samples onto a face, and the refitted std would then follow the
+    pile instead of the cost; ``"clip"`` is available for optima known to sit on the bounds.
 
     Randomness comes only from ``numpy.random.default_rng(seed)``: same problem, init and seed
     give a bit-identical result.
@@ -48,7 +54,7 @@ class CrossEntropyOptimizer:
         std = cfg.init_std * width
         floor = cfg.min_std * width
         a = cfg.momentum
-        log = RunLog(bounds.dimension)
+        log = RunLog()
 
         kept_x = np.zeros((0, bounds.dimension))
         kept_c = np.zeros(0)

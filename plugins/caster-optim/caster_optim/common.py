@@ -66,7 +66,6 @@ def into_bounds(x: NDArray[np.float64], bounds: Bounds, mode: BoundaryMode) -> N
 class RunLog:
     """Tracks the best candidate over a run (feasible-first) and the per-iteration history."""
 
-    dimension: int
     best: NDArray[np.float64] | None = None
     best_cost: float = np.inf
     best_violation: float = np.inf

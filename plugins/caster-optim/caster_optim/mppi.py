@@ -55,8 +55,9 @@ class MPPIOptimizer:
     (sample 0 is the mean itself, so iteration 0 evaluates ``init``), move them into the box
     (``config.boundary``), evaluate, and weight them with :func:`path_integral_weights`. Then
     ``mean = (1 - a) * sum_i w_i x_i + a * mean``; with ``update_std`` also
-    ``std = (1 - a) * sqrt(sum_i w_i (x_i - new weighted mean)^2) + a * std``, floored at
-    ``min_std * width``; without it ``std`` stays at ``init_std * width``.
+    ``std = (1 - a) * sqrt(sum_i w_i (x_i - mean)^2) + a * std`` (spread about the mean the
+    samples were drawn around), floored at ``min_std * width``; without it ``std`` stays at
+    ``init_std * width``. If no sample carries information the distribution is left unchanged.
 
     Randomness comes only from ``numpy.random.default_rng(seed)``: same problem, init and seed
     give a bit-identical result.
@@ -76,7 +77,7 @@ class MPPIOptimizer:
         std = cfg.init_std * width
         floor = cfg.min_std * width
         a = cfg.momentum
-        log = RunLog(bounds.dimension)
+        log = RunLog()
 
         for _ in range(cfg.iterations):
             x = mean + std * rng.standard_normal((cfg.population, bounds.dimension))

@@ -23,6 +23,6 @@ class ReplayOptimizer:
         check_seed(seed)
         x = check_init(init, problem.bounds)[None, :]
         c, v = evaluate(problem, x)
-        log = RunLog(problem.dimension)
+        log = RunLog()
         order = log.record(x, c, v, 1)
         return log.result(x, c, v, order)

@@ -111,7 +111,7 @@ def test_samples_stay_in_the_box(mode: str) -> None:
     assert np.all((seen >= lower) & (seen <= upper))
     on_face = np.any((seen == lower) | (seen == upper), axis=1).mean()
     if mode == "clip":
-        assert on_face > 0.2  # clipping piles samples onto the faces the cost pushes against
+        assert on_face > 0.5  # clipping piles samples onto the faces the cost pushes against
     else:
         assert on_face == 0.0  # reflected samples stay distinct from the faces
     assert np.linalg.norm(result.best - known.x_star) < 0.05
