@@ -14,7 +14,8 @@ What every optimizer must do:
   ``best_violation`` are the result's;
 - never evaluate or return a candidate outside the bounds;
 - be bit-identical for the same problem, init and seed, also from a fresh instance;
-- raise ``ValueError`` for an init of the wrong shape, non-finite, or outside the bounds.
+- raise ``ValueError`` (or a caster error) naming ``init`` for an init of the wrong shape,
+  non-finite, or outside the bounds.
 
 With capability ``search``: solve the 24-D shifted quadratic and the boundary optimum within
 :data:`SEARCH_BUDGET` evaluations and the problems' tolerances, and rank feasible-first (the
@@ -30,7 +31,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from caster_core.plugin import Kind
-from caster_core.testing.contracts.base import CheckContext, contract, require
+from caster_core.testing.contracts.base import CheckContext, contract, expect_clear_error, require
 from caster_core.testing.problems import (
     KnownProblem,
     RecordingProblem,
@@ -167,7 +168,8 @@ def is_deterministic(ctx: CheckContext) -> None:
 
 @contract(Kind.OPTIMIZER)
 def rejects_bad_init(ctx: CheckContext) -> None:
-    """An init of the wrong shape, with NaN, or outside the bounds raises ValueError."""
+    """An init of the wrong shape, with NaN, or outside the bounds raises ValueError (or a
+    caster error) whose message mentions ``init``."""
     known = _small_problem()
     bounds = known.problem.bounds
     outside = known.init.copy()
@@ -176,11 +178,7 @@ def rejects_bad_init(ctx: CheckContext) -> None:
     with_nan[0] = np.nan
     cases = {"of the wrong shape": np.zeros(known.dimension + 1), "with NaN": with_nan, "outside the bounds": outside}
     for what, init in cases.items():
-        try:
-            ctx.build().minimize(known.problem, init, SEED)
-        except ValueError:
-            continue
-        raise AssertionError(f"an init {what} was accepted; raise ValueError")
+        expect_clear_error(lambda init=init: ctx.build().minimize(known.problem, init, SEED), f"an init {what}", "init")
 
 
 def _solves(ctx: CheckContext, known: KnownProblem) -> None:
