@@ -20,6 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from caster_core.geometry import is_valid_pose
+from caster_core.ranking import total_violation
 
 __all__ = [
     "CameraIntrinsics",
@@ -350,8 +351,7 @@ class Evaluation:
     @property
     def total_violation(self) -> NDArray[np.float64]:
         """``(B,)`` sum of the violations; NaN costs count as infinitely infeasible."""
-        total = self.violations.sum(axis=1)
-        return np.where(np.isfinite(self.costs) & np.isfinite(total), total, np.inf)
+        return total_violation(self.costs, self.violations)
 
     @property
     def feasible(self) -> NDArray[np.bool_]:

@@ -90,3 +90,18 @@ def test_relative_links_resolve(page: Path) -> None:
         if "://" in target:
             continue
         assert (page.parent / target).exists(), f"{page.relative_to(ROOT)} links to missing {target}"
+
+
+KIND_PAGES = ("validator", "depth_estimator", "segmenter", "tracker", "feature_extractor", "simulator",
+              "twin_builder", "relation_proposer", "task_suite", "executor")
+
+
+@pytest.mark.parametrize("kind", KIND_PAGES)
+def test_kind_page_lists_every_check_of_its_kind(kind: str) -> None:
+    from caster_core.testing.contracts import all_checks
+
+    text = (DOCS / "interfaces" / f"{kind}.md").read_text(encoding="utf-8")
+    names = [check.name for check in all_checks() if check.kind is not None and check.kind.value == kind]
+    assert names, f"no contract checks registered for {kind}"
+    missing = [name for name in names if f"`{name}`" not in text]
+    assert not missing, f"docs/interfaces/{kind}.md does not list the checks {missing}"

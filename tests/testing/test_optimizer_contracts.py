@@ -8,7 +8,7 @@ import pytest
 from caster_core.plugin import Kind
 from caster_core.problem import FunctionProblem
 from caster_core.testing import check_plugin, checks_for
-from caster_core.testing.contracts.optimizer import feasible_first_order
+from caster_core.ranking import rank_order
 from caster_core.testing.fakes.optimizers import BROKEN, FAKE_RANDOM_SEARCH, FAKE_REPLAY
 from caster_core.testing.problems import (
     RecordingProblem,
@@ -58,7 +58,7 @@ def test_feasible_first_order() -> None:
     costs = np.array([5.0, 1.0, np.nan, 0.5, 3.0, 2.0])
     violations = np.array([0.0, 0.2, 0.0, 0.0, 0.1, 0.0])
     # feasible 3 (0.5), 5 (2.0), 0 (5.0); infeasible 4 (0.1), 1 (0.2), then NaN cost 2 (inf)
-    assert feasible_first_order(costs, violations).tolist() == [3, 5, 0, 4, 1, 2]
+    assert rank_order(costs, violations).tolist() == [3, 5, 0, 4, 1, 2]
 
 
 def test_known_problems_have_the_stated_optima() -> None:

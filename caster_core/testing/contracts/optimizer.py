@@ -19,7 +19,7 @@ What every optimizer must do:
 
 With capability ``search``: solve the 24-D shifted quadratic and the boundary optimum within
 :data:`SEARCH_BUDGET` evaluations and the problems' tolerances, and rank feasible-first (the
-returned population sorted by :func:`feasible_first_order`, the best feasible whenever any
+returned population sorted by :func:`caster_core.ranking.rank_order`, the best feasible whenever any
 evaluated candidate was). With capability ``replay``: return the init unchanged.
 """
 
@@ -28,9 +28,9 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
 
 from caster_core.plugin import Kind
+from caster_core.ranking import rank_keys, rank_order
 from caster_core.testing.contracts.base import CheckContext, contract, expect_clear_error, require
 from caster_core.testing.problems import (
     KnownProblem,
@@ -50,25 +50,6 @@ SEED = 0
 """The seed the checks pass to ``minimize``."""
 
 _HISTORY_FIELDS = ("best_cost", "best_violation", "mean_cost", "feasible_fraction", "evaluations")
-
-
-def _rank_keys(costs: ArrayLike, violations: ArrayLike) -> tuple[NDArray[np.bool_], NDArray[np.float64]]:
-    c = np.asarray(costs, dtype=np.float64)
-    v = np.asarray(violations, dtype=np.float64)
-    v = np.where(np.isfinite(c) & np.isfinite(v), v, np.inf)
-    infeasible = v != 0.0
-    return infeasible, np.where(infeasible, v, c)
-
-
-def feasible_first_order(costs: ArrayLike, violations: ArrayLike) -> NDArray[np.intp]:
-    """The reference ranking: indices ``(B,)`` that sort candidates best first.
-
-    Costs ``(B,)``, total violations ``(B,)``. Feasible (finite cost, violation exactly 0)
-    ahead of infeasible; feasible by cost, infeasible by violation (a non-finite cost or
-    violation counts as an infinite violation); ties keep the input order.
-    """
-    infeasible, value = _rank_keys(costs, violations)
-    return np.lexsort((value, infeasible))
 
 
 def _run(ctx: CheckContext, known: KnownProblem, seed: int = SEED) -> tuple[OptResult, RecordingProblem]:
@@ -223,7 +204,7 @@ def ranks_feasible_first(ctx: CheckContext) -> None:
     Problem: ``mostly_infeasible(6)``: feasible only in a small ball, the cost falling away from
     it, init outside. Pass: some evaluated candidate is feasible (within 5120 evaluations), the
     returned best is feasible and ranks no worse than any returned candidate, and the returned
-    population is in :func:`feasible_first_order`.
+    population is in :func:`caster_core.ranking.rank_order`.
     """
     known = mostly_infeasible()
     result, problem = _run(ctx, known)
@@ -238,8 +219,8 @@ def ranks_feasible_first(ctx: CheckContext) -> None:
     if feasible.any():
         require(result.best_cost <= result.costs[feasible].min(),
                 "a returned feasible candidate costs less than best")
-    infeasible, value = _rank_keys(result.costs, result.violations)
-    order = feasible_first_order(result.costs, result.violations)
+    infeasible, value = rank_keys(result.costs, result.violations)
+    order = rank_order(result.costs, result.violations)
     require(np.array_equal(infeasible[order], infeasible) and np.array_equal(value[order], value),
             f"the population is not sorted feasible-first: feasibility in the returned order is "
             f"{(~infeasible).astype(int).tolist()}")
@@ -263,7 +244,6 @@ def replay_returns_init(ctx: CheckContext) -> None:
 __all__ = [
     "SEARCH_BUDGET",
     "SEED",
-    "feasible_first_order",
     "returns_well_formed_result",
     "stays_inside_bounds",
     "is_deterministic",

@@ -16,7 +16,7 @@ from pydantic import Field
 from caster_core.plugin import Kind, PluginSpec
 from caster_core.protocols import Problem
 from caster_core.specs import EmptyConfig, PluginConfig
-from caster_core.testing.contracts.optimizer import feasible_first_order
+from caster_core.ranking import rank_order
 from caster_core.types import Bounds, OptHistory, OptResult
 
 __all__ = [
@@ -81,7 +81,7 @@ class FakeRandomSearch:
             x = self._into_bounds(best + step * width * noise, bounds)
             c, v = self._evaluate(problem, x)
             seen_infeasible |= bool(np.any(v > 0))
-            top = int(feasible_first_order(c, v)[0])
+            top = int(rank_order(c, v)[0])
             if _ahead(float(c[top]), float(v[top]), best_c, best_v):
                 best, best_c, best_v = x[top].copy(), float(c[top]), float(v[top])
             else:
@@ -110,7 +110,7 @@ class FakeRandomSearch:
         return False
 
     def _order(self, costs: NDArray[np.float64], violations: NDArray[np.float64]) -> NDArray[np.intp]:
-        return feasible_first_order(costs, violations)
+        return rank_order(costs, violations)
 
     def _history(self, rows: list[tuple[float, float, float, float, int]]) -> OptHistory:
         columns = list(zip(*rows))

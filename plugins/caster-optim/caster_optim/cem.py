@@ -20,7 +20,7 @@ class CrossEntropyOptimizer:
     Per iteration: draw the generation around ``mean`` with per-dimension ``std`` (sample 0 is
     the mean itself, so iteration 0 evaluates ``init``), move the samples into the box
     (``config.boundary``), evaluate them, rank feasible-first
-    (:mod:`caster_optim.ranking`), and refit on the ``ceil(elite_fraction * population)``
+    (:mod:`caster_core.ranking`), and refit on the ``ceil(elite_fraction * population)``
     best: ``mean = (1 - a) * elite_mean + a * mean`` and
     ``std = max((1 - a) * spread + a * std, min_std * width)``, where ``spread`` is the elites'
     root-mean-square deviation from the mean they were drawn around (not from their own

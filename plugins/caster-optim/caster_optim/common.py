@@ -11,7 +11,7 @@ from numpy.typing import NDArray
 from caster_core.protocols import Problem
 from caster_core.types import Bounds, OptHistory, OptResult
 
-from caster_optim.ranking import rank_order, ranks_ahead, total_violation
+from caster_core.ranking import rank_order, ranks_ahead, total_violation
 
 BoundaryMode = Literal["reflect", "clip"]
 

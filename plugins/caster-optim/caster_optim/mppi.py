@@ -9,7 +9,7 @@ from caster_core.protocols import Problem
 from caster_core.types import OptResult
 
 from caster_optim.common import RunLog, check_init, check_seed, evaluate, into_bounds
-from caster_optim.ranking import total_violation
+from caster_core.ranking import total_violation
 from caster_optim.specs import MPPIConfig
 
 

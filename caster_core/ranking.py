@@ -1,4 +1,4 @@
-"""Feasible-first ranking, shared by every optimizer of this distribution.
+"""Feasible-first ranking of optimizer candidates, the rule of the Optimizer protocol.
 
 The rule (the Optimizer protocol's):
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from caster_optim.ranking import feasible_mask, rank_order, ranks_ahead, total_violation
+from caster_core.ranking import feasible_mask, rank_order, ranks_ahead, total_violation
 
 
 def test_any_feasible_ranks_ahead_of_every_infeasible() -> None:
