@@ -171,9 +171,11 @@ class Optimizer(Protocol):
     """Minimizes a :class:`Problem`; never sees a simulator."""
 
     def minimize(self, problem: Problem, init: NDArray[np.float64], seed: int) -> OptResult:
-        """Search from the initial guess ``init`` ``(D,)`` (inside the bounds). Any feasible
-        candidate ranks ahead of every infeasible one; infeasible ones rank by total violation.
-        Same problem, init and seed -> bit-identical result."""
+        """Search from the initial guess ``init`` ``(D,)``, which must lie inside the bounds
+        (otherwise, or when it is not finite or of the wrong shape, raise ``ValueError``).
+        Ranking follows :mod:`caster_core.ranking`: any feasible candidate ahead of every
+        infeasible one, feasible by cost, infeasible by total violation. Never evaluates a
+        point outside the bounds. Same problem, init and seed -> bit-identical result."""
         ...
 
 

@@ -360,7 +360,10 @@ class Evaluation:
 
 @dataclass(frozen=True, eq=False)
 class OptHistory:
-    """Per-iteration statistics ``(I,)`` of an optimizer run, iteration 0 being the first."""
+    """Per-iteration statistics ``(I,)`` of an optimizer run, iteration 0 being the first:
+    ``best_cost``/``best_violation`` of the best candidate so far (feasible-first), ``mean_cost``
+    over the iteration's finite costs, ``feasible_fraction`` of the iteration's candidates, and
+    ``evaluations``, the running total of candidates evaluated."""
 
     best_cost: NDArray[np.float64]
     best_violation: NDArray[np.float64]
@@ -382,9 +385,11 @@ class OptHistory:
 
 @dataclass(frozen=True, eq=False)
 class OptResult:
-    """An optimizer's result: the final ``population`` ``(N, D)`` with ``costs`` ``(N,)`` and
-    total ``violations`` ``(N,)``, the ``best`` candidate ``(D,)`` (feasible before infeasible,
-    then lowest cost) with its cost and violation, and the per-iteration ``history``."""
+    """An optimizer's result: the final ``population`` ``(N, D)``, sorted best first by
+    :func:`caster_core.ranking.rank_order`, with ``costs`` ``(N,)`` and total ``violations``
+    ``(N,)``; the ``best`` candidate ``(D,)`` seen in the whole run (feasible before
+    infeasible, then lowest cost) with its cost and violation; and the per-iteration
+    ``history``."""
 
     population: NDArray[np.float64]
     costs: NDArray[np.float64]
