@@ -20,6 +20,7 @@ from importlib import metadata
 from typing import Any
 
 from caster_core.errors import PluginLoadError, UnknownPluginError
+from caster_core.logs import get_logger
 from caster_core.plugin import CONTRACT_VERSION, ENTRY_POINT_GROUPS, Kind, PluginSpec
 from caster_core.specs import PluginConfig
 
@@ -83,13 +84,11 @@ def _extra_entries(value: str) -> list[PluginEntry]:
     entries = []
     for target in filter(None, (item.strip() for item in value.split(","))):
         module_name, _, attribute = target.partition(":")
-        base = dict(distribution=f"({EXTRA_PLUGINS_ENV})", version="", target=target)
+        base = dict(distribution=EXTRA_PLUGINS_ENV, version="", target=target)
         try:
             found = getattr(importlib.import_module(module_name), attribute)
-        except BaseException as exc:  # noqa: BLE001 - reported like a broken entry point
-            if isinstance(exc, KeyboardInterrupt):
-                raise
-            entries.append(PluginEntry(kind=Kind.EXECUTOR, name=target, **base, error=f"import failed: {type(exc).__name__}: {exc}"))
+        except Exception as exc:  # noqa: BLE001 - a bad item must not break caster
+            get_logger().warning(f"{EXTRA_PLUGINS_ENV} item skipped", target=target, error=f"{type(exc).__name__}: {exc}")
             continue
         if callable(found) and not isinstance(found, PluginSpec):
             found = found()

@@ -207,7 +207,9 @@ class PipelineSpec(StrictModel):
 
     format: Literal[1] = Field(default=FORMAT_VERSION, description="Pipeline format version.")
     name: str = Field(min_length=1, description="Pipeline name, used in logs and the manifest.")
-    seed: int = Field(default=0, ge=0, description="Base seed; every stochastic step derives from it.")
+    seed: int = Field(
+        default=0, ge=0, description="Base seed of the optimization stages; video seeds are always 0..num_videos-1."
+    )
     task: str | Path = Field(description="A task by name from an installed suite, or a path to a task YAML.")
     observation: Path | None = Field(
         default=None, description="Observation file (.npz with rgb, depth, K, X_WC); null = render the twin."

@@ -94,7 +94,8 @@ def main(argv: Sequence[str] | None = None, registry_factory: Callable[[], Regis
     except Exception as exc:  # noqa: BLE001 - last resort: one line, not a traceback
         if callable(getattr(exc, "show", None)) and isinstance(getattr(exc, "exit_code", None), int):
             exc.show()  # a usage error from the command-line parser: it prints its own message
-            return exc.exit_code
+            # A bare `caster` or `caster pipeline` asks for help: that is not an error.
+            return 0 if type(exc).__name__ == "NoArgsIsHelpError" else exc.exit_code
         if debug:
             traceback.print_exc()
         _print_error(CasterError(f"unexpected {type(exc).__name__}: {exc}"))

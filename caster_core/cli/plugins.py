@@ -108,12 +108,13 @@ def check(
     failed = 0
     for entry in entries:
         label = f"{entry.kind.value}/{entry.name}"
+        origin = " ".join(filter(None, [entry.distribution, entry.version]))
         if entry.spec is None:
             failed += 1
             if as_json:
                 typer.echo(json.dumps({"plugin": label, "passed": False, "error": entry.error}))
             else:
-                typer.echo(f"{label}: BROKEN ({entry.distribution} {entry.version}): {entry.error}")
+                typer.echo(f"{label}: BROKEN ({origin}): {entry.error}")
             continue
 
         def show_result(result: Any, label: str = label) -> None:
@@ -123,7 +124,7 @@ def check(
                 typer.echo(line + (f": {result.message}" if not result.passed else ""))
 
         if not as_json:
-            typer.echo(f"{label} ({entry.distribution} {entry.version})")
+            typer.echo(f"{label} ({origin})")
         report = check_plugin(entry.spec, select=select or None, on_result=show_result)
         if as_json:
             typer.echo(json.dumps({

@@ -19,6 +19,7 @@ the same result as an uninterrupted one.
 from __future__ import annotations
 
 import platform
+import re
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -82,11 +83,18 @@ class _Run:
 
     def _fingerprint(self, plan: StagePlan) -> str:
         info = self._plugin_info(plan)
-        return content_hash(plan.key, info, plan.config.model_dump(mode="json"), plan.spec.contract_version)
+        config = plan.config.model_dump(mode="json")
+        return content_hash(plan.key, info, config, plan.spec.contract_version, config_file_hashes(plan.config))
 
     def _write_manifest(self, status: str) -> None:
         self.manifest.update(status=status, stages=self.stage_stats)
         write_json(self.run_dir / "manifest.json", self.manifest)
+
+    def finish_with(self, status: str, error: BaseException | None) -> None:
+        """Record in the manifest how a run that did not finish ended."""
+        if error is not None:
+            self.manifest["error"] = error.message if isinstance(error, CasterError) else f"{type(error).__name__}: {error}"
+        self._write_manifest(status)
 
     def _plugin(self, plan: StagePlan) -> Any:
         if plan.key not in self.plugins:
@@ -129,12 +137,10 @@ class _Run:
                         files = compute(self._plugin(plan), item)
                     except KeyboardInterrupt:
                         self.stage_stats[plan.key]["status"] = "interrupted"
-                        self._write_manifest("interrupted")
                         raise
                     except Exception as exc:  # noqa: BLE001 - reported with stage and plugin
                         error = StageError(plan.key, name, exc)
                         self.stage_stats[plan.key].update(status="failed", error=error.message, failed_item=item)
-                        self._write_manifest("failed")
                         raise error from exc
                     records.mark_done(item, key, files)
                     computed += 1
@@ -314,6 +320,30 @@ class _Run:
         }
 
 
+def _files_named(path: Path) -> list[Path]:
+    """The files a config path names: the file, the files under the folder, or, for a name
+    with ``{...}`` fields (``videos/seed_{seed:03d}.mp4``), the files of its folder that match."""
+    if path.is_file():
+        return [path]
+    if path.is_dir():
+        return sorted(p for p in path.rglob("*") if p.is_file())
+    if "{" in path.name and path.parent.is_dir():
+        return sorted(p for p in path.parent.glob(re.sub(r"\{[^{}]*\}", "*", path.name)) if p.is_file())
+    return []
+
+
+def config_file_hashes(config: Any) -> dict[str, str]:
+    """Content hashes of the files a plugin's config names (``Path`` fields), so that an edited
+    input file invalidates the stage's cache."""
+    hashes: dict[str, str] = {}
+    for name in type(config).model_fields:
+        value = getattr(config, name)
+        for path in value if isinstance(value, (list, tuple)) else [value]:
+            if isinstance(path, Path):
+                hashes.update({str(f): file_hash(f) for f in _files_named(path)})
+    return hashes
+
+
 def prepare_run_dir(out: Path, resume: bool) -> Path:
     """Create ``out``; refuse to write into a non-empty folder unless resuming."""
     if out.exists() and not out.is_dir():
@@ -341,7 +371,14 @@ def run_pipeline(
 
     run_dir = prepare_run_dir(out, resume)
     run = _Run(resolved, registry, run_dir, resume, hooks or plugin_manager(), progress or NoProgress())
-    return run.execute()
+    try:
+        return run.execute()
+    except KeyboardInterrupt:
+        run.finish_with("interrupted", None)
+        raise
+    except Exception as exc:
+        run.finish_with("failed", exc)
+        raise
 
 
 def default_run_dir(resolved: ResolvedPipeline, root: Path = Path("runs")) -> Path:

@@ -83,7 +83,7 @@ def apply_overrides(data: Any, overrides: Iterable[str]) -> dict[str, Any]:
     for override in overrides:
         key, sep, raw = override.partition("=")
         if not sep or not key.strip():
-            raise SpecError(f"--set {override!r}: expected KEY=VALUE", "for example --set stages.optimizer.population=128")
+            raise SpecError(f"--set {override!r}: expected KEY=VALUE", "for example --set num_videos=8 or --set stages.validator.threshold=0.8")
         try:
             value = yaml.safe_load(raw) if raw.strip() else ""
         except yaml.YAMLError as exc:

@@ -213,3 +213,38 @@ def test_observation_from_a_file(tmp_path, registry):
     assert (result.observation.rgb == observation.rgb).all()
     assert result.videos[0].frames.shape == (24, *observation.rgb.shape)
     assert result.reference is not None
+
+
+def test_failure_outside_a_stage_marks_the_manifest(tmp_path, registry):
+    spec = write_spec(tmp_path, num_videos=2)
+    # A colour no fake video shows: nothing is kept, so features cannot be fitted.
+    resolved = load_pipeline(spec, registry, ["stages.validator.square_rgb=[0, 255, 0]", "stages.validator.tolerance=0"])
+    with pytest.raises(StageError, match="no video passed validation"):
+        run_pipeline(resolved, registry, tmp_path / "run")
+    manifest = read_json(tmp_path / "run" / "manifest.json")
+    assert manifest["status"] == "failed" and "no video passed validation" in manifest["error"]
+
+
+def test_config_files_are_part_of_the_cache_key(tmp_path):
+    from pydantic import Field
+
+    from caster_core.pipeline.runner import config_file_hashes
+    from caster_core.specs import PluginConfig
+
+    class Inputs(PluginConfig):
+        clip: Path = Field(description="a file")
+        frames: Path = Field(description="a folder")
+        pattern: Path = Field(description="a family of files")
+        missing: Path | None = Field(default=None, description="absent")
+
+    (tmp_path / "frames").mkdir()
+    (tmp_path / "frames" / "0.png").write_bytes(b"a")
+    (tmp_path / "clip.mp4").write_bytes(b"b")
+    for seed in range(2):
+        (tmp_path / f"seed_{seed:03d}.mp4").write_bytes(bytes([seed]))
+    config = Inputs(clip=tmp_path / "clip.mp4", frames=tmp_path / "frames",
+                    pattern=tmp_path / "seed_{seed:03d}.mp4", missing=tmp_path / "nope.mp4")
+    before = config_file_hashes(config)
+    assert sorted(Path(p).name for p in before) == ["0.png", "clip.mp4", "seed_000.mp4", "seed_001.mp4"]
+    (tmp_path / "seed_001.mp4").write_bytes(b"edited")
+    assert config_file_hashes(config) != before
