@@ -1,7 +1,16 @@
 import numpy as np
 import pytest
 
-from caster_core.types import Bounds, Evaluation, FeatureReference, ObjectTrack, Relation, RolloutBatch, Verdict, Video
+from caster_core.types import (
+    Bounds,
+    Evaluation,
+    FeatureReference,
+    ObjectTrack,
+    Relation,
+    RolloutBatch,
+    Verdict,
+    Video,
+)
 
 
 def test_video_checks_shapes_and_freezes_arrays():

@@ -22,7 +22,15 @@ from numpy.typing import NDArray
 
 from caster_core.errors import BadInputError, MissingFileError
 from caster_core.pipeline.rundir import atomic_path, read_json, write_json, write_npz
-from caster_core.types import CameraIntrinsics, FeatureReference, ObjectTrack, Observation, Relation, Verdict, Video
+from caster_core.types import (
+    CameraIntrinsics,
+    FeatureReference,
+    ObjectTrack,
+    Observation,
+    Relation,
+    Verdict,
+    Video,
+)
 from caster_core.videofile import read_video, write_mp4
 
 

@@ -33,7 +33,16 @@ import caster_core
 from caster_core.errors import BadInputError, CasterError, SpecError, StageError
 from caster_core.pipeline import artifacts
 from caster_core.pipeline.progress import NoProgress, Progress
-from caster_core.pipeline.rundir import TEMP_PREFIX, ItemRecords, content_hash, file_hash, read_json, write_json, write_npz, write_text
+from caster_core.pipeline.rundir import (
+    TEMP_PREFIX,
+    ItemRecords,
+    content_hash,
+    file_hash,
+    read_json,
+    write_json,
+    write_npz,
+    write_text,
+)
 from caster_core.pipeline.spec import ResolvedPipeline, StagePlan
 from caster_core.registry import Registry
 from caster_core.specs import TaskSpec

@@ -4,7 +4,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from caster_core.specs import BoxShape, CameraSpec, CylinderShape, ObjectSpec, RelationSpec, SceneSpec, TaskSpec
+from caster_core.specs import (
+    BoxShape,
+    CameraSpec,
+    CylinderShape,
+    ObjectSpec,
+    RelationSpec,
+    SceneSpec,
+    TaskSpec,
+)
 from caster_core.types import CameraIntrinsics, Observation
 
 

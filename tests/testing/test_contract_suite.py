@@ -8,12 +8,29 @@ import pytest
 
 from caster_core.plugin import Kind, PluginSpec
 from caster_core.testing import check_plugin, checks_for, parametrize_with_contracts
-from caster_core.testing.contracts.base import Check, CheckContext, all_checks, run_check
-from caster_core.testing.fakes.broken import BROKEN_KEYERROR_TASK_SUITE, BROKEN_SPECS, INTENDED_FAILURES
+from caster_core.testing.contracts.base import (
+    Check,
+    CheckContext,
+    all_checks,
+    run_check,
+)
+from caster_core.testing.fakes.broken import (
+    BROKEN_KEYERROR_TASK_SUITE,
+    BROKEN_SPECS,
+    INTENDED_FAILURES,
+)
 from caster_core.testing.fakes.features import FAKE_FEATURE_EXTRACTOR
-from caster_core.testing.fakes.perception import FAKE_DEPTH_ESTIMATOR, FAKE_SEGMENTER, FAKE_TRACKER
+from caster_core.testing.fakes.perception import (
+    FAKE_DEPTH_ESTIMATOR,
+    FAKE_SEGMENTER,
+    FAKE_TRACKER,
+)
 from caster_core.testing.fakes.simulator import FAKE_SIMULATOR
-from caster_core.testing.fakes.tasks import FAKE_RELATION_PROPOSER, FAKE_TASK_SUITE, FAKE_TWIN_BUILDER
+from caster_core.testing.fakes.tasks import (
+    FAKE_RELATION_PROPOSER,
+    FAKE_TASK_SUITE,
+    FAKE_TWIN_BUILDER,
+)
 from caster_core.testing.fakes.validator import FAKE_VALIDATOR
 from caster_core.testing.fakes.video import FAKE_VIDEO_GENERATOR
 

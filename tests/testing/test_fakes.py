@@ -11,13 +11,26 @@ import pytest
 from caster_core.errors import BadInputError, UnknownPluginError
 from caster_core.specs import BoxShape, ObjectSpec, SceneSpec
 from caster_core.testing.fakes.features import FAKE_FEATURE_EXTRACTOR
-from caster_core.testing.fakes.perception import FAKE_DEPTH_ESTIMATOR, FAKE_SEGMENTER, FAKE_TRACKER
+from caster_core.testing.fakes.perception import (
+    FAKE_DEPTH_ESTIMATOR,
+    FAKE_SEGMENTER,
+    FAKE_TRACKER,
+)
 from caster_core.testing.fakes.simulator import FAKE_SIMULATOR
-from caster_core.testing.fakes.tasks import FAKE_RELATION_PROPOSER, FAKE_TASK_SUITE, FAKE_TWIN_BUILDER
+from caster_core.testing.fakes.tasks import (
+    FAKE_RELATION_PROPOSER,
+    FAKE_TASK_SUITE,
+    FAKE_TWIN_BUILDER,
+)
 from caster_core.testing.fakes.validator import FAKE_VALIDATOR
 from caster_core.testing.fakes.video import FAKE_VIDEO_GENERATOR
 from caster_core.testing.fixtures import tiny_observation, tiny_scene, tiny_task
-from caster_core.testing.synthetic import poses_over_time, project, render_scene, square_masks
+from caster_core.testing.synthetic import (
+    poses_over_time,
+    project,
+    render_scene,
+    square_masks,
+)
 from caster_core.types import Relation, Video
 
 FPS = 24.0

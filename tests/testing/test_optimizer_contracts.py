@@ -7,8 +7,8 @@ import pytest
 
 from caster_core.plugin import Kind
 from caster_core.problem import FunctionProblem
-from caster_core.testing import check_plugin, checks_for
 from caster_core.ranking import rank_order
+from caster_core.testing import check_plugin, checks_for
 from caster_core.testing.fakes.optimizers import BROKEN, FAKE_RANDOM_SEARCH, FAKE_REPLAY
 from caster_core.testing.problems import (
     RecordingProblem,

@@ -1,8 +1,19 @@
 """The contract suite: importing this package registers every built-in check."""
 
 from caster_core.testing.contracts import (  # noqa: F401
-    common, depth_estimator, executor, feature_extractor, optimizer, relation_proposer, segmenter, simulator,
-    task_suite, tracker, twin_builder, validator, video_generator,
+    common,
+    depth_estimator,
+    executor,
+    feature_extractor,
+    optimizer,
+    relation_proposer,
+    segmenter,
+    simulator,
+    task_suite,
+    tracker,
+    twin_builder,
+    validator,
+    video_generator,
 )
 from caster_core.testing.contracts.base import (
     Check,

@@ -12,9 +12,13 @@ import numpy as np
 
 from caster_core.plugin import Kind
 from caster_core.specs import TaskSpec
-from caster_core.testing.contracts.base import CheckContext, contract, require
+from caster_core.testing.contracts.base import (
+    CheckContext,
+    contract,
+    expect_clear_error,
+    require,
+)
 from caster_core.testing.fixtures import tiny_task
-from caster_core.testing.contracts.base import expect_clear_error
 from caster_core.testing.synthetic import path_track, poses_over_time, task_path
 from caster_core.types import FeatureReference, ObjectTrack, Relation
 

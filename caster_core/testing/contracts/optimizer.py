@@ -31,7 +31,12 @@ import numpy as np
 
 from caster_core.plugin import Kind
 from caster_core.ranking import rank_keys, rank_order
-from caster_core.testing.contracts.base import CheckContext, contract, expect_clear_error, require
+from caster_core.testing.contracts.base import (
+    CheckContext,
+    contract,
+    expect_clear_error,
+    require,
+)
 from caster_core.testing.problems import (
     KnownProblem,
     RecordingProblem,

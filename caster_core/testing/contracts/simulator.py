@@ -13,9 +13,13 @@ import numpy as np
 from caster_core.geometry import is_valid_pose
 from caster_core.plugin import Kind
 from caster_core.specs import SceneSpec
-from caster_core.testing.contracts.base import CheckContext, contract, require
+from caster_core.testing.contracts.base import (
+    CheckContext,
+    contract,
+    expect_clear_error,
+    require,
+)
 from caster_core.testing.fixtures import tiny_scene
-from caster_core.testing.contracts.base import expect_clear_error
 from caster_core.types import Observation, RolloutBatch
 
 FPS = 24.0

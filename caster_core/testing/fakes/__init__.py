@@ -11,7 +11,14 @@ from caster_core.plugin import PluginSpec
 
 def fake_specs() -> list[PluginSpec]:
     """The specs of every honest fake (the broken ones live in :mod:`.broken`)."""
-    from caster_core.testing.fakes import features, perception, simulator, tasks, validator, video
+    from caster_core.testing.fakes import (
+        features,
+        perception,
+        simulator,
+        tasks,
+        validator,
+        video,
+    )
 
     return [
         video.FAKE_VIDEO_GENERATOR,

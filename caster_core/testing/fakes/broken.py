@@ -14,7 +14,10 @@ from numpy.typing import NDArray
 
 from caster_core.plugin import PluginSpec
 from caster_core.specs import SceneSpec, TaskSpec
-from caster_core.testing.fakes.features import FAKE_FEATURE_EXTRACTOR, FakeFeatureExtractor
+from caster_core.testing.fakes.features import (
+    FAKE_FEATURE_EXTRACTOR,
+    FakeFeatureExtractor,
+)
 from caster_core.testing.fakes.perception import (
     FAKE_DEPTH_ESTIMATOR,
     FAKE_SEGMENTER,
@@ -33,7 +36,15 @@ from caster_core.testing.fakes.tasks import (
     FakeTwinBuilder,
 )
 from caster_core.testing.fakes.validator import FAKE_VALIDATOR, FakeValidator
-from caster_core.types import FeatureReference, ObjectTrack, Observation, Relation, RolloutBatch, Verdict, Video
+from caster_core.types import (
+    FeatureReference,
+    ObjectTrack,
+    Observation,
+    Relation,
+    RolloutBatch,
+    Verdict,
+    Video,
+)
 
 F = NDArray[np.float64]
 

@@ -15,8 +15,8 @@ from pydantic import Field
 
 from caster_core.plugin import Kind, PluginSpec
 from caster_core.protocols import Problem
-from caster_core.specs import EmptyConfig, PluginConfig
 from caster_core.ranking import rank_order
+from caster_core.specs import EmptyConfig, PluginConfig
 from caster_core.types import Bounds, OptHistory, OptResult
 
 __all__ = [

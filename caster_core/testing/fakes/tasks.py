@@ -12,7 +12,15 @@ from pydantic import Field
 
 from caster_core.errors import BadInputError, UnknownPluginError
 from caster_core.plugin import Kind, PluginSpec
-from caster_core.specs import BoxShape, CameraSpec, EmptyConfig, ObjectSpec, PluginConfig, SceneSpec, TaskSpec
+from caster_core.specs import (
+    BoxShape,
+    CameraSpec,
+    EmptyConfig,
+    ObjectSpec,
+    PluginConfig,
+    SceneSpec,
+    TaskSpec,
+)
 from caster_core.testing.fixtures import tiny_task
 from caster_core.testing.synthetic import back_project
 from caster_core.types import Observation, Relation

@@ -9,7 +9,6 @@ from numpy.typing import NDArray
 
 from caster_core.protocols import Problem
 from caster_core.types import OptResult
-
 from caster_optim.common import RunLog, check_init, check_seed, evaluate, into_bounds
 from caster_optim.specs import CEMConfig
 

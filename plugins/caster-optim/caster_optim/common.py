@@ -9,9 +9,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from caster_core.protocols import Problem
-from caster_core.types import Bounds, OptHistory, OptResult
-
 from caster_core.ranking import rank_order, ranks_ahead, total_violation
+from caster_core.types import Bounds, OptHistory, OptResult
 
 BoundaryMode = Literal["reflect", "clip"]
 

@@ -9,7 +9,6 @@ from caster_core.errors import ConfigError
 from caster_core.problem import FunctionProblem
 from caster_core.testing.problems import RecordingProblem, pushes_against_bounds
 from caster_core.types import Bounds
-
 from caster_optim.cem import CrossEntropyOptimizer
 from caster_optim.specs import CEM, CEMConfig
 

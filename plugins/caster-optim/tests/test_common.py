@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 
 from caster_core.types import Bounds
-
 from caster_optim.common import check_init, check_seed, into_bounds
 
 UNIT = Bounds(lower=np.array([0.0, -1.0]), upper=np.array([1.0, 3.0]))

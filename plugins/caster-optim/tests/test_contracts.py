@@ -9,7 +9,6 @@ import pytest
 
 from caster_core.registry import Registry
 from caster_core.testing import parametrize_with_contracts
-
 from caster_optim.specs import CEM, MPPI, REPLAY
 
 

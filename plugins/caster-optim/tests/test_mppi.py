@@ -8,7 +8,6 @@ import pytest
 from caster_core.problem import FunctionProblem
 from caster_core.testing.problems import RecordingProblem, mostly_infeasible
 from caster_core.types import Bounds
-
 from caster_optim.mppi import MPPIOptimizer, path_integral_weights
 from caster_optim.specs import MPPI, MPPIConfig
 

@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 
 from caster_core.testing.problems import RecordingProblem, boundary_optimum
-
 from caster_optim.specs import REPLAY
 
 
