@@ -7,6 +7,7 @@ from typing import Any
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
 from caster_core.cli.main import state
@@ -43,6 +44,17 @@ def _console() -> Console:
     return Console(width=None if sys.stdout.isatty() else 200)
 
 
+def _type_name(annotation: Any) -> str:
+    """A config field's type as a person reads it: ``int``, ``'reflect' | 'clip'``, ``Path | None``."""
+    import typing
+
+    if typing.get_origin(annotation) is typing.Literal:
+        return " | ".join(repr(arg) for arg in typing.get_args(annotation))
+    if isinstance(annotation, type) and not typing.get_args(annotation):
+        return annotation.__name__
+    return str(annotation).replace("typing.", "").replace("pathlib.", "")
+
+
 def _kind(value: str | None) -> Kind | None:
     if value is None:
         return None
@@ -66,7 +78,7 @@ def list_plugins(
     table = Table("kind", "name", "status", "distribution", "version", "summary / error", box=None)
     for e in entries:
         status = "[green]ok[/]" if e.ok else "[red]broken[/]"
-        table.add_row(e.kind.value, e.name, status, e.distribution, e.version, e.spec.summary if e.spec else e.error or "")
+        table.add_row(e.kind.value, e.name, status, e.distribution, e.version, escape(e.spec.summary if e.spec else e.error or ""))
     _console().print(table)
 
 
@@ -77,16 +89,16 @@ def show(ctx: typer.Context, name: str = typer.Argument(..., help="Plugin name, 
     console = _console()
     data = _entry_data(entry)
     for key, value in data.items():
-        console.print(f"[bold]{key}[/]: {', '.join(value) if isinstance(value, list) else value}")
+        console.print(f"[bold]{key}[/]: " + escape(", ".join(value) if isinstance(value, list) else str(value)))
     if entry.spec is None:
         return
     if entry.spec.install_hint:
-        console.print(f"[bold]install[/]: {entry.spec.install_hint}")
+        console.print("[bold]install[/]: " + escape(entry.spec.install_hint))
     table = Table("field", "type", "default", "description", box=None, title="config")
     for field_name, info in entry.spec.config.model_fields.items():
-        annotation = getattr(info.annotation, "__name__", None) or str(info.annotation).replace("typing.", "")
+        annotation = _type_name(info.annotation)
         default = "(required)" if info.is_required() else repr(info.get_default(call_default_factory=True))
-        table.add_row(field_name, annotation, default, info.description or "")
+        table.add_row(field_name, escape(annotation), escape(default), escape(info.description or ""))
     console.print(table)
 
 

@@ -9,7 +9,7 @@ from numpy.typing import NDArray
 
 from caster_core.protocols import Problem
 from caster_core.types import OptResult
-from caster_optim.common import RunLog, check_init, check_seed, evaluate, into_bounds
+from caster_optim.common import GaussianSearch, evaluate
 from caster_optim.specs import CEMConfig
 
 
@@ -46,33 +46,20 @@ class CrossEntropyOptimizer:
         """Minimize ``problem`` from ``init`` ``(D,)``; the result's population is the last
         generation ``(population, D)`` sorted best first."""
         cfg = self.config
-        bounds = problem.bounds
-        mean = check_init(init, bounds)
-        rng = np.random.default_rng(check_seed(seed))
-        width = bounds.upper - bounds.lower
-        std = cfg.init_std * width
-        floor = cfg.min_std * width
-        a = cfg.momentum
-        log = RunLog()
-
-        kept_x = np.zeros((0, bounds.dimension))
-        kept_c = np.zeros(0)
-        kept_v = np.zeros(0)
+        search = GaussianSearch.start(problem, init, seed, cfg)
+        dimension = problem.bounds.dimension
+        kept_x, kept_c, kept_v = np.zeros((0, dimension)), np.zeros(0), np.zeros(0)
         for _ in range(cfg.iterations):
             fresh = cfg.population - kept_x.shape[0]
-            samples = mean + std * rng.standard_normal((fresh, bounds.dimension))
-            samples[0] = mean
-            samples = into_bounds(samples, bounds, cfg.boundary)
+            samples = search.sample(fresh)
             costs, violations = evaluate(problem, samples)
             x = np.concatenate([kept_x, samples])
             c = np.concatenate([kept_c, costs])
             v = np.concatenate([kept_v, violations])
-            order = log.record(x, c, v, fresh)
+            order = search.log.record(x, c, v, fresh)
 
             elites = x[order[: self.num_elites]]
-            spread = np.sqrt(np.mean((elites - mean) ** 2, axis=0))
-            mean = (1.0 - a) * elites.mean(axis=0) + a * mean
-            std = np.maximum((1.0 - a) * spread + a * std, floor)
+            search.refit(elites.mean(axis=0), np.sqrt(np.mean((elites - search.mean) ** 2, axis=0)))
             keep = order[: cfg.keep_elites]
             kept_x, kept_c, kept_v = x[keep], c[keep], v[keep]
-        return log.result(x, c, v, order)
+        return search.log.result(x, c, v, order)

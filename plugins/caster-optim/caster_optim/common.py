@@ -11,6 +11,7 @@ from numpy.typing import NDArray
 from caster_core.protocols import Problem
 from caster_core.ranking import rank_order, ranks_ahead, total_violation
 from caster_core.types import Bounds, OptHistory, OptResult
+from caster_optim.specs import GaussianSearchConfig
 
 BoundaryMode = Literal["reflect", "clip"]
 
@@ -116,6 +117,48 @@ class RunLog:
             best_violation=self.best_violation,
             history=self.history(),
         )
+
+
+@dataclass
+class GaussianSearch:
+    """The diagonal-Gaussian sampling distribution of a search (``mean``, ``std`` ``(D,)``),
+    its random generator and its run log."""
+
+    bounds: Bounds
+    config: GaussianSearchConfig
+    mean: NDArray[np.float64]
+    std: NDArray[np.float64]
+    floor: NDArray[np.float64]
+    rng: np.random.Generator
+    log: RunLog
+
+    @classmethod
+    def start(cls, problem: Problem, init: NDArray[np.float64], seed: int, config: GaussianSearchConfig) -> GaussianSearch:
+        """Checked ``init`` as the mean, ``init_std`` and ``min_std`` scaled by the bound width."""
+        bounds = problem.bounds
+        width = bounds.upper - bounds.lower
+        return cls(
+            bounds=bounds,
+            config=config,
+            mean=check_init(init, bounds),
+            std=config.init_std * width,
+            floor=config.min_std * width,
+            rng=np.random.default_rng(check_seed(seed)),
+            log=RunLog(),
+        )
+
+    def sample(self, count: int) -> NDArray[np.float64]:
+        """``(count, D)`` candidates inside the box; the first is the mean itself."""
+        x = self.mean + self.std * self.rng.standard_normal((count, self.bounds.dimension))
+        x[0] = self.mean
+        return into_bounds(x, self.bounds, self.config.boundary)
+
+    def refit(self, mean: NDArray[np.float64], spread: NDArray[np.float64] | None) -> None:
+        """Smooth towards the new ``mean`` (and ``spread``, when given), flooring the std."""
+        a = self.config.momentum
+        if spread is not None:
+            self.std = np.maximum((1.0 - a) * spread + a * self.std, self.floor)
+        self.mean = (1.0 - a) * mean + a * self.mean
 
 
 def evaluate(problem: Problem, candidates: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:

@@ -8,7 +8,7 @@ from numpy.typing import NDArray
 from caster_core.protocols import Problem
 from caster_core.ranking import total_violation
 from caster_core.types import OptResult
-from caster_optim.common import RunLog, check_init, check_seed, evaluate, into_bounds
+from caster_optim.common import GaussianSearch, evaluate
 from caster_optim.specs import MPPIConfig
 
 
@@ -69,28 +69,15 @@ class MPPIOptimizer:
         """Minimize ``problem`` from ``init`` ``(D,)``; the result's population is the last
         generation ``(population, D)`` sorted best first (feasible-first ranking)."""
         cfg = self.config
-        bounds = problem.bounds
-        mean = check_init(init, bounds)
-        rng = np.random.default_rng(check_seed(seed))
-        width = bounds.upper - bounds.lower
-        std = cfg.init_std * width
-        floor = cfg.min_std * width
-        a = cfg.momentum
-        log = RunLog()
-
+        search = GaussianSearch.start(problem, init, seed, cfg)
         for _ in range(cfg.iterations):
-            x = mean + std * rng.standard_normal((cfg.population, bounds.dimension))
-            x[0] = mean
-            x = into_bounds(x, bounds, cfg.boundary)
+            x = search.sample(cfg.population)
             c, v = evaluate(problem, x)
-            order = log.record(x, c, v, cfg.population)
+            order = search.log.record(x, c, v, cfg.population)
 
             w = path_integral_weights(c, v, cfg.temperature)
             if w is None:
                 continue
-            weighted_mean = w @ x
-            if cfg.update_std:
-                spread = np.sqrt(w @ (x - mean) ** 2)
-                std = np.maximum((1.0 - a) * spread + a * std, floor)
-            mean = (1.0 - a) * weighted_mean + a * mean
-        return log.result(x, c, v, order)
+            spread = np.sqrt(w @ (x - search.mean) ** 2) if cfg.update_std else None
+            search.refit(w @ x, spread)
+        return search.log.result(x, c, v, order)

@@ -14,36 +14,42 @@ INSTALL_HINT = "pip install -e plugins/caster-optim"
 
 Boundary = Literal["reflect", "clip"]
 
-_BOUNDARY_DESCRIPTION = (
-    "How samples that fall outside the box are moved in: 'reflect' mirrors them at the face "
-    "they crossed (samples stay distinct, no pile-up on a face); 'clip' puts them on the face."
-)
 
-
-class CEMConfig(PluginConfig):
-    """Settings of the cross-entropy method."""
+class GaussianSearchConfig(PluginConfig):
+    """Settings shared by the searches that sample a diagonal Gaussian (cem, mppi)."""
 
     population: int = Field(default=64, ge=2, description="Candidates per iteration (N), the current mean included.")
-    elite_fraction: float = Field(
-        default=0.2, gt=0, le=1,
-        description="Share of the ranked candidates refitted on: ceil(elite_fraction * population) elites, at least 1.",
-    )
     iterations: int = Field(default=40, ge=1, description="Iterations (generations) to run.")
     init_std: float = Field(
         default=0.25, gt=0, description="Initial sampling std per dimension, as a fraction of that dimension's bound width."
     )
     momentum: float = Field(
         default=0.3, ge=0, lt=1,
-        description="Smoothing a of mean and std: new = (1 - a) * elite statistic + a * old. 0 = no smoothing.",
+        description="Smoothing a of mean and std: new = (1 - a) * this iteration's statistic + a * old. 0 = no smoothing.",
     )
     min_std: float = Field(
         default=1e-3, ge=0, description="Floor of the sampling std per dimension, as a fraction of the bound width."
+    )
+    boundary: Boundary = Field(
+        default="reflect",
+        description=(
+            "How samples that fall outside the box are moved in: 'reflect' mirrors them at the face "
+            "they crossed (samples stay distinct, no pile-up on a face); 'clip' puts them on the face."
+        ),
+    )
+
+
+class CEMConfig(GaussianSearchConfig):
+    """Settings of the cross-entropy method."""
+
+    elite_fraction: float = Field(
+        default=0.2, gt=0, le=1,
+        description="Share of the ranked candidates refitted on: ceil(elite_fraction * population) elites, at least 1.",
     )
     keep_elites: int = Field(
         default=0, ge=0,
         description="Best candidates carried into the next iteration with their known costs (not re-evaluated).",
     )
-    boundary: Boundary = Field(default="reflect", description=_BOUNDARY_DESCRIPTION)
 
     @model_validator(mode="after")
     def _keep_fewer_than_population(self) -> CEMConfig:
@@ -52,17 +58,12 @@ class CEMConfig(PluginConfig):
         return self
 
 
-class MPPIConfig(PluginConfig):
+class MPPIConfig(GaussianSearchConfig):
     """Settings of the path-integral optimizer."""
 
-    population: int = Field(default=64, ge=2, description="Candidates per iteration (N), the current mean included.")
-    iterations: int = Field(default=40, ge=1, description="Iterations to run.")
     temperature: float = Field(
         default=0.1, gt=0,
         description="Softmax temperature as a fraction of the iteration's ranking-adjusted cost range (dimensionless).",
-    )
-    init_std: float = Field(
-        default=0.25, gt=0, description="Initial sampling std per dimension, as a fraction of that dimension's bound width."
     )
     update_std: bool = Field(
         default=True, description="Adapt the std to the weighted spread of the samples; false keeps it at init_std."
@@ -71,10 +72,6 @@ class MPPIConfig(PluginConfig):
         default=0.1, ge=0, lt=1,
         description="Smoothing a of mean and std: new = (1 - a) * weighted statistic + a * old. 0 = no smoothing.",
     )
-    min_std: float = Field(
-        default=1e-3, ge=0, description="Floor of the adapted std per dimension, as a fraction of the bound width."
-    )
-    boundary: Boundary = Field(default="reflect", description=_BOUNDARY_DESCRIPTION)
 
 
 class ReplayConfig(PluginConfig):

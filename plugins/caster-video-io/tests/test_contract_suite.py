@@ -27,7 +27,8 @@ class Broken:
         return self.spoil(self.inner.generate(task, observation, seed, num_frames, fps), seed)
 
     def spoil(self, video: Video, seed: int) -> Video:
-        raise NotImplementedError
+        """The flawed video; flaws that live in ``generate`` leave it as it is."""
+        return video
 
 
 class DropsLastFrame(Broken):
