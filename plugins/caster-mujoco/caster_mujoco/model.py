@@ -1,0 +1,393 @@
+"""Scene -> MuJoCo model, built with ``MjSpec``.
+
+The robot is the URDF of its :class:`~caster_core.robots.RobotDescription`, the very file the
+Pinocchio kinematics read, compiled by MuJoCo's URDF importer with absolute mesh paths, static
+links kept as bodies (so the TCP frame is a body) and visuals dropped (collision geometry is
+also what renders). On top of it this module adds, all in the world frame ``W``:
+
+- the robot base at ``scene.robot.base_pose`` (``X_WB``), gravity compensation on every
+  robot body, a position actuator per arm joint (range = URDF limits, force = URDF effort) and
+  one position actuator on a tendon that averages the two finger joints (which the URDF's
+  mimic tag couples), pulling with at most ``gripper_force_n``;
+- a table (a box whose top is at ``table.height``) and a floor plane 0.75 m below it;
+- one body per scene object with one collision geom per convex part from
+  :func:`caster_core.shapes.object_parts` (free-floating unless the object is ``fixed``), its
+  mass split over the parts by volume;
+- the scene's cameras; sensors for the TCP pose and the contact forces the rollout reports.
+
+Collision groups: the robot collides with objects and the table but not with itself;
+objects collide with everything.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass
+from typing import Any
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+
+from caster_core.errors import BadInputError
+from caster_core.geometry import matrix_to_quat, normalize_quat
+from caster_core.robots import RobotDescription, robot_description
+from caster_core.shapes import GeomPart, object_parts
+from caster_core.specs import CameraSpec, ObjectSpec, SceneSpec
+from caster_mujoco.specs import MujocoConfig
+
+I = NDArray[np.int64]
+F = NDArray[np.float64]
+
+URDF_COMPILER = '<mujoco><compiler strippath="false" discardvisual="true" fusestatic="false"/></mujoco>'
+TABLE_THICKNESS_M = 0.04
+FLOOR_BELOW_TABLE_M = 0.75
+ARM_ARMATURE = 0.1  # kg m^2: reflected rotor inertia of the Panda's joints; keeps stiff gains stable
+GRIPPER_KP = 2000.0  # N/m on the finger-average tendon
+GRIPPER_KV = 200.0  # N s/m: the fingers close at about GRIPPER_KP * 0.04 / GRIPPER_KV = 0.4 m/s
+OBJECT_SPIN_FRICTION = (0.005, 0.0001)  # torsional, rolling
+FINGER_SOLREF = (0.005, 1.0)  # stiff pads: a held object neither sinks into nor pivots between them
+FINGER_SOLIMP = (0.9, 0.95, 0.001, 0.5, 2.0)
+ROBOT_RGBA = (0.92, 0.92, 0.92, 1.0)
+FINGER_RGBA = (0.25, 0.25, 0.25, 1.0)
+
+# Collision bitmasks: (contype, conaffinity). Contact when (t1 & a2) or (t2 & a1).
+ROBOT_BITS = (2, 1)
+WORLD_BITS = (1, 3)
+
+_CONDATA_FOUND = 1 << int(mujoco.mjtConDataField.mjCONDATA_FOUND)
+_CONDATA_FORCE = 1 << int(mujoco.mjtConDataField.mjCONDATA_FORCE)
+_REDUCE_MINDIST = 1
+_REDUCE_NETFORCE = 3
+
+
+@dataclass(frozen=True, eq=False)
+class BuiltModel:
+    """A compiled model and where the rollout finds things in it.
+
+    ``arm_qpos``/``arm_dof`` ``(J,)`` addresses of the arm joints; ``lower``/``upper`` ``(J,)``
+    their URDF limits (rad); ``object_qpos`` ``(M,)`` start of each movable object's free joint
+    (position then scalar-first quaternion); ``tcp_sensor`` start of 7 sensor values, TCP
+    position and quaternion in ``W``; ``robot_force`` ``(M,)`` start of the 3-vector net
+    contact force between object m and the robot; ``finger_found`` ``(M, 2)`` start of the
+    contact counts between object m and the left/right finger; ``pair_force`` ``(M, M)`` start
+    of the net contact force between objects m and k (-1 on the diagonal); ``geom_label``
+    ``(ngeom,)`` segmentation label of each geom (scene object index + 1, 0 for the rest);
+    ``cameras`` camera name -> MuJoCo camera id.
+    """
+
+    model: mujoco.MjModel
+    robot: RobotDescription
+    scene: SceneSpec
+    arm_qpos: I
+    arm_dof: I
+    finger_qpos: I
+    lower: F
+    upper: F
+    object_names: tuple[str, ...]
+    object_qpos: I
+    tcp_sensor: int
+    robot_force: I
+    finger_found: I
+    pair_force: I
+    geom_label: NDArray[np.int32]
+    labels: dict[int, str]
+    cameras: dict[str, int]
+
+    @property
+    def num_joints(self) -> int:
+        return int(self.arm_qpos.shape[0])
+
+    @property
+    def gripper_open_m(self) -> float:
+        return float(self.robot.finger_open_m)
+
+
+def _robot_spec(robot: RobotDescription) -> mujoco.MjSpec:
+    text = robot.urdf_text()
+    text, count = re.subn(r"(<robot\b[^>]*>)", r"\1" + URDF_COMPILER, text, count=1)
+    if count != 1:
+        raise BadInputError(f"robot '{robot.name}': {robot.urdf_path} has no <robot> element", "is it a URDF file?")
+    try:
+        return mujoco.MjSpec.from_string(text)
+    except ValueError as exc:
+        raise BadInputError(f"robot '{robot.name}': MuJoCo cannot read {robot.urdf_path}: {exc}") from exc
+
+
+def _subtree(body: Any) -> list[Any]:
+    out = [body]
+    for child in body.bodies:
+        out += _subtree(child)
+    return out
+
+
+def camera_pose_cv(camera: CameraSpec) -> F:
+    """``X_WC`` (4x4) of a scene camera with OpenCV axes (x right, y down, z forward); image up
+    is world z (world y when the camera looks straight up or down)."""
+    position = np.asarray(camera.position, float)
+    z = np.asarray(camera.look_at, float) - position
+    if np.linalg.norm(z) < 1e-9:
+        raise BadInputError(f"camera '{camera.name}': look_at equals position", "put the target somewhere else")
+    z /= np.linalg.norm(z)
+    up = np.array([0.0, 0.0, 1.0]) if abs(float(z[2])) < 1.0 - 1e-9 else np.array([0.0, 1.0, 0.0])
+    x = np.cross(z, up)
+    x /= np.linalg.norm(x)
+    X_WC = np.eye(4)
+    X_WC[:3, :3] = np.stack([x, np.cross(z, x), z], axis=1)
+    X_WC[:3, 3] = position
+    return X_WC
+
+
+def _camera_quat(camera: CameraSpec) -> F:
+    """MuJoCo camera orientation in ``W``: it looks along its -z with image up along +y."""
+    return matrix_to_quat(camera_pose_cv(camera)[:3, :3] @ np.diag([1.0, -1.0, -1.0]))
+
+
+def _part_volume(part: GeomPart) -> float:
+    s = part.size
+    if part.kind == "box":
+        return s[0] * s[1] * s[2]
+    if part.kind == "cylinder":
+        return math.pi * s[0] ** 2 * s[1]
+    if part.kind == "capsule":
+        return math.pi * s[0] ** 2 * s[1] + 4.0 / 3.0 * math.pi * s[0] ** 3
+    if part.kind == "sphere":
+        return 4.0 / 3.0 * math.pi * s[0] ** 3
+    if part.kind == "ellipsoid":
+        return 4.0 / 3.0 * math.pi * s[0] * s[1] * s[2]
+    if part.kind == "mesh":
+        import trimesh
+
+        return float(trimesh.convex.convex_hull(np.asarray(part.vertices, float)).volume)
+    raise BadInputError(f"unknown geometry part kind '{part.kind}'")
+
+
+def _geom_type_and_size(part: GeomPart) -> tuple[Any, list[float]]:
+    """MuJoCo geom type and size (half extents, half lengths) of a part."""
+    s = list(part.size)
+    gt = mujoco.mjtGeom
+    if part.kind == "box":
+        return gt.mjGEOM_BOX, [0.5 * v for v in s]
+    if part.kind == "cylinder":
+        return gt.mjGEOM_CYLINDER, [s[0], 0.5 * s[1], 0.0]
+    if part.kind == "capsule":
+        return gt.mjGEOM_CAPSULE, [s[0], 0.5 * s[1], 0.0]
+    if part.kind == "sphere":
+        return gt.mjGEOM_SPHERE, [s[0], 0.0, 0.0]
+    if part.kind == "ellipsoid":
+        return gt.mjGEOM_ELLIPSOID, s
+    if part.kind == "mesh":
+        return gt.mjGEOM_MESH, [0.0, 0.0, 0.0]
+    raise BadInputError(f"unknown geometry part kind '{part.kind}'")
+
+
+def _parts(obj: ObjectSpec) -> tuple[GeomPart, ...]:
+    try:
+        parts = object_parts(obj)
+    except NotImplementedError as exc:
+        raise BadInputError(
+            f"object '{obj.name}': the mujoco simulator cannot build a {obj.shape.type} yet: {exc}",
+            "use a primitive shape (box, cylinder, capsule, sphere, ellipsoid) until caster_core.shapes supports it",
+        ) from exc
+    if not parts:
+        raise BadInputError(f"object '{obj.name}' has no geometry parts")
+    return parts
+
+
+def _add_object(spec: mujoco.MjSpec, obj: ObjectSpec, index: int) -> None:
+    parts = _parts(obj)
+    body = spec.worldbody.add_body(name=f"object/{obj.name}", pos=list(obj.pose[:3]), quat=list(normalize_quat(obj.pose[3:])))
+    if not obj.fixed:
+        body.add_freejoint(name=f"object/{obj.name}")
+    volumes = np.array([_part_volume(p) for p in parts])
+    weights = volumes / volumes.sum() if volumes.sum() > 0 else np.full(len(parts), 1.0 / len(parts))
+    for k, (part, weight) in enumerate(zip(parts, weights)):
+        geom_type, size = _geom_type_and_size(part)
+        geom = body.add_geom(
+            name=f"object/{obj.name}/{k}", type=geom_type, size=size,
+            pos=list(part.X_OP[:3]), quat=list(normalize_quat(part.X_OP[3:])),
+            rgba=list(obj.rgba), friction=[obj.friction, *OBJECT_SPIN_FRICTION],
+            contype=WORLD_BITS[0], conaffinity=WORLD_BITS[1],
+        )
+        if part.kind == "mesh":
+            mesh_name = f"object/{obj.name}/{k}"
+            spec.add_mesh(name=mesh_name, uservert=np.asarray(part.vertices, float).ravel().tolist())
+            geom.meshname = mesh_name
+        if not obj.fixed:
+            geom.mass = float(obj.mass_kg * weight)
+    del index
+
+
+def _contact_sensor(spec: mujoco.MjSpec, name: str, body1: str, other: str, subtree: bool, data: int, reduce: int) -> None:
+    sensor = spec.add_sensor(name=name, type=mujoco.mjtSensor.mjSENS_CONTACT)
+    sensor.objtype = mujoco.mjtObj.mjOBJ_BODY
+    sensor.objname = body1
+    sensor.reftype = mujoco.mjtObj.mjOBJ_XBODY if subtree else mujoco.mjtObj.mjOBJ_BODY
+    sensor.refname = other
+    sensor.intprm[0] = data
+    sensor.intprm[1] = reduce
+    sensor.intprm[2] = 1
+
+
+def build_model(scene: SceneSpec, config: MujocoConfig) -> BuiltModel:
+    """Compile ``scene`` into a MuJoCo model with the settings of ``config``."""
+    robot = robot_description(scene.robot.name)
+    J = robot.num_joints
+    if len(config.arm_kp) != J:
+        raise BadInputError(
+            f"arm_kp has {len(config.arm_kp)} gains but robot '{robot.name}' has {J} arm joints",
+            f"give one gain per joint: {', '.join(robot.arm_joints)}",
+        )
+    spec = _robot_spec(robot)
+    spec.modelname = "caster_twin"
+    option = spec.option
+    option.timestep = config.timestep_s
+    option.integrator = {
+        "euler": mujoco.mjtIntegrator.mjINT_EULER,
+        "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
+        "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
+        "rk4": mujoco.mjtIntegrator.mjINT_RK4,
+    }[config.integrator]
+    option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+    option.impratio = config.impratio
+
+    # --- robot ---------------------------------------------------------------------------
+    base = spec.body(robot.base_link)
+    if base is None or spec.body(robot.tcp_frame) is None:
+        raise BadInputError(f"robot '{robot.name}': the URDF lacks the base link or the TCP frame '{robot.tcp_frame}'")
+    base.pos = list(scene.robot.base_pose[:3])
+    base.quat = list(normalize_quat(scene.robot.base_pose[3:]))
+    robot_bodies = _subtree(base)
+    finger_bodies: list[str] = []
+    for joint_name in robot.finger_joints:
+        joint = spec.joint(joint_name)
+        if joint is None:
+            raise BadInputError(f"robot '{robot.name}': the URDF has no finger joint '{joint_name}'")
+        finger_bodies.append(joint.parent.name)
+    for body in robot_bodies:
+        body.gravcomp = 1.0
+        for geom in body.geoms:
+            geom.contype, geom.conaffinity = ROBOT_BITS
+            if body.name in finger_bodies:
+                geom.friction = list(config.finger_friction)
+                geom.condim = 4
+                geom.priority = 1  # the pads' contact parameters win over the object's
+                geom.solref = list(FINGER_SOLREF)
+                geom.solimp = list(FINGER_SOLIMP)
+                geom.rgba = list(FINGER_RGBA)
+            else:
+                geom.rgba = list(ROBOT_RGBA)
+    for joint_name, kp in zip(robot.arm_joints, config.arm_kp):
+        joint = spec.joint(joint_name)
+        if joint is None:
+            raise BadInputError(f"robot '{robot.name}': the URDF has no arm joint '{joint_name}'")
+        joint.armature = ARM_ARMATURE
+        effort = float(max(abs(joint.actfrcrange[0]), abs(joint.actfrcrange[1]))) or 1e3
+        actuator = spec.add_actuator(name=f"arm/{joint_name}", target=joint_name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
+        actuator.set_to_position(kp=float(kp), dampratio=config.arm_damping_ratio)
+        actuator.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        actuator.ctrlrange = list(joint.range)
+        actuator.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        actuator.forcerange = [-effort, effort]
+    tendon = spec.add_tendon(name="gripper")
+    for joint_name in robot.finger_joints:
+        tendon.wrap_joint(joint_name, 1.0 / len(robot.finger_joints))
+    gripper = spec.add_actuator(name="gripper", target="gripper", trntype=mujoco.mjtTrn.mjTRN_TENDON)
+    gripper.set_to_position(kp=GRIPPER_KP, kv=GRIPPER_KV)
+    gripper.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+    gripper.ctrlrange = [0.0, robot.finger_open_m]
+    gripper.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
+    gripper.forcerange = [-config.gripper_force_n, config.gripper_force_n]
+
+    # --- table, floor, light, cameras -----------------------------------------------------
+    table = scene.table
+    spec.worldbody.add_geom(
+        name="table", type=mujoco.mjtGeom.mjGEOM_BOX,
+        size=[0.5 * table.size[0], 0.5 * table.size[1], 0.5 * TABLE_THICKNESS_M],
+        pos=[table.center[0], table.center[1], table.height - 0.5 * TABLE_THICKNESS_M],
+        friction=[table.friction, *OBJECT_SPIN_FRICTION], rgba=[0.62, 0.50, 0.38, 1.0],
+        contype=WORLD_BITS[0], conaffinity=WORLD_BITS[1],
+    )
+    spec.worldbody.add_geom(
+        name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0.0, 0.0, 0.05],
+        pos=[table.center[0], table.center[1], table.height - FLOOR_BELOW_TABLE_M], rgba=[0.45, 0.45, 0.48, 1.0],
+        contype=WORLD_BITS[0], conaffinity=WORLD_BITS[1],
+    )
+    spec.worldbody.add_light(
+        name="sun", type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL, pos=[table.center[0], table.center[1], table.height + 3.0],
+        dir=[0.3, 0.2, -1.0], diffuse=[0.7, 0.7, 0.7], specular=[0.1, 0.1, 0.1], castshadow=config.shadows,
+    )
+    spec.visual.headlight.ambient = [0.35, 0.35, 0.35]
+    spec.visual.headlight.diffuse = [0.35, 0.35, 0.35]
+    spec.visual.quality.offsamples = 0
+    spec.visual.quality.shadowsize = 2048 if config.shadows else 0
+    spec.visual.global_.offwidth = max([640, *(c.width for c in scene.cameras)])
+    spec.visual.global_.offheight = max([480, *(c.height for c in scene.cameras)])
+    for camera in scene.cameras:
+        spec.worldbody.add_camera(
+            name=f"camera/{camera.name}", pos=list(camera.position), quat=list(_camera_quat(camera)), fovy=camera.fovy_deg
+        )
+
+    # --- objects and sensors --------------------------------------------------------------
+    for index, obj in enumerate(scene.objects):
+        _add_object(spec, obj, index)
+    movable = [o for o in scene.objects if not o.fixed]
+    tcp_pos = spec.add_sensor(name="tcp/pos", type=mujoco.mjtSensor.mjSENS_FRAMEPOS)
+    tcp_quat = spec.add_sensor(name="tcp/quat", type=mujoco.mjtSensor.mjSENS_FRAMEQUAT)
+    for sensor in (tcp_pos, tcp_quat):
+        sensor.objtype = mujoco.mjtObj.mjOBJ_XBODY
+        sensor.objname = robot.tcp_frame
+    for obj in movable:
+        body = f"object/{obj.name}"
+        _contact_sensor(spec, f"force/{obj.name}/robot", body, robot.base_link, True, _CONDATA_FORCE, _REDUCE_NETFORCE)
+        for side, finger in zip(("left", "right"), finger_bodies):
+            _contact_sensor(spec, f"touch/{obj.name}/{side}", body, finger, False, _CONDATA_FOUND, _REDUCE_MINDIST)
+    for m, a in enumerate(movable):
+        for b in movable[m + 1:]:
+            _contact_sensor(spec, f"force/{a.name}/{b.name}", f"object/{a.name}", f"object/{b.name}", False,
+                            _CONDATA_FORCE, _REDUCE_NETFORCE)
+    try:
+        model = spec.compile()
+    except ValueError as exc:
+        raise BadInputError(f"MuJoCo cannot compile the scene: {exc}", "check the object shapes and poses") from exc
+    return _index(model, robot, scene)
+
+
+def _sensor_adr(model: mujoco.MjModel, name: str) -> int:
+    return int(model.sensor_adr[model.sensor(name).id])
+
+
+def _index(model: mujoco.MjModel, robot: RobotDescription, scene: SceneSpec) -> BuiltModel:
+    arm = [model.joint(name) for name in robot.arm_joints]
+    movable = [o.name for o in scene.objects if not o.fixed]
+    M = len(movable)
+    finger_found = np.array([[_sensor_adr(model, f"touch/{n}/{side}") for side in ("left", "right")] for n in movable],
+                            dtype=np.int64).reshape(M, 2)
+    pair = np.full((M, M), -1, dtype=np.int64)
+    for m in range(M):
+        for k in range(m + 1, M):
+            pair[m, k] = pair[k, m] = _sensor_adr(model, f"force/{movable[m]}/{movable[k]}")
+    geom_label = np.zeros(model.ngeom, dtype=np.int32)
+    for index, obj in enumerate(scene.objects):
+        body_id = model.body(f"object/{obj.name}").id
+        geom_label[model.geom_bodyid == body_id] = index + 1
+    return BuiltModel(
+        model=model,
+        robot=robot,
+        scene=scene,
+        arm_qpos=np.array([j.qposadr[0] for j in arm], dtype=np.int64),
+        arm_dof=np.array([j.dofadr[0] for j in arm], dtype=np.int64),
+        finger_qpos=np.array([model.joint(n).qposadr[0] for n in robot.finger_joints], dtype=np.int64),
+        lower=np.array([j.range[0] for j in arm], dtype=np.float64),
+        upper=np.array([j.range[1] for j in arm], dtype=np.float64),
+        object_names=tuple(movable),
+        object_qpos=np.array([model.joint(f"object/{n}").qposadr[0] for n in movable], dtype=np.int64),
+        tcp_sensor=_sensor_adr(model, "tcp/pos"),
+        robot_force=np.array([_sensor_adr(model, f"force/{n}/robot") for n in movable], dtype=np.int64),
+        finger_found=finger_found,
+        pair_force=pair,
+        geom_label=geom_label,
+        labels={index + 1: obj.name for index, obj in enumerate(scene.objects)},
+        cameras={c.name: model.camera(f"camera/{c.name}").id for c in scene.cameras},
+    )

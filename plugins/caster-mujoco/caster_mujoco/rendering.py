@@ -1,0 +1,124 @@
+"""Offscreen rendering of the twin: RGB, depth (metres) and per-object segmentation.
+
+MuJoCo renders through OpenGL; without a display it needs ``MUJOCO_GL=egl`` (the package
+default on Linux, Mesa's llvmpipe on a CPU) or ``MUJOCO_GL=osmesa``. Shadows are off unless the
+config asks for them (they dominate the CPU cost); reflections and multisampling are always off.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Any
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+
+from caster_core.errors import BadInputError, PluginLoadError
+from caster_core.types import CameraIntrinsics, Observation
+from caster_mujoco.model import BuiltModel, camera_pose_cv
+from caster_mujoco.specs import MujocoConfig
+
+_FULL = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
+_GEOM = int(mujoco.mjtObj.mjOBJ_GEOM)
+
+
+def _backend_seen() -> str:
+    """The MUJOCO_GL value MuJoCo chose its GL back end by (read when ``mujoco`` was first imported)."""
+    try:
+        from mujoco.rendering.classic import gl_context
+
+        seen = getattr(gl_context, "_MUJOCO_GL", None)
+    except ImportError:
+        seen = None
+    if seen is None:
+        return os.environ.get("MUJOCO_GL", "(unset)")
+    return repr(seen) if seen else "(unset when mujoco was imported: glfw, which needs a display)"
+
+
+class SceneRenderer:
+    """Renders states of one compiled model from its scene cameras; one GL context per image size."""
+
+    def __init__(self, built: BuiltModel, config: MujocoConfig) -> None:
+        self.built = built
+        self._shadows = config.shadows
+        self._renderers: dict[tuple[int, int], Any] = {}
+        self._scratch: mujoco.MjData | None = None
+
+    def close(self) -> None:
+        for renderer in self._renderers.values():
+            renderer.close()
+        self._renderers = {}
+
+    def _camera(self, name: str) -> tuple[int, Any]:
+        if name not in self.built.cameras:
+            known = ", ".join(sorted(self.built.cameras)) or "none"
+            raise BadInputError(f"render: the scene has no camera '{name}'", f"scene cameras: {known}")
+        spec = next(c for c in self.built.scene.cameras if c.name == name)
+        return self.built.cameras[name], spec
+
+    def _renderer(self, width: int, height: int) -> Any:
+        key = (width, height)
+        if key not in self._renderers:
+            try:
+                renderer = mujoco.Renderer(self.built.model, height=height, width=width)
+            except Exception as exc:  # noqa: BLE001 - GL back ends fail in many ways (missing libraries, no device)
+                raise PluginLoadError(
+                    f"mujoco cannot open an offscreen GL context (MUJOCO_GL={_backend_seen()}): {type(exc).__name__}: {exc}",
+                    "apt-get install libegl1 libgl1-mesa-dri and keep MUJOCO_GL=egl, or install libosmesa6 and set "
+                    "MUJOCO_GL=osmesa (set it before anything imports mujoco)",
+                ) from exc
+            flags = renderer.scene.flags
+            flags[mujoco.mjtRndFlag.mjRND_SHADOW] = bool(self._shadows)
+            flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False
+            flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = False
+            self._renderers[key] = renderer
+        return self._renderers[key]
+
+    def _rgb(self, renderer: Any, data: mujoco.MjData, camera_id: int) -> NDArray[np.uint8]:
+        renderer.update_scene(data, camera=camera_id)
+        return np.array(renderer.render(), dtype=np.uint8)
+
+    def render(self, data: mujoco.MjData, camera: str) -> Observation:
+        """An :class:`Observation` of ``data``'s current state (forward kinematics done)."""
+        camera_id, spec = self._camera(camera)
+        renderer = self._renderer(spec.width, spec.height)
+        rgb = self._rgb(renderer, data, camera_id)
+        try:
+            renderer.enable_depth_rendering()
+            renderer.update_scene(data, camera=camera_id)
+            depth = np.array(renderer.render(), dtype=np.float32)
+        finally:
+            renderer.disable_depth_rendering()
+        model = self.built.model
+        far = model.vis.map.zfar * model.stat.extent
+        depth[~np.isfinite(depth) | (depth >= 0.999 * far)] = 0.0
+        try:
+            renderer.enable_segmentation_rendering()
+            renderer.update_scene(data, camera=camera_id)
+            raw = np.array(renderer.render())
+        finally:
+            renderer.disable_segmentation_rendering()
+        ids, types = raw[..., 0], raw[..., 1]
+        is_geom = (types == _GEOM) & (ids >= 0) & (ids < model.ngeom)
+        segmentation = np.where(is_geom, self.built.geom_label[np.clip(ids, 0, model.ngeom - 1)], 0).astype(np.int32)
+        intrinsics = CameraIntrinsics.from_fov(spec.width, spec.height, np.deg2rad(spec.fovy_deg))
+        return Observation(
+            rgb=rgb, depth=depth, intrinsics=intrinsics, X_WC=camera_pose_cv(spec),
+            segmentation=segmentation, labels=dict(self.built.labels),
+        )
+
+    def render_states(self, states: NDArray[np.float64], camera: str) -> NDArray[np.uint8]:
+        """RGB frames ``uint8 (T, H, W, 3)`` of full physics states ``(T, S)``."""
+        camera_id, spec = self._camera(camera)
+        renderer = self._renderer(spec.width, spec.height)
+        model = self.built.model
+        if self._scratch is None:
+            self._scratch = mujoco.MjData(model)
+        data = self._scratch
+        frames = np.empty((states.shape[0], spec.height, spec.width, 3), dtype=np.uint8)
+        for t, state in enumerate(states):
+            mujoco.mj_setState(model, data, state, _FULL)
+            mujoco.mj_forward(model, data)
+            frames[t] = self._rgb(renderer, data, camera_id)
+        return frames

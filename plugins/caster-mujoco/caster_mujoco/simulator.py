@@ -1,0 +1,409 @@
+"""The ``mujoco`` Simulator: batched rollouts of joint-target trajectories in a MuJoCo twin.
+
+Timing. Frame ``t`` of the video clock covers ``[t/fps, (t+1)/fps)``; physics step ``n`` (of
+``timestep_s``) belongs to the frame its start time falls in, so frame ``t`` ends after
+``e_t = round((t+1) / (fps * timestep_s))`` steps. During frame ``t`` the arm's position
+actuators hold ``joint_targets[:, t]`` (clamped to the URDF limits, as a joint controller
+would) and the gripper actuator holds a finger opening of ``finger_open_m * (1 - g)`` with
+``g = gripper_targets[:, t]`` clipped to [0, 1]. Poses and joints are reported at the end of
+each frame (time ``e_t * timestep_s``), so frame 0 already shows the first target's effect.
+
+What :meth:`MujocoSimulator.rollout` reports, per candidate ``b``:
+
+- ``object_poses`` ``(B, T, M, 7)``: each movable object's body frame (its ``ObjectSpec``
+  frame ``O``) in ``W``;
+- ``ee_poses`` ``(B, T, 7)``: the robot's TCP frame in ``W`` (``X_WB * X_BT``);
+- ``joint_positions`` ``(B, T, J)``: the arm joints in the robot description's order (rad);
+- ``peak_contact_force_n`` ``(B, M)``: the largest, over every physics step, of (a) the
+  magnitude of the resultant contact force (normal plus friction, summed over the contact
+  points) between object m and the robot's bodies, and (b) the same between object m and any
+  other object k while k touches both fingers (is held). A held object's own value includes
+  the grip;
+- ``joint_limit_margin`` ``(B,)``: the smallest of ``q - lower`` and ``upper - q`` (rad) over
+  the arm joints, taken over both the commanded targets (every frame) and the simulated joint
+  positions (every physics step). A target beyond a URDF limit makes it negative even though
+  the clamped actuators keep the simulated joint inside;
+- ``unstable`` ``(B,)``: non-finite targets (that row is not simulated), a non-finite state or
+  sensor value, a speed above ``unstable_speed``, or MuJoCo resetting the row after a bad
+  acceleration (seen as its clock jumping back). Unstable rows hold NaN.
+
+State. ``snapshot`` stores the scene and MuJoCo's full integration state (``mjSTATE_INTEGRATION``:
+time, positions, velocities, actuator state, controls, warm start, ...), so a restore, also into
+a fresh instance or one holding another scene, reproduces a rollout bit for bit. Rollouts run in
+``mujoco.rollout`` on a persistent thread pool with one ``MjData`` per thread, each row starting
+from the current state and warm start, so a row's result does not depend on its batch.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+import os
+from typing import Any
+
+import mujoco
+import numpy as np
+from mujoco import rollout as mj_rollout
+from numpy.typing import NDArray
+
+from caster_core.errors import BadInputError
+from caster_core.geometry import normalize_quat
+from caster_core.specs import SceneSpec
+from caster_core.types import Observation, RolloutBatch
+from caster_mujoco.model import BuiltModel, build_model
+from caster_mujoco.specs import MujocoConfig
+
+F = NDArray[np.float64]
+
+SNAPSHOT_FORMAT = 1
+_FULL = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
+_INTEGRATION = int(mujoco.mjtState.mjSTATE_INTEGRATION)
+
+
+def _offset(model: mujoco.MjModel, spec: int, part: int) -> int:
+    """Where component ``part`` (one mjtState bit) starts inside a state vector of ``spec``."""
+    return int(mujoco.mj_stateSize(model, spec & (part - 1)))
+
+
+def diverged(
+    state: F, sensordata: F, expected_time: F, timestep_s: float, max_speed: float, *, time_index: int, qvel: slice
+) -> NDArray[np.bool_]:
+    """Rows ``(n,)`` of a rollout (``state`` ``(n, N, S)``, ``sensordata`` ``(n, N, K)``) whose
+    physics diverged: a non-finite value, a speed in ``state[..., qvel]`` above ``max_speed``,
+    or a clock (``state[..., time_index]``) that is not ``expected_time`` ``(N,)``, which is how
+    MuJoCo's automatic reset after a bad acceleration shows."""
+    bad = ~np.isfinite(state).all(axis=(1, 2)) | ~np.isfinite(sensordata).all(axis=(1, 2))
+    clock = np.nan_to_num(state[:, :, time_index], nan=-np.inf)
+    bad |= np.abs(clock - expected_time).max(axis=1) > 0.5 * timestep_s
+    speed = np.abs(np.nan_to_num(state[:, :, qvel], nan=np.inf)).max(axis=(1, 2))
+    return bad | (speed > max_speed)
+
+
+class _Schedule:
+    """The physics steps of ``T`` frames at ``fps``: ``ends`` ``(T,)`` steps done at the end of
+    each frame, ``frame_of_step`` ``(N + 1,)`` the frame whose targets step n holds (the extra
+    last step only lines the sensors up with the final state)."""
+
+    def __init__(self, num_frames: int, fps: float, timestep_s: float) -> None:
+        self.ends = np.round(np.arange(1, num_frames + 1) / (fps * timestep_s)).astype(np.int64)
+        if self.ends[0] < 1 or np.any(np.diff(self.ends) < 1):
+            raise BadInputError(
+                f"frames at {fps} fps are shorter than the physics step of {timestep_s} s",
+                "lower the fps or the simulator's timestep_s",
+            )
+        self.num_steps = int(self.ends[-1]) + 1
+        frame = np.searchsorted(self.ends, np.arange(self.num_steps), side="right")
+        self.frame_of_step = np.minimum(frame, num_frames - 1)
+
+
+class MujocoSimulator:
+    """A MuJoCo twin of a :class:`~caster_core.specs.SceneSpec` (see the module docstring)."""
+
+    def __init__(self, config: MujocoConfig) -> None:
+        self.config = config
+        self._built: BuiltModel | None = None
+        self._data: mujoco.MjData | None = None
+        self._pool: Any = None
+        self._thread_data: list[mujoco.MjData] = []
+        self._renderer: Any = None
+        self._threads = config.num_threads or os.cpu_count() or 1
+
+    # --- scene and state -----------------------------------------------------------------
+
+    @property
+    def object_names(self) -> tuple[str, ...]:
+        """The movable objects in scene order (empty before :meth:`load`)."""
+        return self._built.object_names if self._built is not None else ()
+
+    @property
+    def num_joints(self) -> int:
+        """``J``, the arm joints of the scene's robot (0 before :meth:`load`)."""
+        return self._built.num_joints if self._built is not None else 0
+
+    @property
+    def model(self) -> mujoco.MjModel:
+        """The compiled MuJoCo model (read it; changing it voids the plugin's guarantees)."""
+        return self._require().model
+
+    @property
+    def built(self) -> BuiltModel:
+        """The compiled model with the addresses the rollout reads."""
+        return self._require()
+
+    @property
+    def data(self) -> mujoco.MjData:
+        """The current state (after :meth:`load` or :meth:`restore`); rollouts never change it."""
+        self._require()
+        assert self._data is not None
+        return self._data
+
+    def _require(self) -> BuiltModel:
+        if self._built is None:
+            raise BadInputError("the mujoco simulator has no scene", "call load(scene) first")
+        return self._built
+
+    def load(self, scene: SceneSpec) -> None:
+        built = build_model(scene, self.config)
+        data = mujoco.MjData(built.model)
+        mujoco.mj_resetData(built.model, data)
+        home = built.robot.home
+        data.qpos[built.arm_qpos] = home
+        data.qpos[built.finger_qpos] = built.gripper_open_m
+        data.ctrl[: built.num_joints] = home
+        data.ctrl[built.num_joints] = built.gripper_open_m
+        mujoco.mj_forward(built.model, data)
+        self.close()
+        self._built, self._data = built, data
+
+    def snapshot(self) -> bytes:
+        built = self._require()
+        state = np.empty(mujoco.mj_stateSize(built.model, _INTEGRATION))
+        mujoco.mj_getState(built.model, self.data, state, _INTEGRATION)
+        buffer = io.BytesIO()
+        np.savez(
+            buffer,
+            format=np.array(SNAPSHOT_FORMAT),
+            scene=np.frombuffer(built.scene.model_dump_json().encode(), np.uint8),
+            config=np.frombuffer(self.config.model_dump_json().encode(), np.uint8),
+            state=state,
+        )
+        return buffer.getvalue()
+
+    def restore(self, state: bytes) -> None:
+        try:
+            with np.load(io.BytesIO(state), allow_pickle=False) as archive:
+                version = int(archive["format"])
+                scene_json = archive["scene"].tobytes().decode()
+                config_json = archive["config"].tobytes().decode()
+                vector = archive["state"].copy()
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            raise BadInputError(f"not a mujoco simulator snapshot: {type(exc).__name__}: {exc}") from exc
+        if version != SNAPSHOT_FORMAT:
+            raise BadInputError(f"snapshot format {version} is not {SNAPSHOT_FORMAT}", "take the snapshot with this version")
+        if config_json != self.config.model_dump_json():
+            raise BadInputError(
+                "the snapshot comes from a mujoco simulator with another config",
+                "restore it into a simulator built with the same config",
+            )
+        scene = SceneSpec.model_validate_json(scene_json)
+        if self._built is None or self._built.scene != scene:
+            self.load(scene)
+        built = self._require()
+        if vector.shape != (mujoco.mj_stateSize(built.model, _INTEGRATION),):
+            raise BadInputError("the snapshot's state does not fit its scene's model", "was it made by another MuJoCo version?")
+        mujoco.mj_setState(built.model, self.data, vector, _INTEGRATION)
+        mujoco.mj_forward(built.model, self.data)
+
+    def close(self) -> None:
+        """Stop the rollout threads and free the renderer (a later rollout starts them again)."""
+        if self._pool is not None:
+            self._pool.close()
+        self._pool, self._thread_data = None, []
+        if self._renderer is not None:
+            self._renderer.close()
+        self._renderer = None
+
+    def __del__(self) -> None:
+        try:
+            self.close()
+        except Exception:  # noqa: BLE001 - interpreter shutdown may have torn down mujoco already
+            pass
+
+    # --- rollout -------------------------------------------------------------------------
+
+    def rollout(self, joint_targets: F, gripper_targets: F, fps: float) -> RolloutBatch:
+        built = self._require()
+        q, g = self._check_targets(joint_targets, gripper_targets, fps)
+        out = self._simulate(q, g, fps)
+        return RolloutBatch(
+            object_names=built.object_names,
+            object_poses=out["object_poses"],
+            ee_poses=out["ee_poses"],
+            joint_positions=out["joint_positions"],
+            peak_contact_force_n=out["peak_contact_force_n"],
+            joint_limit_margin=out["joint_limit_margin"],
+            unstable=out["unstable"],
+        )
+
+    def rollout_states(self, joint_targets: F, gripper_targets: F, fps: float) -> tuple[RolloutBatch, F]:
+        """:meth:`rollout` plus the full physics state ``(B, T, S)`` (``mjSTATE_FULLPHYSICS``)
+        at the end of every frame, for rendering or inspection."""
+        built = self._require()
+        q, g = self._check_targets(joint_targets, gripper_targets, fps)
+        out = self._simulate(q, g, fps, keep_states=True)
+        batch = RolloutBatch(
+            object_names=built.object_names,
+            object_poses=out["object_poses"],
+            ee_poses=out["ee_poses"],
+            joint_positions=out["joint_positions"],
+            peak_contact_force_n=out["peak_contact_force_n"],
+            joint_limit_margin=out["joint_limit_margin"],
+            unstable=out["unstable"],
+        )
+        return batch, out["states"]
+
+    def _check_targets(self, joint_targets: F, gripper_targets: F, fps: float) -> tuple[F, F]:
+        J = self.num_joints
+        q = np.asarray(joint_targets, dtype=np.float64)
+        g = np.asarray(gripper_targets, dtype=np.float64)
+        if q.ndim != 3 or q.shape[2] != J or q.shape[1] < 1 or q.shape[0] < 1:
+            raise BadInputError(
+                f"joint_targets must be (B, T, {J}) with B, T >= 1, got shape {q.shape}",
+                f"one target per arm joint ({', '.join(self._require().robot.arm_joints)}) per frame",
+            )
+        if g.shape != q.shape[:2]:
+            raise BadInputError(f"gripper_targets must have shape {q.shape[:2]} (B, T), got shape {g.shape}")
+        if not (isinstance(fps, int | float | np.floating | np.integer) and math.isfinite(fps) and fps > 0):
+            raise BadInputError(f"fps must be positive and finite, got {fps!r}")
+        return q, g
+
+    def _ensure_pool(self) -> None:
+        if self._pool is not None:
+            return
+        model = self._require().model
+        threads = max(1, self._threads)
+        self._thread_data = [mujoco.MjData(model) for _ in range(threads)]
+        self._pool = mj_rollout.Rollout(nthread=threads if threads > 1 else 0)
+
+    def _simulate(self, q: F, g: F, fps: float, keep_states: bool = False) -> dict[str, Any]:
+        built = self._require()
+        model, data = built.model, self.data
+        B, T, J = q.shape
+        M = len(built.object_names)
+        schedule = _Schedule(T, float(fps), model.opt.timestep)
+        finite = np.isfinite(q).all(axis=(1, 2)) & np.isfinite(g).all(axis=1)
+
+        initial = np.empty(mujoco.mj_stateSize(model, _FULL))
+        mujoco.mj_getState(model, data, initial, _FULL)
+        warmstart = data.qacc_warmstart.copy()
+        time_off = _offset(model, _FULL, int(mujoco.mjtState.mjSTATE_TIME))
+        qpos_off = _offset(model, _FULL, int(mujoco.mjtState.mjSTATE_QPOS))
+        qvel_off = _offset(model, _FULL, int(mujoco.mjtState.mjSTATE_QVEL))
+
+        out: dict[str, Any] = {
+            "object_poses": np.full((B, T, M, 7), np.nan),
+            "ee_poses": np.full((B, T, 7), np.nan),
+            "joint_positions": np.full((B, T, J), np.nan),
+            "peak_contact_force_n": np.full((B, M), np.nan),
+            "joint_limit_margin": np.full(B, np.nan),
+            "unstable": ~finite,
+        }
+        if keep_states:
+            out["states"] = np.full((B, T, initial.shape[0]), np.nan)
+        rows = np.flatnonzero(finite)
+        if rows.size == 0:
+            return out
+        self._ensure_pool()
+        frames_state = schedule.ends - 1  # state[n] is recorded after step n + 1
+        frames_sensor = schedule.ends  # sensordata[n] is computed from the state before step n + 1
+        expected_time = initial[time_off] + model.opt.timestep * np.arange(1, schedule.num_steps + 1)
+        open_m = built.gripper_open_m
+        for start in range(0, rows.size, self.config.rows_per_call):
+            chunk = rows[start:start + self.config.rows_per_call]
+            n = chunk.size
+            control = np.empty((n, schedule.num_steps, model.nu))
+            control[:, :, :J] = q[chunk][:, schedule.frame_of_step]
+            control[:, :, J] = open_m * (1.0 - np.clip(g[chunk][:, schedule.frame_of_step], 0.0, 1.0))
+            control[:, :, J + 1:] = 0.0
+            state, sensordata = self._pool.rollout(
+                model, self._thread_data, np.repeat(initial[None], n, axis=0), control,
+                initial_warmstart=np.repeat(warmstart[None], n, axis=0), nstep=schedule.num_steps,
+            )
+            qpos = state[:, frames_state, qpos_off:qpos_off + model.nq]
+            sensors = sensordata[:, frames_sensor]
+            bad = diverged(
+                state, sensordata, expected_time, model.opt.timestep, self.config.unstable_speed,
+                time_index=time_off, qvel=slice(qvel_off, qvel_off + model.nv),
+            )
+            # --- poses and joints at the end of each frame
+            objects = np.stack([qpos[..., a:a + 7] for a in built.object_qpos], axis=2) if M else np.zeros((n, T, 0, 7))
+            objects[..., 3:] = normalize_quat(objects[..., 3:])
+            ee = sensors[..., built.tcp_sensor:built.tcp_sensor + 7].copy()
+            ee[..., 3:] = normalize_quat(ee[..., 3:])
+            joints = qpos[..., built.arm_qpos]
+            # --- contact forces over every step
+            peak = self._peak_forces(built, sensordata)
+            # --- joint limits over targets (every frame) and simulated joints (every step)
+            reached = state[:, :, qpos_off + built.arm_qpos]
+            margin = np.minimum(
+                np.minimum(q[chunk] - built.lower, built.upper - q[chunk]).min(axis=(1, 2)),
+                np.minimum(reached - built.lower, built.upper - reached).min(axis=(1, 2)),
+            )
+            ok = ~bad
+            good_rows = chunk[ok]
+            out["object_poses"][good_rows] = objects[ok]
+            out["ee_poses"][good_rows] = ee[ok]
+            out["joint_positions"][good_rows] = joints[ok]
+            out["peak_contact_force_n"][good_rows] = peak[ok]
+            out["joint_limit_margin"][good_rows] = margin[ok]
+            out["unstable"][chunk[bad]] = True
+            if keep_states:
+                out["states"][good_rows] = state[ok][:, frames_state]
+        return out
+
+    @staticmethod
+    def _peak_forces(built: BuiltModel, sensordata: F) -> F:
+        """``(n, M)`` peak over steps of the direct (robot) and indirect (held object) contact
+        force on each object, from sensordata ``(n, N, S)``."""
+        M = len(built.object_names)
+        n = sensordata.shape[0]
+        if M == 0:
+            return np.zeros((n, 0))
+
+        def norm3(adr: int) -> F:
+            v = sensordata[:, :, adr:adr + 3]
+            return np.sqrt(np.einsum("ijk,ijk->ij", v, v))
+
+        direct = np.stack([norm3(int(a)) for a in built.robot_force], axis=2)  # (n, N, M)
+        peak = direct.max(axis=1)
+        if M > 1:
+            found = sensordata[:, :, built.finger_found]  # (n, N, M, 2)
+            held = (found > 0).all(axis=3)  # (n, N, M)
+            for m in range(M):
+                for k in range(M):
+                    if k == m:
+                        continue
+                    via = np.where(held[:, :, k], norm3(int(built.pair_force[m, k])), 0.0)
+                    peak[:, m] = np.maximum(peak[:, m], via.max(axis=1))
+        return peak
+
+    # --- rendering -----------------------------------------------------------------------
+
+    def render(self, camera: str) -> Observation:
+        """RGB, depth (metres along the optical axis, 0 where nothing is hit) and per-object
+        segmentation (scene object index + 1, 0 for robot, table and background) of the
+        current state from the scene camera ``camera``."""
+        return self._scene_renderer().render(self.data, camera)
+
+    def render_rollout(
+        self, joint_targets: F, gripper_targets: F, fps: float, camera: str
+    ) -> NDArray[np.uint8]:
+        """RGB frames ``uint8 (T, H, W, 3)`` of one candidate, ``joint_targets`` ``(T, J)`` and
+        ``gripper_targets`` ``(T,)``, from ``camera``, each at the end of its frame. Raises
+        :class:`~caster_core.errors.BadInputError` when the candidate is unstable."""
+        q = np.asarray(joint_targets, dtype=np.float64)[None]
+        g = np.asarray(gripper_targets, dtype=np.float64)[None]
+        batch, states = self.rollout_states(q, g, fps)
+        if bool(batch.unstable[0]):
+            raise BadInputError("the trajectory is unstable in the twin; there is nothing to render", "check the targets")
+        return self._scene_renderer().render_states(states[0], camera)
+
+    def save_rollout_video(
+        self, path: str | os.PathLike[str], joint_targets: F, gripper_targets: F, fps: float, camera: str
+    ) -> NDArray[np.uint8]:
+        """:meth:`render_rollout` written to ``path`` as an mp4 at ``fps``; returns the frames."""
+        from caster_core.videofile import write_mp4
+
+        frames = self.render_rollout(joint_targets, gripper_targets, fps, camera)
+        write_mp4(path, frames, fps)
+        return frames
+
+    def _scene_renderer(self) -> Any:
+        from caster_mujoco.rendering import SceneRenderer
+
+        built = self._require()
+        if self._renderer is None or self._renderer.built is not built:
+            if self._renderer is not None:
+                self._renderer.close()
+            self._renderer = SceneRenderer(built, self.config)
+        return self._renderer

@@ -1,0 +1,91 @@
+"""The ``mujoco`` Simulator's config and spec. Light: imports neither MuJoCo nor the simulator.
+
+Pipeline stage block::
+
+    simulator: {plugin: mujoco, timestep_s: 0.002}
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field, field_validator
+
+from caster_core.plugin import Kind, PluginSpec
+from caster_core.specs import PluginConfig
+
+__all__ = ["MujocoConfig", "MUJOCO"]
+
+
+class MujocoConfig(PluginConfig):
+    """Physics, control and rendering settings of the MuJoCo twin."""
+
+    timestep_s: float = Field(
+        default=0.002, gt=0, le=0.01,
+        description="Physics step (s); each video frame is simulated as the steps that fall inside it.",
+    )
+    integrator: Literal["euler", "implicitfast", "implicit", "rk4"] = Field(
+        default="implicitfast", description="MuJoCo's numerical integrator."
+    )
+    num_threads: int | None = Field(
+        default=None, ge=1, description="Threads of mujoco.rollout; null = one per CPU core."
+    )
+    rows_per_call: int = Field(
+        default=32, ge=1,
+        description=(
+            "Candidates simulated per mujoco.rollout call. Every call records each physics step of "
+            "its rows, so this bounds memory (about rows x steps x (state + sensors) x 8 bytes)."
+        ),
+    )
+    impratio: float = Field(
+        default=10.0, ge=1,
+        description="Ratio of frictional to normal constraint impedance (elliptic cones); high values stop grasped objects slipping.",
+    )
+    arm_kp: tuple[float, ...] = Field(
+        default=(4500.0, 4500.0, 3500.0, 3500.0, 2000.0, 2000.0, 2000.0), min_length=1,
+        description="Stiffness of each arm joint's position actuator (N m/rad), one per arm joint.",
+    )
+    arm_damping_ratio: float = Field(
+        default=1.0, gt=0, description="Damping of the arm's position actuators as a ratio of critical damping."
+    )
+    gripper_force_n: float = Field(
+        default=70.0, gt=0, description="Largest force (N) the gripper actuator pulls the fingers together with."
+    )
+    finger_friction: tuple[float, float, float] = Field(
+        default=(1.5, 0.02, 0.001),
+        description="Sliding, torsional and rolling friction of the finger pads (MuJoCo combines geom pairs by their maximum).",
+    )
+    unstable_speed: float = Field(
+        default=50.0, gt=0,
+        description="A candidate whose joint speed ever exceeds this (rad/s or m/s) is flagged unstable.",
+    )
+    shadows: bool = Field(default=False, description="Render shadows (slower on a CPU renderer).")
+
+    @field_validator("arm_kp")
+    @classmethod
+    def _positive_gains(cls, value: tuple[float, ...]) -> tuple[float, ...]:
+        if any(not k > 0 for k in value):
+            raise ValueError(f"every arm_kp gain must be > 0, got {list(value)}")
+        return value
+
+    @field_validator("finger_friction")
+    @classmethod
+    def _non_negative_friction(cls, value: tuple[float, float, float]) -> tuple[float, float, float]:
+        if any(f < 0 for f in value):
+            raise ValueError(f"finger_friction must be >= 0, got {list(value)}")
+        return value
+
+
+MUJOCO = PluginSpec(
+    kind=Kind.SIMULATOR,
+    name="mujoco",
+    factory="caster_mujoco.simulator:MujocoSimulator",
+    config=MujocoConfig,
+    summary="MuJoCo twin: the Panda from its URDF, friction grasps, batched rollouts, RGB-D and segmentation renders.",
+    capabilities=frozenset({"render", "robot"}),
+    install_hint=(
+        "pip install -e plugins/caster-mujoco; rendering needs EGL (apt-get install libegl1 libgl1-mesa-dri) "
+        "or MUJOCO_GL=osmesa with libosmesa6"
+    ),
+)
+"""The ``mujoco`` simulator."""
