@@ -1,7 +1,9 @@
 """Checks for Simulators, on the tiny scene (:func:`caster_core.testing.fixtures.tiny_scene`).
 
 Joint targets are smooth random curves of 0.3 (joint units) amplitude around 0, with a gripper
-that closes part-way; the checks never assume what the joints mean.
+that closes part-way; the checks never assume what the joints mean, except the one for
+capability ``robot``: a simulator that declares it drives the arm joints of the scene robot's
+description (rad, in its order) and reports the description's TCP frame as ``ee_poses``.
 """
 
 from __future__ import annotations
@@ -10,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from caster_core.geometry import is_valid_pose
+from caster_core.geometry import compose_poses, is_valid_pose, quat_angle, quat_from_rotvec
 from caster_core.plugin import Kind
 from caster_core.specs import SceneSpec
 from caster_core.testing.contracts.base import (
@@ -203,3 +205,52 @@ def render_shapes(ctx: CheckContext) -> None:
     unknown = sorted(set(observation.labels.values()) - set(scene.object_names()))
     require(not unknown, f"segmentation labels {unknown} are not scene objects")
     expect_clear_error(lambda: simulator.render("no_such_camera"), "render('no_such_camera')")
+
+
+TCP_CONFIGURATIONS = 100
+TCP_TOLERANCE_M = 1e-3
+TCP_TOLERANCE_RAD = 1e-3
+
+
+def _tilted_base_scene() -> SceneSpec:
+    """The tiny scene with the robot base moved and turned, so that ``X_WB`` matters."""
+    scene = tiny_scene()
+    q_z = quat_from_rotvec([0.0, 0.0, 0.5])
+    base = (0.05, -0.03, 0.02, *(float(v) for v in q_z))
+    return scene.model_copy(update={"robot": scene.robot.model_copy(update={"base_pose": base})})
+
+
+@contract(Kind.SIMULATOR, requires={"robot"})
+def ee_poses_match_kinematics(ctx: CheckContext) -> None:
+    """ee_poses are Pinocchio's TCP pose (caster_core.kinematics) of the reported joint
+    positions mapped through the scene's X_WB, within 1 mm and 1 mrad, over a rollout holding
+    100 random in-limit configurations (every reported frame is compared)."""
+    from caster_core.kinematics import RobotKinematics
+    from caster_core.robots import robot_description
+
+    scene = _tilted_base_scene()
+    simulator = _loaded(ctx, scene)
+    kinematics = RobotKinematics.load(robot_description(scene.robot.name))
+    require(
+        simulator.num_joints == kinematics.num_joints,
+        f"num_joints is {simulator.num_joints}, robot '{scene.robot.name}' has {kinematics.num_joints} arm joints",
+    )
+    span = kinematics.upper - kinematics.lower
+    rng = np.random.default_rng(7)
+    q = kinematics.lower + 0.05 * span + 0.9 * span * rng.random((TCP_CONFIGURATIONS, kinematics.num_joints))
+    frames = 4
+    result = simulator.rollout(np.repeat(q[:, None], frames, axis=1), np.zeros((TCP_CONFIGURATIONS, frames)), FPS)
+    require(not result.unstable.any(), f"holding in-limit configurations was flagged unstable in rows {np.flatnonzero(result.unstable)}")
+    X_WT = compose_poses(np.asarray(scene.robot.base_pose, float), kinematics.tcp_pose(result.joint_positions))
+    position = np.linalg.norm(X_WT[..., :3] - result.ee_poses[..., :3], axis=-1)
+    rotation = quat_angle(X_WT[..., 3:], result.ee_poses[..., 3:])
+    worst = np.unravel_index(int(np.argmax(position)), position.shape)
+    require(
+        position.max() <= TCP_TOLERANCE_M,
+        f"ee_poses are up to {position.max() * 1e3:.2f} mm from the kinematics' TCP of joint_positions "
+        f"(row {worst[0]}, frame {worst[1]}); is ee_poses the TCP frame in W?",
+    )
+    require(
+        rotation.max() <= TCP_TOLERANCE_RAD,
+        f"ee_poses are turned up to {rotation.max():.4f} rad from the kinematics' TCP of joint_positions",
+    )

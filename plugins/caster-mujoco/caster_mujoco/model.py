@@ -11,8 +11,8 @@ also what renders). On top of it this module adds, all in the world frame ``W``:
   mimic tag couples), pulling with at most ``gripper_force_n``;
 - a table (a box whose top is at ``table.height``) and a floor plane 0.75 m below it;
 - one body per scene object with one collision geom per convex part from
-  :func:`caster_core.shapes.object_parts` (free-floating unless the object is ``fixed``), its
-  mass split over the parts by volume;
+  :func:`caster_core.shapes.object_parts` (free-floating unless the object is ``fixed``), of
+  uniform density and total mass ``mass_kg``;
 - the scene's cameras; sensors for the TCP pose and the contact forces the rollout reports.
 
 Collision groups: the robot collides with objects and the table but not with itself;
@@ -21,7 +21,6 @@ objects collide with everything.
 
 from __future__ import annotations
 
-import math
 import re
 from dataclasses import dataclass
 from typing import Any
@@ -144,25 +143,6 @@ def _camera_quat(camera: CameraSpec) -> F:
     return matrix_to_quat(camera_pose_cv(camera)[:3, :3] @ np.diag([1.0, -1.0, -1.0]))
 
 
-def _part_volume(part: GeomPart) -> float:
-    s = part.size
-    if part.kind == "box":
-        return s[0] * s[1] * s[2]
-    if part.kind == "cylinder":
-        return math.pi * s[0] ** 2 * s[1]
-    if part.kind == "capsule":
-        return math.pi * s[0] ** 2 * s[1] + 4.0 / 3.0 * math.pi * s[0] ** 3
-    if part.kind == "sphere":
-        return 4.0 / 3.0 * math.pi * s[0] ** 3
-    if part.kind == "ellipsoid":
-        return 4.0 / 3.0 * math.pi * s[0] * s[1] * s[2]
-    if part.kind == "mesh":
-        import trimesh
-
-        return float(trimesh.convex.convex_hull(np.asarray(part.vertices, float)).volume)
-    raise BadInputError(f"unknown geometry part kind '{part.kind}'")
-
-
 def _geom_type_and_size(part: GeomPart) -> tuple[Any, list[float]]:
     """MuJoCo geom type and size (half extents, half lengths) of a part."""
     s = list(part.size)
@@ -200,9 +180,7 @@ def _add_object(spec: mujoco.MjSpec, obj: ObjectSpec, index: int) -> None:
     body = spec.worldbody.add_body(name=f"object/{obj.name}", pos=list(obj.pose[:3]), quat=list(normalize_quat(obj.pose[3:])))
     if not obj.fixed:
         body.add_freejoint(name=f"object/{obj.name}")
-    volumes = np.array([_part_volume(p) for p in parts])
-    weights = volumes / volumes.sum() if volumes.sum() > 0 else np.full(len(parts), 1.0 / len(parts))
-    for k, (part, weight) in enumerate(zip(parts, weights)):
+    for k, part in enumerate(parts):
         geom_type, size = _geom_type_and_size(part)
         geom = body.add_geom(
             name=f"object/{obj.name}/{k}", type=geom_type, size=size,
@@ -214,8 +192,6 @@ def _add_object(spec: mujoco.MjSpec, obj: ObjectSpec, index: int) -> None:
             mesh_name = f"object/{obj.name}/{k}"
             spec.add_mesh(name=mesh_name, uservert=np.asarray(part.vertices, float).ravel().tolist())
             geom.meshname = mesh_name
-        if not obj.fixed:
-            geom.mass = float(obj.mass_kg * weight)
     del index
 
 
@@ -351,7 +327,19 @@ def build_model(scene: SceneSpec, config: MujocoConfig) -> BuiltModel:
         model = spec.compile()
     except ValueError as exc:
         raise BadInputError(f"MuJoCo cannot compile the scene: {exc}", "check the object shapes and poses") from exc
+    _set_masses(model, movable)
     return _index(model, robot, scene)
+
+
+def _set_masses(model: mujoco.MjModel, movable: list[ObjectSpec]) -> None:
+    """Scale each object's mass and inertia (computed by MuJoCo from its parts at uniform
+    density) to its ``mass_kg``, then refresh the model's derived constants."""
+    for obj in movable:
+        body = model.body(f"object/{obj.name}").id
+        scale = obj.mass_kg / float(model.body_mass[body])
+        model.body_mass[body] *= scale
+        model.body_inertia[body] *= scale
+    mujoco.mj_setConst(model, mujoco.MjData(model))
 
 
 def _sensor_adr(model: mujoco.MjModel, name: str) -> int:
