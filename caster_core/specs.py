@@ -3,37 +3,44 @@
 Every model forbids unknown fields and describes every field, so the generated JSON Schemas in
 ``schemas/`` document the formats and editors can validate YAML. The pipeline's ``stages`` block
 is typed per installed plugin at run time (see :mod:`caster_core.pipeline.spec`); here it is a
-plain mapping.
+plain mapping. The scene format lives in :mod:`caster_core.scene` and is re-exported here.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import Field, model_validator
 
-FORMAT_VERSION = 1
-
-Vec3 = Annotated[tuple[float, float, float], Field(description="x, y, z")]
-Pose7 = Annotated[
-    tuple[float, float, float, float, float, float, float],
-    Field(description="[x, y, z, qw, qx, qy, qz]: position (m) and scalar-first unit quaternion"),
-]
-IDENTITY_POSE7 = (0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0)
-
-
-class StrictModel(BaseModel):
-    """Base of every spec: unknown fields are errors, instances are immutable."""
-
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-    @classmethod
-    def __pydantic_init_subclass__(cls, **kwargs: Any) -> None:
-        super().__pydantic_init_subclass__(**kwargs)
-        undocumented = [name for name, f in cls.model_fields.items() if not f.description]
-        if undocumented:
-            raise TypeError(f"{cls.__qualname__}: every field needs a description; missing: {undocumented}")
+from caster_core.scene import (  # noqa: F401  (the scene format, re-exported for `from caster_core.specs import ...`)
+    CONTAINER_TYPES,
+    PRIMITIVE_TYPES,
+    BasketShape,
+    BowlShape,
+    BoxShape,
+    BucketShape,
+    CameraSpec,
+    CapsuleShape,
+    CylinderShape,
+    EllipsoidShape,
+    HingeSpec,
+    ImageTexture,
+    IntrinsicsSpec,
+    MeshShape,
+    ObjectSpec,
+    PanShape,
+    ProceduralTexture,
+    RobotSpec,
+    SceneSpec,
+    Shape,
+    SphereShape,
+    TableSpec,
+    Texture,
+    ToasterShape,
+    TrayShape,
+)
+from caster_core.specbase import FORMAT_VERSION, IDENTITY_POSE7, Pose7, StrictModel, Vec3  # noqa: F401
 
 
 class PluginConfig(StrictModel):
@@ -42,110 +49,6 @@ class PluginConfig(StrictModel):
 
 class EmptyConfig(PluginConfig):
     """Config of a plugin that takes no settings."""
-
-
-# --- scenes -----------------------------------------------------------------------------------
-
-
-class BoxShape(StrictModel):
-    type: Literal["box"] = Field(description="Shape tag.")
-    size: Vec3 = Field(description="Full edge lengths along the object's x, y, z (m).")
-
-
-class CylinderShape(StrictModel):
-    type: Literal["cylinder"] = Field(description="Shape tag.")
-    radius: float = Field(gt=0, description="Radius (m).")
-    height: float = Field(gt=0, description="Full height along the object's z (m).")
-
-
-class CapsuleShape(StrictModel):
-    type: Literal["capsule"] = Field(description="Shape tag.")
-    radius: float = Field(gt=0, description="Radius (m).")
-    length: float = Field(gt=0, description="Length of the cylindrical part along z (m).")
-
-
-class SphereShape(StrictModel):
-    type: Literal["sphere"] = Field(description="Shape tag.")
-    radius: float = Field(gt=0, description="Radius (m).")
-
-
-class EllipsoidShape(StrictModel):
-    type: Literal["ellipsoid"] = Field(description="Shape tag.")
-    radii: Vec3 = Field(description="Semi-axes along the object's x, y, z (m).")
-
-
-class MeshShape(StrictModel):
-    type: Literal["mesh"] = Field(description="Shape tag.")
-    path: Path = Field(description="Mesh file (STL, OBJ, ...), relative to the scene file.")
-    scale: float = Field(default=1.0, gt=0, description="Uniform scale applied to the mesh.")
-    convex_decomposition: bool = Field(
-        default=False, description="Split a concave mesh into convex parts for collision."
-    )
-
-
-Shape = Annotated[
-    BoxShape | CylinderShape | CapsuleShape | SphereShape | EllipsoidShape | MeshShape,
-    Field(discriminator="type"),
-]
-
-
-class ObjectSpec(StrictModel):
-    """A rigid object on the table."""
-
-    name: str = Field(min_length=1, description="Unique object name, used by tasks and tracks.")
-    shape: Shape = Field(description="Geometry of the object.")
-    pose: Pose7 = Field(description="Initial pose X_WO in the world frame.")
-    mass_kg: float = Field(default=0.1, gt=0, description="Mass (kg).")
-    friction: float = Field(default=1.0, ge=0, description="Sliding friction coefficient.")
-    rgba: tuple[float, float, float, float] = Field(
-        default=(0.7, 0.7, 0.7, 1.0), description="Colour, components in [0, 1]."
-    )
-    fixed: bool = Field(default=False, description="A fixture welded to the world (does not move).")
-
-
-class TableSpec(StrictModel):
-    size: tuple[float, float] = Field(default=(1.2, 0.8), description="Table top extent in x, y (m).")
-    center: tuple[float, float] = Field(default=(0.5, 0.0), description="Table top centre in W, x, y (m).")
-    height: float = Field(default=0.0, description="Height of the table top in W (m).")
-    friction: float = Field(default=1.0, ge=0, description="Sliding friction of the top.")
-
-
-class RobotSpec(StrictModel):
-    name: str = Field(default="panda", description="Robot model by name (the Franka Panda for now).")
-    base_pose: Pose7 = Field(default=IDENTITY_POSE7, description="X_WB, the robot base in the world frame.")
-
-
-class CameraSpec(StrictModel):
-    """A named pinhole camera; OpenCV axes (x right, y down, z forward)."""
-
-    name: str = Field(min_length=1, description="Camera name.")
-    width: int = Field(default=640, gt=0, description="Image width (px).")
-    height: int = Field(default=480, gt=0, description="Image height (px).")
-    fovy_deg: float = Field(default=45.0, gt=0, lt=180, description="Vertical field of view (deg).")
-    position: Vec3 = Field(description="Camera centre in W (m).")
-    look_at: Vec3 = Field(description="Point in W the optical axis passes through (m).")
-
-
-class SceneSpec(StrictModel):
-    """A tabletop scene: the robot, the table, objects and cameras, all in the world frame W."""
-
-    format: Literal[1] = Field(default=FORMAT_VERSION, description="Scene format version.")
-    robot: RobotSpec = Field(default_factory=RobotSpec, description="The robot arm.")
-    table: TableSpec = Field(default_factory=TableSpec, description="The table.")
-    objects: tuple[ObjectSpec, ...] = Field(default=(), description="Objects in the scene.")
-    cameras: tuple[CameraSpec, ...] = Field(default=(), description="Named cameras.")
-
-    @model_validator(mode="after")
-    def _unique_names(self) -> SceneSpec:
-        for what, items in (("object", self.objects), ("camera", self.cameras)):
-            names = [item.name for item in items]
-            duplicates = sorted({n for n in names if names.count(n) > 1})
-            if duplicates:
-                raise ValueError(f"duplicate {what} names: {duplicates}")
-        return self
-
-    def object_names(self) -> tuple[str, ...]:
-        return tuple(o.name for o in self.objects)
 
 
 # --- tasks ------------------------------------------------------------------------------------

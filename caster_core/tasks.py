@@ -1,34 +1,113 @@
 """Finding a task: by name in the installed task suites, or from a task YAML file.
 
 In a task file, ``scene`` is either the scene inline or the path of a scene YAML file,
-relative to the task file.
+relative to the task file. Mesh and texture paths in a scene are relative to the file the
+scene is written in; loading makes them absolute and runs the scene's physical checks
+(:func:`caster_core.scene.check_scene`), so errors name the object and the field.
 """
 
 from __future__ import annotations
 
 import difflib
 from pathlib import Path
+from typing import Any, TypeVar
 
-from caster_core.errors import UnknownPluginError
+from pydantic import BaseModel, ValidationError
+
+from caster_core.errors import SpecError, UnknownPluginError
 from caster_core.plugin import Kind
 from caster_core.registry import Registry
+from caster_core.scene import FieldError, check_scene, field_message, item_label, resolve_scene_paths
 from caster_core.specs import SceneSpec, TaskSpec
-from caster_core.yamlio import load_model, load_yaml, validate
+from caster_core.yamlio import format_location, load_yaml, validation_message
+
+M = TypeVar("M", bound=BaseModel)
+
+SCENE_HINT = "see docs/scenes.md, or run `caster pipeline schema --out DIR` for the scene format"
+TASK_HINT = "run `caster pipeline schema` for the task format"
+
+
+def _named_item(data: Any, loc: tuple[Any, ...]) -> tuple[str, str | None]:
+    """('object' or 'camera', its name) for the list item of ``data`` that ``loc`` points into."""
+    kind, name, node = "object", None, data
+    for key in loc:
+        if isinstance(node, dict) and key in ("objects", "cameras"):
+            kind = "object" if key == "objects" else "camera"
+        if isinstance(node, dict) and isinstance(key, str):
+            node = node.get(key)
+        elif isinstance(node, list | tuple) and isinstance(key, int) and 0 <= key < len(node):
+            node = node[key]
+            if isinstance(node, dict) and isinstance(node.get("name"), str):
+                name = node["name"]
+        else:
+            break
+    return kind, name
+
+
+def _without_tags(data: Any, loc: tuple[Any, ...]) -> tuple[Any, ...]:
+    """``loc`` without the tags pydantic inserts for tagged unions (``shape.pan.radius`` ->
+    ``shape.radius``)."""
+    out, node = [], data
+    for key in loc:
+        if isinstance(node, dict) and isinstance(key, str) and key not in node and node.get("type") == key:
+            continue
+        out.append(key)
+        if isinstance(node, dict) and isinstance(key, str):
+            node = node.get(key)
+        elif isinstance(node, list | tuple) and isinstance(key, int) and 0 <= key < len(node):
+            node = node[key]
+        else:
+            node = None
+    return tuple(out)
+
+
+def validate_spec(model: type[M], data: Any, source: str, hint: str) -> M:
+    """``model.model_validate(data)``; a failure is a :class:`SpecError` naming the dotted
+    field path and, inside ``objects`` or ``cameras``, the item's name."""
+    try:
+        return model.model_validate(data)
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        raw_loc = tuple(first["loc"])
+        cause = (first.get("ctx") or {}).get("error")
+        if isinstance(cause, FieldError):
+            loc = _without_tags(data, raw_loc + cause.loc)
+            kind, name = _named_item(data, loc)
+            message = field_message(source, format_location(loc), cause.item or name, cause.reason, kind)
+        else:
+            loc = _without_tags(data, raw_loc)
+            kind, name = _named_item(data, loc)
+            message = validation_message(exc, source)
+            where = f"{source}: {format_location(raw_loc)}: "
+            message = message.replace(where, f"{source}: {format_location(loc)}{item_label(kind, name)}: ", 1)
+        raise SpecError(message, hint) from exc
 
 
 def load_scene_file(path: Path) -> SceneSpec:
-    """A scene from its YAML file."""
-    return load_model(SceneSpec, path, "run `caster pipeline schema` for the scene format")
+    """A scene from its YAML file: validated, mesh and texture paths made absolute against the
+    file's folder, and checked (:func:`caster_core.scene.check_scene`)."""
+    scene = validate_spec(SceneSpec, load_yaml(path), str(path), SCENE_HINT)
+    scene = resolve_scene_paths(scene, path.parent)
+    check_scene(scene, source=str(path))
+    return scene
 
 
 def load_task_file(path: Path) -> TaskSpec:
-    """A task from its YAML file; a string ``scene`` is loaded from that file."""
+    """A task from its YAML file; a string ``scene`` is loaded from that file (relative to the
+    task file), an inline scene has its paths resolved against the task file's folder."""
     data = load_yaml(path)
+    inline = True
     if isinstance(data, dict) and isinstance(data.get("scene"), str):
         data = dict(data)
         scene_path = Path(data["scene"])
         data["scene"] = load_scene_file(scene_path if scene_path.is_absolute() else path.parent / scene_path).model_dump()
-    return validate(TaskSpec, data, str(path), "run `caster pipeline schema` for the task format")
+        inline = False
+    task = validate_spec(TaskSpec, data, str(path), TASK_HINT)
+    if inline:
+        scene = resolve_scene_paths(task.scene, path.parent)
+        check_scene(scene, source=str(path), prefix="scene.")
+        task = task.model_copy(update={"scene": scene})
+    return task
 
 
 def task_names(registry: Registry) -> dict[str, str]:
