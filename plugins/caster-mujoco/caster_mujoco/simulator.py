@@ -24,7 +24,8 @@ What :meth:`MujocoSimulator.rollout` reports, per candidate ``b``:
   positions (every physics step). A target beyond a URDF limit makes it negative even though
   the clamped actuators keep the simulated joint inside;
 - ``unstable`` ``(B,)``: non-finite targets (that row is not simulated), a non-finite state or
-  sensor value, a speed above ``unstable_speed``, or MuJoCo resetting the row after a bad
+  sensor value, a speed above ``unstable_speed_m_s`` or a spin above
+  ``unstable_spin_rad_s``, or MuJoCo resetting the row after a bad
   acceleration (seen as its clock jumping back). Unstable rows hold NaN.
 
 State. ``snapshot`` stores the scene and MuJoCo's full integration state (``mjSTATE_INTEGRATION``:
@@ -65,18 +66,32 @@ def _offset(model: mujoco.MjModel, spec: int, part: int) -> int:
     return int(mujoco.mj_stateSize(model, spec & (part - 1)))
 
 
+def speed_limits(model: mujoco.MjModel, linear_m_s: float, angular_rad_s: float) -> F:
+    """``(nv,)`` the largest plausible speed of each degree of freedom: ``linear_m_s`` for slide
+    joints and the translation of free joints, ``angular_rad_s`` for every rotation."""
+    limits = np.full(model.nv, angular_rad_s)
+    for joint in range(model.njnt):
+        kind, dof = int(model.jnt_type[joint]), int(model.jnt_dofadr[joint])
+        if kind == int(mujoco.mjtJoint.mjJNT_FREE):
+            limits[dof:dof + 3] = linear_m_s
+        elif kind == int(mujoco.mjtJoint.mjJNT_SLIDE):
+            limits[dof] = linear_m_s
+    return limits
+
+
 def diverged(
-    state: F, sensordata: F, expected_time: F, timestep_s: float, max_speed: float, *, time_index: int, qvel: slice
+    state: F, sensordata: F, expected_time: F, timestep_s: float, max_speed: F, *, time_index: int, qvel: slice
 ) -> NDArray[np.bool_]:
     """Rows ``(n,)`` of a rollout (``state`` ``(n, N, S)``, ``sensordata`` ``(n, N, K)``) whose
-    physics diverged: a non-finite value, a speed in ``state[..., qvel]`` above ``max_speed``,
-    or a clock (``state[..., time_index]``) that is not ``expected_time`` ``(N,)``, which is how
-    MuJoCo's automatic reset after a bad acceleration shows."""
+    physics diverged: a non-finite value, a speed in ``state[..., qvel]`` above ``max_speed``
+    (a scalar or one limit per velocity), or a clock (``state[..., time_index]``) that is not
+    ``expected_time`` ``(N,)``, which is how MuJoCo's automatic reset after a bad acceleration
+    shows."""
     bad = ~np.isfinite(state).all(axis=(1, 2)) | ~np.isfinite(sensordata).all(axis=(1, 2))
     clock = np.nan_to_num(state[:, :, time_index], nan=-np.inf)
     bad |= np.abs(clock - expected_time).max(axis=1) > 0.5 * timestep_s
-    speed = np.abs(np.nan_to_num(state[:, :, qvel], nan=np.inf)).max(axis=(1, 2))
-    return bad | (speed > max_speed)
+    speed = np.abs(np.nan_to_num(state[:, :, qvel], nan=np.inf))
+    return bad | (speed > max_speed).any(axis=(1, 2))
 
 
 class _Schedule:
@@ -257,6 +272,30 @@ class MujocoSimulator:
             raise BadInputError(f"fps must be positive and finite, got {fps!r}")
         return q, g
 
+    def controls(self, joint_targets: F, gripper_targets: F, fps: float) -> F:
+        """The per-step actuator controls ``(B, N + 1, nu)`` a rollout of these targets feeds
+        ``mujoco.rollout`` (arm joint targets in rad, then the finger opening in m), ``N`` being
+        the physics steps of the ``T`` frames plus one step that lines the sensors up with the
+        last state."""
+        q, g = self._check_targets(joint_targets, gripper_targets, fps)
+        return self._controls(q, g, _Schedule(q.shape[1], float(fps), self.model.opt.timestep))
+
+    def initial_state(self) -> tuple[F, F]:
+        """The current state as ``mujoco.rollout`` takes it: the ``mjSTATE_FULLPHYSICS`` vector
+        ``(S,)`` and the warm start ``(nv,)``."""
+        built = self._require()
+        state = np.empty(mujoco.mj_stateSize(built.model, _FULL))
+        mujoco.mj_getState(built.model, self.data, state, _FULL)
+        return state, self.data.qacc_warmstart.copy()
+
+    def _controls(self, q: F, g: F, schedule: _Schedule) -> F:
+        built = self._require()
+        J = built.num_joints
+        control = np.zeros((q.shape[0], schedule.num_steps, built.model.nu))
+        control[:, :, :J] = q[:, schedule.frame_of_step]
+        control[:, :, J] = built.gripper_open_m * (1.0 - np.clip(g[:, schedule.frame_of_step], 0.0, 1.0))
+        return control
+
     def _ensure_pool(self) -> None:
         if self._pool is not None:
             return
@@ -267,15 +306,13 @@ class MujocoSimulator:
 
     def _simulate(self, q: F, g: F, fps: float, keep_states: bool = False) -> dict[str, Any]:
         built = self._require()
-        model, data = built.model, self.data
+        model = built.model
         B, T, J = q.shape
         M = len(built.object_names)
         schedule = _Schedule(T, float(fps), model.opt.timestep)
         finite = np.isfinite(q).all(axis=(1, 2)) & np.isfinite(g).all(axis=1)
 
-        initial = np.empty(mujoco.mj_stateSize(model, _FULL))
-        mujoco.mj_getState(model, data, initial, _FULL)
-        warmstart = data.qacc_warmstart.copy()
+        initial, warmstart = self.initial_state()
         time_off = _offset(model, _FULL, int(mujoco.mjtState.mjSTATE_TIME))
         qpos_off = _offset(model, _FULL, int(mujoco.mjtState.mjSTATE_QPOS))
         qvel_off = _offset(model, _FULL, int(mujoco.mjtState.mjSTATE_QVEL))
@@ -297,14 +334,11 @@ class MujocoSimulator:
         frames_state = schedule.ends - 1  # state[n] is recorded after step n + 1
         frames_sensor = schedule.ends  # sensordata[n] is computed from the state before step n + 1
         expected_time = initial[time_off] + model.opt.timestep * np.arange(1, schedule.num_steps + 1)
-        open_m = built.gripper_open_m
+        max_speed = speed_limits(model, self.config.unstable_speed_m_s, self.config.unstable_spin_rad_s)
         for start in range(0, rows.size, self.config.rows_per_call):
             chunk = rows[start:start + self.config.rows_per_call]
             n = chunk.size
-            control = np.empty((n, schedule.num_steps, model.nu))
-            control[:, :, :J] = q[chunk][:, schedule.frame_of_step]
-            control[:, :, J] = open_m * (1.0 - np.clip(g[chunk][:, schedule.frame_of_step], 0.0, 1.0))
-            control[:, :, J + 1:] = 0.0
+            control = self._controls(q[chunk], g[chunk], schedule)
             state, sensordata = self._pool.rollout(
                 model, self._thread_data, np.repeat(initial[None], n, axis=0), control,
                 initial_warmstart=np.repeat(warmstart[None], n, axis=0), nstep=schedule.num_steps,
@@ -312,7 +346,7 @@ class MujocoSimulator:
             qpos = state[:, frames_state, qpos_off:qpos_off + model.nq]
             sensors = sensordata[:, frames_sensor]
             bad = diverged(
-                state, sensordata, expected_time, model.opt.timestep, self.config.unstable_speed,
+                state, sensordata, expected_time, model.opt.timestep, max_speed,
                 time_index=time_off, qvel=slice(qvel_off, qvel_off + model.nv),
             )
             # --- poses and joints at the end of each frame

@@ -55,9 +55,13 @@ class MujocoConfig(PluginConfig):
         default=(1.5, 0.02, 0.001),
         description="Sliding, torsional and rolling friction of the finger pads (MuJoCo combines geom pairs by their maximum).",
     )
-    unstable_speed: float = Field(
-        default=50.0, gt=0,
-        description="A candidate whose joint speed ever exceeds this (rad/s or m/s) is flagged unstable.",
+    unstable_speed_m_s: float = Field(
+        default=20.0, gt=0,
+        description="A candidate in which anything ever moves faster than this (m/s; free and sliding joints) is flagged unstable.",
+    )
+    unstable_spin_rad_s: float = Field(
+        default=300.0, gt=0,
+        description="A candidate in which anything ever turns faster than this (rad/s; hinges and free rotations) is flagged unstable.",
     )
     shadows: bool = Field(default=False, description="Render shadows (slower on a CPU renderer).")
 

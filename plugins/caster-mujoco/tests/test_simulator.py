@@ -10,7 +10,7 @@ from caster_core.errors import BadInputError
 from caster_core.shapes import GeomPart
 from caster_core.specs import BoxShape, ObjectSpec, RobotSpec, SceneSpec, SphereShape
 from caster_core.testing.fixtures import tiny_scene
-from caster_mujoco.simulator import MujocoSimulator, diverged
+from caster_mujoco.simulator import MujocoSimulator, diverged, speed_limits
 from caster_mujoco.specs import MujocoConfig
 
 FPS = 24.0
@@ -127,7 +127,7 @@ def test_clear_errors(make_simulator) -> None:
 
 
 def test_fast_motion_is_flagged_at_a_low_speed_limit(make_simulator) -> None:
-    simulator = make_simulator(tiny_scene(), unstable_speed=0.5)
+    simulator = make_simulator(tiny_scene(), unstable_spin_rad_s=0.5)
     q, g = hold(simulator, 12, batch=2)
     q[1, 2:, 0] += 1.0  # a 1 rad jump of joint 1
     result = simulator.rollout(q, g, FPS)
@@ -146,3 +146,15 @@ def test_diverged_rows() -> None:
     state[3, 2, 5] = 100.0  # an explosion
     flags = diverged(state, sensors, dt * np.arange(1, N + 1), dt, 50.0, time_index=0, qvel=slice(4, 6))
     assert flags.tolist() == [False, True, True, True]
+
+
+def test_speed_limits_by_kind_of_motion(make_simulator) -> None:
+    simulator = make_simulator(tiny_scene())
+    model = simulator.model
+    limits = speed_limits(model, 20.0, 300.0)
+    built = simulator.built
+    assert (limits[built.arm_dof] == 300.0).all()
+    fingers = [int(model.joint(name).dofadr[0]) for name in built.robot.finger_joints]
+    assert (limits[fingers] == 20.0).all()
+    block = int(model.joint("object/block").dofadr[0])
+    assert limits[block:block + 6].tolist() == [20.0] * 3 + [300.0] * 3
