@@ -102,7 +102,8 @@ class RobotKinematics:
     """Forward and inverse kinematics of an arm's ``J`` joints, in the base frame ``B``.
 
     Build it with :meth:`load`. ``lower``/``upper`` ``(J,)`` are the URDF joint limits (rad),
-    ``joint_names`` the arm joints in order, ``model`` the reduced Pinocchio model.
+    ``joint_names`` the arm joints in order, ``model`` the reduced Pinocchio model. An instance
+    keeps one Pinocchio ``Data`` for its work: use one instance per thread.
     """
 
     def __init__(self, description: RobotDescription, model: pin.Model) -> None:

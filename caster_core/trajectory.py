@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -222,9 +223,9 @@ def fit_spline(
     Rotations are fitted as rotation vectors relative to a base rotation (the first control
     rotation, which the spline uses the same way): starting from the first sample's rotation,
     the base is moved to the fitted first control rotation and the fit repeated until they
-    agree (a few rounds). Fitting a spline's own samples gives back its control poses; a
-    smooth path is matched to well under a millimetre by a dozen control points over 5 s
-    (tests/test_trajectory.py states the figure it checks).
+    agree (a few rounds). Fitting a spline's own samples gives back its control poses. The
+    smooth 5 s path of tests/test_trajectory.py (swings of 0.1-0.15 m, turning up to 0.8 rad)
+    is matched within 1.3 mm and 0.7 mrad by 12 control points, 0.6 mm and 0.4 mrad by 16.
     """
     poses = np.asarray(X_WT, dtype=np.float64)
     times = np.asarray(times_s, dtype=np.float64)
@@ -585,7 +586,7 @@ class TrajectoryParameterization:
         kinematics: RobotKinematics,
         X_WB: ArrayLike,
         q_start: ArrayLike,
-        **ik_options: float,
+        **ik_options: Any,
     ) -> JointPlan:
         """Joint targets for decision vectors ``(B, D)``: each TCP path on the video clock is
         taken into the base frame (``X_BT = inv(X_WB) * X_WT``; ``X_WB`` ``(7,)`` or 4x4 from
@@ -597,7 +598,7 @@ class TrajectoryParameterization:
         X_WT = self.tcp_paths(v)
         X_BW = invert_pose(_as_pose(X_WB, "X_WB"))
         X_BT = compose_poses(X_BW[None, None], X_WT)
-        ik = kinematics.solve_ik_batch(X_BT, q_start, **ik_options)  # type: ignore[arg-type]
+        ik = kinematics.solve_ik_batch(X_BT, q_start, **ik_options)
         return JointPlan(
             joint_targets=ik.q,
             gripper_targets=self.gripper_commands(v),
