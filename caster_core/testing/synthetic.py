@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 from caster_core.errors import BadInputError
 from caster_core.geometry import invert_pose, matrix_to_pose, transform_points
 from caster_core.specs import CameraSpec, SceneSpec, TaskSpec
-from caster_core.testing.fixtures import look_at, tiny_task
+from caster_core.testing.fixtures import tiny_task
 from caster_core.types import CameraIntrinsics, ObjectTrack, Observation, Video
 
 __all__ = [
@@ -60,8 +60,7 @@ def camera_of(scene: SceneSpec, name: str) -> tuple[CameraIntrinsics, F]:
     if name not in cameras:
         raise BadInputError(f"no camera named '{name}' in the scene; cameras: {sorted(cameras) or 'none'}")
     camera: CameraSpec = cameras[name]
-    intrinsics = CameraIntrinsics.from_fov(camera.width, camera.height, np.deg2rad(camera.fovy_deg))
-    return intrinsics, look_at(np.asarray(camera.position, float), np.asarray(camera.look_at, float))
+    return camera.intrinsics(), camera.X_WC()
 
 
 def project(points_W: F, intrinsics: CameraIntrinsics, X_WC: F) -> tuple[F, F]:
@@ -95,7 +94,13 @@ def object_radius(shape: Any) -> float:
         return float(shape.radius)
     if kind == "ellipsoid":
         return float(max(shape.radii[0], shape.radii[1]))
-    return 0.05 * float(shape.scale)  # a mesh: no geometry is read here
+    if kind == "mesh":
+        return 0.05 * float(shape.scale)  # no geometry is read here
+    from caster_core.shapes import part_aabb, shape_parts  # a container: its parts' footprint
+
+    boxes = [part_aabb(part) for part in shape_parts(shape)]
+    extent = np.max([b[1] for b in boxes], axis=0) - np.min([b[0] for b in boxes], axis=0)
+    return 0.5 * float(max(extent[0], extent[1]))
 
 
 def scene_poses(scene: SceneSpec) -> tuple[tuple[str, ...], F]:
