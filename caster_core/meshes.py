@@ -59,7 +59,7 @@ def _coal_hull(points: F):  # noqa: ANN202 - coal.Convex
         raise DegenerateHullError(f"{len(points)} distinct points span no volume")
     centred = points - points.mean(axis=0)
     singular = np.linalg.svd(centred, compute_uv=False)
-    if singular[0] <= 0 or singular[2] < 1e-7 * singular[0]:
+    if singular[0] <= 0 or singular[2] < 1e-5 * singular[0]:  # well clear of what makes qhull abort
         raise DegenerateHullError("the points are flat or on a line: they span no volume")
     vector = coal.StdVec_Vec3s()
     vector.extend(list(np.ascontiguousarray(points, dtype=np.float64)))

@@ -28,7 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import Field, model_validator
 
-from caster_core.errors import MissingFileError, SpecError
+from caster_core.errors import BadInputError, MissingFileError, SpecError
 from caster_core.geometry import invert_pose, matrix_to_pose, pose_to_matrix, quat_from_rotvec, quat_to_matrix
 from caster_core.specbase import FORMAT_VERSION, IDENTITY_POSE7, Pose7, StrictModel, Vec3
 from caster_core.types import CameraIntrinsics
@@ -654,7 +654,7 @@ def check_scene(
             parts.append(shapes.shape_parts(obj.shape, base_dir))
         except MissingFileError as exc:
             raise MissingFileError(field_message(source, f"{prefix}objects[{i}].shape.path", obj.name, exc.message), exc.hint) from exc
-        except SpecError as exc:
+        except BadInputError as exc:  # an unreadable or flat mesh
             raise SpecError(field_message(source, f"{prefix}objects[{i}].shape", obj.name, exc.message), exc.hint) from exc
     poses = initial_poses(scene)
     placed = [shapes.place_parts(p, poses[o.name]) for o, p in zip(scene.objects, parts)]
