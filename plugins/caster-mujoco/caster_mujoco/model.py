@@ -11,8 +11,11 @@ also what renders). On top of it this module adds, all in the world frame ``W``:
   mimic tag couples), pulling with at most ``gripper_force_n``;
 - a table (a box whose top is at ``table.height``) and a floor plane 0.75 m below it;
 - one body per scene object with one collision geom per convex part from
-  :func:`caster_core.shapes.object_parts` (free-floating unless the object is ``fixed``), of
-  uniform density and total mass ``mass_kg``;
+  :func:`caster_core.shapes.object_parts`, of uniform density and total mass ``mass_kg``:
+  free-floating, welded to the world (``fixed``), or a child of its parent object's body
+  turning on a hinge joint (``attached``: axis, anchor, range, damping, dry friction); a
+  hinged part does not collide with its parent (MuJoCo's parent filter), only the range stops
+  it; textures become materials (:mod:`caster_mujoco.looks`);
 - the scene's cameras; sensors for the TCP pose and the contact forces the rollout reports.
 
 Collision groups: the robot collides with objects and the table but not with itself;
@@ -30,10 +33,18 @@ import numpy as np
 from numpy.typing import NDArray
 
 from caster_core.errors import BadInputError
-from caster_core.geometry import matrix_to_quat, normalize_quat
+from caster_core.geometry import (
+    compose_poses,
+    invert_pose,
+    matrix_to_quat,
+    normalize_quat,
+    quat_to_matrix,
+    transform_points,
+)
 from caster_core.robots import RobotDescription, robot_description
 from caster_core.shapes import GeomPart, object_parts
 from caster_core.specs import CameraSpec, ObjectSpec, SceneSpec
+from caster_mujoco.looks import add_material, add_texture
 from caster_mujoco.specs import MujocoConfig
 
 I = NDArray[np.int64]
@@ -43,6 +54,7 @@ URDF_COMPILER = '<mujoco><compiler strippath="false" discardvisual="true" fusest
 TABLE_THICKNESS_M = 0.04
 FLOOR_BELOW_TABLE_M = 0.75
 ARM_ARMATURE = 0.1  # kg m^2: reflected rotor inertia of the Panda's joints; keeps stiff gains stable
+HINGE_ARMATURE = 1e-4  # kg m^2: keeps light hinged lids and doors stable at a 2 ms step
 GRIPPER_KP = 2000.0  # N/m on the finger-average tendon
 GRIPPER_KV = 200.0  # N s/m: the fingers close at about GRIPPER_KP * 0.04 / GRIPPER_KV = 0.4 m/s
 OBJECT_SPIN_FRICTION = (0.005, 0.0001)  # torsional, rolling
@@ -66,8 +78,10 @@ class BuiltModel:
     """A compiled model and where the rollout finds things in it.
 
     ``arm_qpos``/``arm_dof`` ``(J,)`` addresses of the arm joints; ``lower``/``upper`` ``(J,)``
-    their URDF limits (rad); ``object_qpos`` ``(M,)`` start of each movable object's free joint
-    (position then scalar-first quaternion); ``tcp_sensor`` start of 7 sensor values, TCP
+    their URDF limits (rad); ``object_qpos`` ``(M,)`` start of each free object's joint
+    (position then scalar-first quaternion), -1 for hinged objects, whose pose is instead at
+    ``object_sensor`` ``(M,)`` (7 sensor values, -1 for free objects); ``hinges`` hinged object
+    -> (qpos address, initial angle rad); ``tcp_sensor`` start of 7 sensor values, TCP
     position and quaternion in ``W``; ``robot_force`` ``(M,)`` start of the 3-vector net
     contact force between object m and the robot; ``finger_found`` ``(M, 2)`` start of the
     contact counts between object m and the left/right finger; ``pair_force`` ``(M, M)`` start
@@ -86,6 +100,8 @@ class BuiltModel:
     upper: F
     object_names: tuple[str, ...]
     object_qpos: I
+    object_sensor: I
+    hinges: dict[str, tuple[int, float]]
     tcp_sensor: int
     robot_force: I
     finger_found: I
@@ -121,26 +137,20 @@ def _subtree(body: Any) -> list[Any]:
     return out
 
 
-def camera_pose_cv(camera: CameraSpec) -> F:
-    """``X_WC`` (4x4) of a scene camera with OpenCV axes (x right, y down, z forward); image up
-    is world z (world y when the camera looks straight up or down)."""
-    position = np.asarray(camera.position, float)
-    z = np.asarray(camera.look_at, float) - position
-    if np.linalg.norm(z) < 1e-9:
-        raise BadInputError(f"camera '{camera.name}': look_at equals position", "put the target somewhere else")
-    z /= np.linalg.norm(z)
-    up = np.array([0.0, 0.0, 1.0]) if abs(float(z[2])) < 1.0 - 1e-9 else np.array([0.0, 1.0, 0.0])
-    x = np.cross(z, up)
-    x /= np.linalg.norm(x)
-    X_WC = np.eye(4)
-    X_WC[:3, :3] = np.stack([x, np.cross(z, x), z], axis=1)
-    X_WC[:3, 3] = position
-    return X_WC
-
-
-def _camera_quat(camera: CameraSpec) -> F:
-    """MuJoCo camera orientation in ``W``: it looks along its -z with image up along +y."""
-    return matrix_to_quat(camera_pose_cv(camera)[:3, :3] @ np.diag([1.0, -1.0, -1.0]))
+def _add_camera(spec: mujoco.MjSpec, camera: CameraSpec) -> None:
+    """The scene camera with its exact pose and intrinsics. MuJoCo cameras look along their -z
+    with image up along +y; pinhole intrinsics go in as focal length and principal point in
+    pixels (MuJoCo measures the principal point from the image centre, u to the left, v up)."""
+    X_WC = camera.X_WC()
+    quat = matrix_to_quat(X_WC[:3, :3] @ np.diag([1.0, -1.0, -1.0]))
+    mj_camera = spec.worldbody.add_camera(name=f"camera/{camera.name}", pos=list(X_WC[:3, 3]), quat=list(quat),
+                                          fovy=camera.fovy_deg)
+    if camera.pinhole is not None:
+        k = camera.intrinsics()
+        mj_camera.resolution = [k.width, k.height]
+        mj_camera.sensor_size = [k.width * 1e-5, k.height * 1e-5]  # any size: pixels are what count
+        mj_camera.focal_pixel = [k.fx, k.fy]
+        mj_camera.principal_pixel = [0.5 * k.width - k.cx, 0.5 * k.height - k.cy]
 
 
 def _geom_type_and_size(part: GeomPart) -> tuple[Any, list[float]]:
@@ -162,37 +172,63 @@ def _geom_type_and_size(part: GeomPart) -> tuple[Any, list[float]]:
     raise BadInputError(f"unknown geometry part kind '{part.kind}'")
 
 
-def _parts(obj: ObjectSpec) -> tuple[GeomPart, ...]:
-    try:
-        parts = object_parts(obj)
-    except NotImplementedError as exc:
-        raise BadInputError(
-            f"object '{obj.name}': the mujoco simulator cannot build a {obj.shape.type} yet: {exc}",
-            "use a primitive shape (box, cylinder, capsule, sphere, ellipsoid) until caster_core.shapes supports it",
-        ) from exc
+def _add_objects(spec: mujoco.MjSpec, scene: SceneSpec) -> None:
+    """One body per object, parents before the parts hinged to them."""
+    by_name = {o.name: o for o in scene.objects}
+    bodies: dict[str, Any] = {}
+
+    def body_of(obj: ObjectSpec) -> Any:
+        if obj.name in bodies:
+            return bodies[obj.name]
+        pose = np.asarray(obj.pose, float)
+        if obj.attached is None:
+            parent_body, X_PO = spec.worldbody, pose
+        else:
+            parent = by_name[obj.attached.parent]
+            parent_body = body_of(parent)
+            X_PO = compose_poses(invert_pose(np.asarray(parent.pose, float)), pose)
+        body = parent_body.add_body(name=f"object/{obj.name}", pos=list(X_PO[:3]), quat=list(normalize_quat(X_PO[3:])))
+        if obj.attached is not None:
+            hinge = obj.attached
+            X_OP = invert_pose(X_PO)
+            body.add_joint(
+                name=f"object/{obj.name}", type=mujoco.mjtJoint.mjJNT_HINGE,
+                pos=list(transform_points(X_OP, np.asarray(hinge.anchor, float)[None])[0]),
+                axis=list(quat_to_matrix(X_OP[3:]) @ hinge.axis_unit()),
+                range=list(hinge.range_rad), limited=mujoco.mjtLimited.mjLIMITED_TRUE,
+                damping=[hinge.damping, 0.0, 0.0], frictionloss=hinge.friction, armature=HINGE_ARMATURE,
+            )
+        elif not obj.fixed:
+            body.add_freejoint(name=f"object/{obj.name}")
+        _add_geoms(spec, body, obj)
+        bodies[obj.name] = body
+        return body
+
+    for obj in scene.objects:
+        body_of(obj)
+
+
+def _add_geoms(spec: mujoco.MjSpec, body: Any, obj: ObjectSpec) -> None:
+    parts = object_parts(obj)
     if not parts:
-        raise BadInputError(f"object '{obj.name}' has no geometry parts")
-    return parts
-
-
-def _add_object(spec: mujoco.MjSpec, obj: ObjectSpec, index: int) -> None:
-    parts = _parts(obj)
-    body = spec.worldbody.add_body(name=f"object/{obj.name}", pos=list(obj.pose[:3]), quat=list(normalize_quat(obj.pose[3:])))
-    if not obj.fixed:
-        body.add_freejoint(name=f"object/{obj.name}")
+        raise BadInputError(f"object '{obj.name}' has no geometry parts", "check its shape")
+    period_m = add_texture(spec, f"object/{obj.name}", obj.texture) if obj.texture is not None else None
     for k, part in enumerate(parts):
+        name = f"object/{obj.name}/{k}"
         geom_type, size = _geom_type_and_size(part)
         geom = body.add_geom(
-            name=f"object/{obj.name}/{k}", type=geom_type, size=size,
+            name=name, type=geom_type, size=size,
             pos=list(part.X_OP[:3]), quat=list(normalize_quat(part.X_OP[3:])),
             rgba=list(obj.rgba), friction=[obj.friction, *OBJECT_SPIN_FRICTION],
             contype=WORLD_BITS[0], conaffinity=WORLD_BITS[1],
         )
         if part.kind == "mesh":
-            mesh_name = f"object/{obj.name}/{k}"
-            spec.add_mesh(name=mesh_name, uservert=np.asarray(part.vertices, float).ravel().tolist())
-            geom.meshname = mesh_name
-    del index
+            spec.add_mesh(name=name, uservert=np.asarray(part.vertices, float).ravel().tolist())
+            geom.meshname = name
+        if period_m is not None:
+            add_material(spec, name, f"object/{obj.name}", part, period_m, obj.rgba[3])
+            geom.material = name
+            geom.rgba = [1.0, 1.0, 1.0, obj.rgba[3]]
 
 
 def _contact_sensor(spec: mujoco.MjSpec, name: str, body1: str, other: str, subtree: bool, data: int, reduce: int) -> None:
@@ -217,6 +253,7 @@ def build_model(scene: SceneSpec, config: MujocoConfig) -> BuiltModel:
         )
     spec = _robot_spec(robot)
     spec.modelname = "caster_twin"
+    spec.compiler.discardvisual = False  # the URDF's visuals are gone already; keep the materials added here
     option = spec.option
     option.timestep = config.timestep_s
     option.integrator = {
@@ -301,13 +338,10 @@ def build_model(scene: SceneSpec, config: MujocoConfig) -> BuiltModel:
     spec.visual.global_.offwidth = max([640, *(c.width for c in scene.cameras)])
     spec.visual.global_.offheight = max([480, *(c.height for c in scene.cameras)])
     for camera in scene.cameras:
-        spec.worldbody.add_camera(
-            name=f"camera/{camera.name}", pos=list(camera.position), quat=list(_camera_quat(camera)), fovy=camera.fovy_deg
-        )
+        _add_camera(spec, camera)
 
     # --- objects and sensors --------------------------------------------------------------
-    for index, obj in enumerate(scene.objects):
-        _add_object(spec, obj, index)
+    _add_objects(spec, scene)
     movable = [o for o in scene.objects if not o.fixed]
     tcp_pos = spec.add_sensor(name="tcp/pos", type=mujoco.mjtSensor.mjSENS_FRAMEPOS)
     tcp_quat = spec.add_sensor(name="tcp/quat", type=mujoco.mjtSensor.mjSENS_FRAMEQUAT)
@@ -316,6 +350,11 @@ def build_model(scene: SceneSpec, config: MujocoConfig) -> BuiltModel:
         sensor.objname = robot.tcp_frame
     for obj in movable:
         body = f"object/{obj.name}"
+        if obj.attached is not None:  # a hinged part's pose is not in qpos: sense it
+            for kind, suffix in ((mujoco.mjtSensor.mjSENS_FRAMEPOS, "pos"), (mujoco.mjtSensor.mjSENS_FRAMEQUAT, "quat")):
+                sensor = spec.add_sensor(name=f"pose/{obj.name}/{suffix}", type=kind)
+                sensor.objtype = mujoco.mjtObj.mjOBJ_XBODY
+                sensor.objname = body
         _contact_sensor(spec, f"force/{obj.name}/robot", body, robot.base_link, True, _CONDATA_FORCE, _REDUCE_NETFORCE)
         for side, finger in zip(("left", "right"), finger_bodies):
             _contact_sensor(spec, f"touch/{obj.name}/{side}", body, finger, False, _CONDATA_FOUND, _REDUCE_MINDIST)
@@ -349,7 +388,13 @@ def _sensor_adr(model: mujoco.MjModel, name: str) -> int:
 def _index(model: mujoco.MjModel, robot: RobotDescription, scene: SceneSpec) -> BuiltModel:
     arm = [model.joint(name) for name in robot.arm_joints]
     movable = [o.name for o in scene.objects if not o.fixed]
+    hinged = {o.name for o in scene.objects if o.attached is not None}
     M = len(movable)
+    pos_sensor = {n: _sensor_adr(model, f"pose/{n}/pos") for n in hinged}
+    if any(_sensor_adr(model, f"pose/{n}/quat") != pos_sensor[n] + 3 for n in hinged):
+        raise RuntimeError("the pose sensors of a hinged object are not contiguous")
+    if _sensor_adr(model, "tcp/quat") != _sensor_adr(model, "tcp/pos") + 3:
+        raise RuntimeError("the TCP pose sensors are not contiguous")
     finger_found = np.array([[_sensor_adr(model, f"touch/{n}/{side}") for side in ("left", "right")] for n in movable],
                             dtype=np.int64).reshape(M, 2)
     pair = np.full((M, M), -1, dtype=np.int64)
@@ -370,7 +415,10 @@ def _index(model: mujoco.MjModel, robot: RobotDescription, scene: SceneSpec) -> 
         lower=np.array([j.range[0] for j in arm], dtype=np.float64),
         upper=np.array([j.range[1] for j in arm], dtype=np.float64),
         object_names=tuple(movable),
-        object_qpos=np.array([model.joint(f"object/{n}").qposadr[0] for n in movable], dtype=np.int64),
+        object_qpos=np.array([-1 if n in hinged else model.joint(f"object/{n}").qposadr[0] for n in movable], dtype=np.int64),
+        object_sensor=np.array([pos_sensor.get(n, -1) for n in movable], dtype=np.int64),
+        hinges={o.name: (int(model.joint(f"object/{o.name}").qposadr[0]), float(o.attached.initial_rad))
+                for o in scene.objects if o.attached is not None},
         tcp_sensor=_sensor_adr(model, "tcp/pos"),
         robot_force=np.array([_sensor_adr(model, f"force/{n}/robot") for n in movable], dtype=np.int64),
         finger_found=finger_found,

@@ -15,8 +15,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from caster_core.errors import BadInputError, PluginLoadError
-from caster_core.types import CameraIntrinsics, Observation
-from caster_mujoco.model import BuiltModel, camera_pose_cv
+from caster_core.types import Observation
+from caster_mujoco.model import BuiltModel
 from caster_mujoco.specs import MujocoConfig
 
 _FULL = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
@@ -102,9 +102,8 @@ class SceneRenderer:
         ids, types = raw[..., 0], raw[..., 1]
         is_geom = (types == _GEOM) & (ids >= 0) & (ids < model.ngeom)
         segmentation = np.where(is_geom, self.built.geom_label[np.clip(ids, 0, model.ngeom - 1)], 0).astype(np.int32)
-        intrinsics = CameraIntrinsics.from_fov(spec.width, spec.height, np.deg2rad(spec.fovy_deg))
         return Observation(
-            rgb=rgb, depth=depth, intrinsics=intrinsics, X_WC=camera_pose_cv(spec),
+            rgb=rgb, depth=depth, intrinsics=spec.intrinsics(), X_WC=spec.X_WC(),
             segmentation=segmentation, labels=dict(self.built.labels),
         )
 

@@ -164,6 +164,8 @@ class MujocoSimulator:
         home = built.robot.home
         data.qpos[built.arm_qpos] = home
         data.qpos[built.finger_qpos] = built.gripper_open_m
+        for address, angle in built.hinges.values():
+            data.qpos[address] = angle
         data.ctrl[: built.num_joints] = home
         data.ctrl[built.num_joints] = built.gripper_open_m
         mujoco.mj_forward(built.model, data)
@@ -350,7 +352,9 @@ class MujocoSimulator:
                 time_index=time_off, qvel=slice(qvel_off, qvel_off + model.nv),
             )
             # --- poses and joints at the end of each frame
-            objects = np.stack([qpos[..., a:a + 7] for a in built.object_qpos], axis=2) if M else np.zeros((n, T, 0, 7))
+            objects = np.zeros((n, T, M, 7))
+            for m, (address, sensor) in enumerate(zip(built.object_qpos, built.object_sensor)):
+                objects[:, :, m] = qpos[..., address:address + 7] if address >= 0 else sensors[..., sensor:sensor + 7]
             objects[..., 3:] = normalize_quat(objects[..., 3:])
             ee = sensors[..., built.tcp_sensor:built.tcp_sensor + 7].copy()
             ee[..., 3:] = normalize_quat(ee[..., 3:])
