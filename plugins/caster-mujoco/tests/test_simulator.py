@@ -158,3 +158,10 @@ def test_speed_limits_by_kind_of_motion(make_simulator) -> None:
     assert (limits[fingers] == 20.0).all()
     block = int(model.joint("object/block").dofadr[0])
     assert limits[block:block + 6].tolist() == [20.0] * 3 + [300.0] * 3
+
+
+def test_a_scene_without_objects(make_simulator) -> None:
+    simulator = make_simulator(SceneSpec())
+    result = simulator.rollout(*hold(simulator, 4, batch=2), FPS)
+    assert simulator.object_names == () and result.object_poses.shape == (2, 4, 0, 7)
+    assert result.peak_contact_force_n.shape == (2, 0) and not result.unstable.any()
