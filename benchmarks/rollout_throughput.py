@@ -24,17 +24,17 @@ import os
 import platform
 import time
 
-import caster_mujoco  # noqa: F401 - sets MUJOCO_GL before mujoco is imported
 import mujoco
 import numpy as np
-from caster_mujoco.simulator import MujocoSimulator
-from caster_mujoco.specs import MujocoConfig
 from mujoco import rollout as mj_rollout
 
+import caster_mujoco  # noqa: F401 - sets MUJOCO_GL before mujoco is imported
 from caster_core.geometry import compose_poses
 from caster_core.kinematics import RobotKinematics
 from caster_core.testing.fixtures import tiny_scene
 from caster_core.trajectory import EESpline, GripperSchedule, TrajectoryParameterization
+from caster_mujoco.simulator import MujocoSimulator
+from caster_mujoco.specs import MujocoConfig
 
 FPS = 24.0
 CONTROL_POINTS = 8
