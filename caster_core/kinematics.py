@@ -21,7 +21,9 @@ check the numpy chain against Pinocchio's ``forwardKinematics`` and ``computeFra
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -86,16 +88,33 @@ class IKResult:
 
 
 @dataclass(frozen=True)
-class _Settings:
-    tolerance_m: float
-    tolerance_rad: float
-    max_iterations: int
-    damping: float
-    max_step_rad: float
-    posture_gain: float
-    patience: int
-    restarts: int
-    seed: int
+class IKOptions:
+    """Settings of :meth:`RobotKinematics.solve_ik` (see there for what each does)."""
+
+    tolerance_m: float = 1e-4
+    tolerance_rad: float = 1e-3
+    max_iterations: int = 200
+    damping: float = 1e-2
+    max_step_rad: float = 0.5
+    posture_gain: float = 0.0
+    patience: int = 10
+    restarts: int = 0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        checks = [
+            (self.tolerance_m > 0 and self.tolerance_rad > 0, "tolerance_m and tolerance_rad must be > 0"),
+            (self.max_iterations >= 0, "max_iterations must be >= 0"),
+            (self.damping > 0, "damping must be > 0 (it keeps the step finite near singularities)"),
+            (self.max_step_rad > 0, "max_step_rad must be > 0"),
+            (self.posture_gain >= 0, "posture_gain must be >= 0"),
+            (self.patience >= 1, "patience must be >= 1"),
+            (self.restarts >= 0, "restarts must be >= 0"),
+        ]
+        finite = np.isfinite([self.tolerance_m, self.tolerance_rad, self.damping, self.max_step_rad, self.posture_gain]).all()
+        for ok, message in checks:
+            if not (ok and finite):
+                raise BadInputError(f"solve_ik: {message} and finite", "see RobotKinematics.solve_ik for the accepted values")
 
 
 class RobotKinematics:
@@ -280,21 +299,7 @@ class RobotKinematics:
 
     # --- inverse kinematics --------------------------------------------------------------
 
-    def solve_ik(
-        self,
-        X_BT: ArrayLike,
-        q_start: ArrayLike,
-        *,
-        tolerance_m: float = 1e-4,
-        tolerance_rad: float = 1e-3,
-        max_iterations: int = 200,
-        damping: float = 1e-2,
-        max_step_rad: float = 0.5,
-        posture_gain: float = 0.0,
-        patience: int = 10,
-        restarts: int = 0,
-        seed: int = 0,
-    ) -> IKResult:
+    def solve_ik(self, X_BT: ArrayLike, q_start: ArrayLike, options: IKOptions | None = None, **overrides: Any) -> IKResult:
         """Joint positions that put the TCP at each pose of a path, by damped least squares.
 
         ``X_BT`` ``(T, 7)`` targets in the base frame (a single ``(7,)`` pose or 4x4 matrix is
@@ -315,6 +320,9 @@ class RobotKinematics:
         configurations drawn uniformly within the limits (the draws depend on ``seed`` and the
         waypoint index only); the best attempt is kept. Returns :class:`IKResult` with leading
         shape ``(T,)``.
+
+        Settings come from ``options`` (default :class:`IKOptions`) with keyword ``overrides``
+        (``solve_ik(X, q, restarts=10)``).
         """
         targets = np.asarray(X_BT, dtype=np.float64)
         if targets.shape == (4, 4):
@@ -324,40 +332,22 @@ class RobotKinematics:
         if targets.ndim != 2 or targets.shape[1] != 7:
             raise BadInputError(f"X_BT must be (T, 7) poses, got shape {targets.shape}",
                                 "one [x, y, z, qw, qx, qy, qz] row per waypoint, in the base frame")
-        result = self.solve_ik_batch(
-            targets[None], q_start, tolerance_m=tolerance_m, tolerance_rad=tolerance_rad,
-            max_iterations=max_iterations, damping=damping, max_step_rad=max_step_rad,
-            posture_gain=posture_gain, patience=patience, restarts=restarts, seed=seed,
-        )
+        result = self.solve_ik_batch(targets[None], q_start, options, **overrides)
         return IKResult(q=result.q[0], success=result.success[0], position_error_m=result.position_error_m[0],
                         rotation_error_rad=result.rotation_error_rad[0], iterations=result.iterations[0])
 
     def solve_ik_batch(
-        self,
-        X_BT: ArrayLike,
-        q_start: ArrayLike,
-        *,
-        tolerance_m: float = 1e-4,
-        tolerance_rad: float = 1e-3,
-        max_iterations: int = 200,
-        damping: float = 1e-2,
-        max_step_rad: float = 0.5,
-        posture_gain: float = 0.0,
-        patience: int = 10,
-        restarts: int = 0,
-        seed: int = 0,
+        self, X_BT: ArrayLike, q_start: ArrayLike, options: IKOptions | None = None, **overrides: Any
     ) -> IKResult:
         """:meth:`solve_ik` for ``B`` paths at once: ``X_BT`` ``(B, T, 7)``, ``q_start``
         ``(J,)`` (shared) or ``(B, J)``. Every path is warm-started along itself and gets the
         result :meth:`solve_ik` would give it alone (equal up to rounding: the B paths'
         waypoint ``t`` are iterated together as numpy arrays). Returns :class:`IKResult` with
         leading shape ``(B, T)``."""
-        settings = _Settings(
-            tolerance_m=float(tolerance_m), tolerance_rad=float(tolerance_rad), max_iterations=int(max_iterations),
-            damping=float(damping), max_step_rad=float(max_step_rad), posture_gain=float(posture_gain),
-            patience=int(patience), restarts=int(restarts), seed=int(seed),
-        )
-        self._check_settings(settings)
+        try:
+            settings = dataclasses.replace(options or IKOptions(), **overrides)
+        except TypeError as exc:
+            raise BadInputError(f"solve_ik: {exc}", f"settings: {', '.join(f.name for f in dataclasses.fields(IKOptions))}") from exc
         targets = np.asarray(X_BT, dtype=np.float64)
         if targets.ndim != 3 or targets.shape[2] != 7 or targets.shape[1] == 0:
             raise BadInputError(f"X_BT must be (B, T, 7) poses with T >= 1, got shape {targets.shape}",
@@ -411,23 +401,7 @@ class RobotKinematics:
             q_prev = q
         return IKResult(q=q_out, success=ok_out, position_error_m=pos_out, rotation_error_rad=rot_out, iterations=it_out)
 
-    @staticmethod
-    def _check_settings(s: _Settings) -> None:
-        checks = [
-            (s.tolerance_m > 0 and s.tolerance_rad > 0, "tolerance_m and tolerance_rad must be > 0"),
-            (s.max_iterations >= 0, "max_iterations must be >= 0"),
-            (s.damping > 0, "damping must be > 0 (it keeps the step finite near singularities)"),
-            (s.max_step_rad > 0, "max_step_rad must be > 0"),
-            (s.posture_gain >= 0, "posture_gain must be >= 0"),
-            (s.patience >= 1, "patience must be >= 1"),
-            (s.restarts >= 0, "restarts must be >= 0"),
-        ]
-        finite = np.isfinite([s.tolerance_m, s.tolerance_rad, s.damping, s.max_step_rad, s.posture_gain]).all()
-        for ok, message in checks:
-            if not (ok and finite):
-                raise BadInputError(f"solve_ik: {message} and finite", "see RobotKinematics.solve_ik for the accepted values")
-
-    def _solve(self, p_target: F, R_target: F, q_init: F, q_rest: F, s: _Settings) -> tuple[F, F, F, F, NDArray[np.int64]]:
+    def _solve(self, p_target: F, R_target: F, q_init: F, q_rest: F, s: IKOptions) -> tuple[F, F, F, F, NDArray[np.int64]]:
         """Damped least squares for ``N`` independent targets (positions ``(N, 3)``, rotations
         ``(N, 3, 3)``, frame B) from ``q_init`` ``(N, J)``. Returns the best ``q`` ``(N, J)``,
         its position and rotation errors and score ``(N,)`` (the larger of error / tolerance;
@@ -485,7 +459,7 @@ class RobotKinematics:
             self._finish_row(int(i), k, p_target[i], R_target[i], q_rest[i], s, state)
         return state.result()
 
-    def _finish_row(self, i: int, k: int, p_target: F, R_target: F, q_rest: F, s: _Settings, state: _State) -> None:
+    def _finish_row(self, i: int, k: int, p_target: F, R_target: F, q_rest: F, s: IKOptions, state: _State) -> None:
         """Continue row ``i`` of ``state`` from step ``k`` with Pinocchio's kinematics (frame 0
         of the model; errors and steps are the same as in B, whose axes differ by a rotation)."""
         model, data, frame = self.model, self._data, self._tcp_id
