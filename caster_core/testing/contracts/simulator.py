@@ -207,6 +207,46 @@ def render_shapes(ctx: CheckContext) -> None:
     expect_clear_error(lambda: simulator.render("no_such_camera"), "render('no_such_camera')")
 
 
+@contract(Kind.SIMULATOR, requires={"pose_render"})
+def pose_render_places_objects(ctx: CheckContext) -> None:
+    """render_poses(camera, object_poses (T, M, 7), robot_q) gives RGB (T, H, W, 3) uint8, depth
+    (T, H, W) float32 m and segmentation (T, H, W) int32; frame 0 at the scene's poses matches
+    render(camera); an object lifted 10 cm shows up higher in the image;
+    malformed poses are a clear error."""
+    from caster_core.geometry import matrix_to_pose
+    from caster_core.scene import initial_poses
+
+    simulator = _loaded(ctx)
+    scene = tiny_scene()
+    camera = scene.cameras[0]
+    names = tuple(simulator.object_names)
+    start = initial_poses(scene)
+    poses0 = np.stack([matrix_to_pose(start[name]) for name in names])
+    poses = np.repeat(poses0[None], 2, axis=0)
+    block = names.index("block")
+    poses[1, block, 2] += 0.10
+    result = simulator.render_poses(camera.name, poses, None)
+    require(isinstance(result, tuple) and len(result) == 3, "render_poses must return (rgb, depth, segmentation)")
+    rgb, depth, segmentation = (np.asarray(a) for a in result)
+    H, W = camera.height, camera.width
+    require(rgb.shape == (2, H, W, 3) and rgb.dtype == np.uint8, f"rgb is {rgb.shape} {rgb.dtype}, expected (2, {H}, {W}, 3) uint8")
+    require(depth.shape == (2, H, W) and depth.dtype == np.float32, f"depth is {depth.shape} {depth.dtype}, expected (2, {H}, {W}) float32")
+    require(
+        segmentation.shape == (2, H, W) and segmentation.dtype == np.int32,
+        f"segmentation is {segmentation.shape} {segmentation.dtype}, expected (2, {H}, {W}) int32",
+    )
+    require(bool(np.all(np.isfinite(depth) & (depth >= 0))), "depth must be finite and >= 0")
+    still = simulator.render(camera.name)
+    differ = np.mean(np.abs(rgb[0].astype(int) - still.rgb.astype(int)) > 8)
+    require(differ < 0.01, f"frame 0 at the scene's own poses differs from render() in {differ:.1%} of the pixels")
+    label = next(k for k, v in still.labels.items() if v == "block")
+    rows = [np.flatnonzero((segmentation[t] == label).any(axis=1)) for t in range(2)]
+    require(all(r.size > 0 for r in rows), "the block is not visible in the segmentation of both frames")
+    require(rows[1].mean() < rows[0].mean() - 1, "lifting the block 10 cm did not move it up in the image")
+    expect_clear_error(lambda: simulator.render_poses(camera.name, poses[:, :-1], None), "object_poses with one object missing")
+    expect_clear_error(lambda: simulator.render_poses("no_such_camera", poses, None), "render_poses('no_such_camera')")
+
+
 TCP_CONFIGURATIONS = 100
 TCP_TOLERANCE_M = 1e-3
 TCP_TOLERANCE_RAD = 1e-3

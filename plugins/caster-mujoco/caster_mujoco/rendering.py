@@ -15,6 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from caster_core.errors import BadInputError, PluginLoadError
+from caster_core.geometry import is_valid_pose, quat_to_matrix
 from caster_core.types import Observation
 from caster_mujoco.model import BuiltModel
 from caster_mujoco.specs import MujocoConfig
@@ -121,3 +122,91 @@ class SceneRenderer:
             mujoco.mj_forward(model, data)
             frames[t] = self._rgb(renderer, data, camera_id)
         return frames
+
+    def _object_geoms(self) -> list[tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.float64]]]:
+        """Per movable object: its geom ids ``(G,)``, their positions ``(G, 3)`` and rotation
+        matrices ``(G, 3, 3)`` in the object's body frame ``O``."""
+        model = self.built.model
+        out = []
+        for name in self.built.object_names:
+            body = model.body(f"object/{name}").id
+            ids = np.flatnonzero(model.geom_bodyid == body)
+            out.append((ids, model.geom_pos[ids].copy(), quat_to_matrix(model.geom_quat[ids])))
+        return out
+
+    def render_poses(
+        self,
+        data: mujoco.MjData,
+        camera: str,
+        object_poses: NDArray[np.float64],
+        robot_q: NDArray[np.float64] | None = None,
+        *,
+        with_depth: bool = True,
+        with_segmentation: bool = True,
+    ) -> tuple[NDArray[np.uint8], NDArray[np.float32] | None, NDArray[np.int32] | None]:
+        """Frames of the scene with the movable objects at ``object_poses`` ``(T, M, 7)`` (``X_WO``
+        in ``W``, ``M`` = ``built.object_names``) and everything else as in ``data`` (the arm at
+        ``robot_q`` ``(J,)`` rad when given). Returns RGB ``uint8 (T, H, W, 3)``, depth
+        ``float32 (T, H, W)`` m (0 = nothing hit) and segmentation ``int32 (T, H, W)``, the
+        last two ``None`` when not asked for. No physics runs: the geoms are placed directly."""
+        camera_id, spec = self._camera(camera)
+        model = self.built.model
+        M = len(self.built.object_names)
+        poses = np.asarray(object_poses, dtype=np.float64)
+        if poses.ndim != 3 or poses.shape[1:] != (M, 7) or poses.shape[0] < 1:
+            raise BadInputError(
+                f"render_poses: object_poses must be (T, {M}, 7) for objects {list(self.built.object_names)}, got {poses.shape}",
+                "one pose [x, y, z, qw, qx, qy, qz] in W per movable object per frame",
+            )
+        if not is_valid_pose(poses, atol=1e-3):
+            raise BadInputError("render_poses: object_poses must be finite with unit quaternions")
+        scratch = mujoco.MjData(model)
+        scratch.qpos[:] = data.qpos
+        if robot_q is not None:
+            q = np.asarray(robot_q, dtype=np.float64)
+            if q.shape != (self.built.num_joints,) or not np.all(np.isfinite(q)):
+                raise BadInputError(f"render_poses: robot_q must be ({self.built.num_joints},) finite joint angles, got {q.shape}")
+            scratch.qpos[self.built.arm_qpos] = q
+        mujoco.mj_kinematics(model, scratch)
+        mujoco.mj_camlight(model, scratch)
+        geoms = self._object_geoms()
+        R_WO = quat_to_matrix(poses[..., 3:])  # (T, M, 3, 3)
+        T = poses.shape[0]
+        renderer = self._renderer(spec.width, spec.height)
+
+        def place(t: int) -> None:
+            for m, (ids, p_OG, R_OG) in enumerate(geoms):
+                scratch.geom_xpos[ids] = p_OG @ R_WO[t, m].T + poses[t, m, :3]
+                scratch.geom_xmat[ids] = (R_WO[t, m] @ R_OG).reshape(-1, 9)
+            renderer.update_scene(scratch, camera=camera_id)
+
+        rgb = np.empty((T, spec.height, spec.width, 3), dtype=np.uint8)
+        for t in range(T):
+            place(t)
+            renderer.render(out=rgb[t])
+        depth = None
+        if with_depth:
+            depth = np.empty((T, spec.height, spec.width), dtype=np.float32)
+            far = 0.999 * model.vis.map.zfar * model.stat.extent
+            try:
+                renderer.enable_depth_rendering()
+                for t in range(T):
+                    place(t)
+                    depth[t] = renderer.render()
+            finally:
+                renderer.disable_depth_rendering()
+            depth[~np.isfinite(depth) | (depth >= far)] = 0.0
+        segmentation = None
+        if with_segmentation:
+            segmentation = np.empty((T, spec.height, spec.width), dtype=np.int32)
+            try:
+                renderer.enable_segmentation_rendering()
+                for t in range(T):
+                    place(t)
+                    raw = renderer.render()
+                    ids, types = raw[..., 0], raw[..., 1]
+                    is_geom = (types == _GEOM) & (ids >= 0) & (ids < model.ngeom)
+                    segmentation[t] = np.where(is_geom, self.built.geom_label[np.clip(ids, 0, model.ngeom - 1)], 0)
+            finally:
+                renderer.disable_segmentation_rendering()
+        return rgb, depth, segmentation

@@ -413,6 +413,26 @@ class MujocoSimulator:
         current state from the scene camera ``camera``."""
         return self._scene_renderer().render(self.data, camera)
 
+    def render_poses(
+        self,
+        camera: str,
+        object_poses: F,
+        robot_q: F | None = None,
+        *,
+        with_depth: bool = True,
+        with_segmentation: bool = True,
+    ) -> tuple[NDArray[np.uint8], NDArray[np.float32] | None, NDArray[np.int32] | None]:
+        """Capability ``pose_render``: frames of the scene with the movable objects placed at
+        ``object_poses`` ``(T, M, 7)`` (``X_WO`` in ``W``, in :attr:`object_names` order), the
+        arm at ``robot_q`` ``(J,)`` rad (``None``: as in the current state) and fixed objects
+        where the scene puts them. Returns RGB ``uint8 (T, H, W, 3)``, depth ``float32
+        (T, H, W)`` m and segmentation ``int32 (T, H, W)`` (as :meth:`render`); pass
+        ``with_depth=False`` / ``with_segmentation=False`` to skip those passes (``None`` is
+        returned in their place). Kinematic only: no physics runs and the state is unchanged."""
+        return self._scene_renderer().render_poses(
+            self.data, camera, object_poses, robot_q, with_depth=with_depth, with_segmentation=with_segmentation
+        )
+
     def render_rollout(
         self, joint_targets: F, gripper_targets: F, fps: float, camera: str
     ) -> NDArray[np.uint8]:

@@ -5,6 +5,8 @@ from __future__ import annotations
 import subprocess
 import sys
 
+import numpy as np
+
 from caster_core.geometry import compose_poses, invert_pose
 from caster_core.plugin import PluginSpec
 from caster_core.registry import Registry
@@ -22,7 +24,7 @@ def test_contract(contract) -> None:
 
 def test_robot_checks_apply() -> None:
     names = {check.name for check in checks_for(MUJOCO)}
-    assert {"simulator.render_shapes", "simulator.ee_poses_match_kinematics"} <= names
+    assert {"simulator.render_shapes", "simulator.ee_poses_match_kinematics", "simulator.pose_render_places_objects"} <= names
 
 
 def test_installed_entry_point_loads() -> None:
@@ -62,3 +64,21 @@ def test_tcp_check_catches_a_frame_mistake() -> None:
     result = run_check(check, broken)
     assert not result.passed
     assert "mm from the kinematics' TCP" in result.message
+
+
+class FrozenPoses(MujocoSimulator):
+    """Broken on purpose: render_poses ignores the poses and renders the scene as loaded."""
+
+    def render_poses(self, camera, object_poses, robot_q=None, **kwargs):  # noqa: ANN001, ANN003, ANN201 - test double
+        still = np.repeat(np.asarray(object_poses)[:1], len(object_poses), axis=0)
+        still[:] = [self.built.scene.object(n).pose for n in self.object_names]
+        return super().render_poses(camera, still, robot_q, **kwargs)
+
+
+def test_pose_render_check_catches_ignored_poses() -> None:
+    broken = PluginSpec(kind=MUJOCO.kind, name="mujoco_frozen", factory=FrozenPoses, config=MujocoConfig,
+                        capabilities=MUJOCO.capabilities)
+    check = next(c for c in checks_for(broken) if c.name == "simulator.pose_render_places_objects")
+    result = run_check(check, broken)
+    assert not result.passed
+    assert "did not move it up" in result.message

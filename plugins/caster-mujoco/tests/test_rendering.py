@@ -103,3 +103,77 @@ def test_no_gl_backend_is_a_clear_error() -> None:
     run = _python(code, MUJOCO_GL="disable")
     assert run.returncode == 0, run.stderr
     assert "libegl1" in run.stdout and "MUJOCO_GL=osmesa" in run.stdout
+
+
+def _scene_poses(simulator, scene, angles=None):
+    from caster_core.geometry import matrix_to_pose
+    from caster_core.scene import initial_poses
+
+    start = initial_poses(scene, angles)
+    return np.stack([matrix_to_pose(start[name]) for name in simulator.object_names])
+
+
+def test_render_poses_matches_render_and_moves_objects(make_simulator) -> None:
+    scene = scene_with_cameras()
+    simulator = make_simulator(scene)
+    still = simulator.render("front")
+    poses = np.repeat(_scene_poses(simulator, scene)[None], 3, axis=0)
+    poses[1, 0, :3] = (0.5, 0.0, 0.3)  # the block lifted to the middle of the view
+    rgb, depth, seg = simulator.render_poses("front", poses)
+    np.testing.assert_array_equal(rgb[0], still.rgb)
+    np.testing.assert_array_equal(depth[0], still.depth)
+    np.testing.assert_array_equal(seg[0], still.segmentation)
+    np.testing.assert_array_equal(rgb[2], still.rgb)
+    ys, xs = np.nonzero(seg[1] == 1)
+    uv = np.stack([xs, ys], axis=1) + 0.5
+    points = back_project(uv, depth[1][ys, xs], still.intrinsics, still.X_WC)
+    assert np.abs(points - [0.5, 0.0, 0.3]).max() < 0.025 + 1e-3, "the block's pixels lie on the block at its new pose"
+    # Skipped passes come back as None; the simulator's own state is untouched.
+    rgb_only, no_depth, no_seg = simulator.render_poses("front", poses[:1], with_depth=False, with_segmentation=False)
+    assert no_depth is None and no_seg is None
+    np.testing.assert_array_equal(rgb_only[0], still.rgb)
+    np.testing.assert_array_equal(simulator.render("front").rgb, still.rgb)
+
+
+def lid_scene(initial_rad: float):
+    """A fixed box with a lid hinged along its back edge (as in test_scene_features)."""
+    from caster_core.specs import BoxShape, HingeSpec, ObjectSpec, SceneSpec
+
+    base = ObjectSpec(name="base", shape=BoxShape(type="box", size=(0.2, 0.2, 0.1)), pose=(0.5, 0.25, 0.05, 1, 0, 0, 0), fixed=True)
+    lid = ObjectSpec(
+        name="lid", shape=BoxShape(type="box", size=(0.2, 0.2, 0.01)), pose=(0.5, 0.25, 0.105, 1, 0, 0, 0), mass_kg=0.2,
+        rgba=(0.9, 0.3, 0.1, 1.0),
+        attached=HingeSpec(parent="base", axis=(0.0, -1.0, 0.0), anchor=(-0.1, 0.0, 0.05), range_rad=(0.0, 1.5),
+                           initial_rad=initial_rad),
+    )
+    return SceneSpec(objects=(base, lid))
+
+
+def test_render_poses_places_hinged_parts_and_the_arm(make_simulator) -> None:
+    camera = CameraSpec(name="side", width=96, height=72, position=(0.5, -0.6, 0.5), look_at=(0.5, 0.25, 0.1))
+    shut = lid_scene(0.0).model_copy(update={"cameras": (camera,)})
+    opened = lid_scene(1.2).model_copy(update={"cameras": (camera,)})
+    simulator = make_simulator(shut)
+    poses = _scene_poses(simulator, shut, {"lid": 1.2})[None]
+    rgb, _, seg = simulator.render_poses("side", poses)
+    reference = make_simulator(opened).render("side")
+    assert np.mean(seg[0] != reference.segmentation) < 0.002
+    assert np.mean(np.abs(rgb[0].astype(int) - reference.rgb.astype(int)) > 8) < 0.005
+    arm = make_simulator(scene_with_cameras())
+    poses = _scene_poses(arm, arm.built.scene)[None]
+    q = arm.built.robot.home.copy()
+    q[0] += 0.8
+    home, _, _ = arm.render_poses("front", poses, None, with_depth=False, with_segmentation=False)
+    turned, _, _ = arm.render_poses("front", poses, q, with_depth=False, with_segmentation=False)
+    assert np.abs(turned[0].astype(int) - home[0].astype(int)).max() > 50, "robot_q turns the arm"
+
+
+def test_render_poses_rejects_bad_poses(make_simulator) -> None:
+    simulator = make_simulator(scene_with_cameras())
+    with pytest.raises(BadInputError, match="object_poses must be"):
+        simulator.render_poses("front", np.zeros((2, 2, 7)))
+    bad = np.zeros((1, 3, 7))
+    with pytest.raises(BadInputError, match="unit quaternions"):
+        simulator.render_poses("front", bad)
+    with pytest.raises(BadInputError, match="robot_q"):
+        simulator.render_poses("front", np.tile([0.5, 0, 0.1, 1, 0, 0, 0], (1, 3, 1)), np.zeros(3))
