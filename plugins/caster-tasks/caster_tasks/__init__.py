@@ -1,0 +1,1 @@
+"""caster-tasks: the paper's twelve tabletop tasks as a TaskSuite (``paper``)."""
