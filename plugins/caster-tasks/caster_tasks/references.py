@@ -277,17 +277,17 @@ def _stroke_in_world(sc: Scene) -> F:
     return transform_points(matrix_to_pose(sc.poses[trace.surface]), points_S)
 
 
-def _pour(sc: Scene, start: F, vessel: str, into: str, tilt_rad: float) -> Script:
+def _pour(sc: Scene, start: F, vessel: str, into: str, tilt_rad: float, pour_z: float = 0.21, offset_y: float = -0.02) -> Script:
     """Grasp ``vessel`` around its top, lift, carry beside ``into``, tilt about world x so the
     mouth turns towards ``into`` (+y), hold, tilt back, set down where it was."""
     shape = sc.shape(vessel)
     grasp = sc.at(vessel) + [0.0, 0.0, shape.height / 2 - 0.018]
     target = sc.at(into)
-    pour_at = np.array([target[0], target[1] - 0.02, 0.21])
-    script = _pick(Script(start), grasp, lift_z=0.21)
-    script.move("carry", [pour_at[0], pour_at[1] - 0.08, 0.21], 1.0)
+    pour_at = np.array([target[0], target[1] + offset_y, pour_z])
+    script = _pick(Script(start), grasp, lift_z=pour_z)
+    script.move("carry", [pour_at[0], pour_at[1] - 0.08, pour_z], 1.0)
     script.move("tilt", pour_at, 1.5, rotvec=[-tilt_rad, 0.0, 0.0]).wait("pour", 1.2)
-    script.move("untilt", [pour_at[0], pour_at[1] - 0.08, 0.21], 1.0, rotvec=[0.0, 0.0, 0.0])
+    script.move("untilt", [pour_at[0], pour_at[1] - 0.08, pour_z], 1.0, rotvec=[0.0, 0.0, 0.0])
     return script
 
 
@@ -300,7 +300,7 @@ SCRIPTS: dict[str, Callable[[Scene, F], Script]] = {
     "pick_without_collision": _pick_without_collision,
     "pile_blocks": _pile_blocks,
     "plate_orange": _plate_orange,
-    "pour_cup": lambda sc, start: _pour(sc, start, "cup", "bowl", 2.0),
+    "pour_cup": lambda sc, start: _pour(sc, start, "cup", "bowl", 2.0, pour_z=0.17),
     "pour_kettle": lambda sc, start: _pour(sc, start, "kettle", "mug", 2.0),
     "stack_bowl": _stack_bowl,
     "toast_bread": _toast_bread,
