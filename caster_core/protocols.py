@@ -199,7 +199,15 @@ class RelationProposer(Protocol):
 
 @runtime_checkable
 class TaskSuite(Protocol):
-    """A named collection of tasks that others can pip-install."""
+    """A named collection of tasks that others can pip-install.
+
+    Optional capability ``reference`` (declared in the suite's ``PluginSpec.capabilities``):
+    a method ``reference(name) -> (joint_targets, gripper_targets)`` giving a trajectory that
+    makes the task succeed in a physics twin: joint targets ``(T, J)`` (rad, the scene robot's
+    arm joints) and gripper targets ``(T,)`` in [0, 1] (0 = open, 1 = closed), one row per
+    frame of the task's clock (``T = task.clock.num_frames`` at ``task.clock.fps``).
+    ``caster tasks verify`` runs it and checks the task's success predicate.
+    """
 
     def names(self) -> tuple[str, ...]:
         """The task names, sorted."""
