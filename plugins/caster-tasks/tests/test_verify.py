@@ -26,19 +26,34 @@ def _results(out: str) -> dict[str, dict]:
     return {row["task"]: row for row in rows}
 
 
-def test_verify_every_task_reference_succeeds_and_doing_nothing_fails(capsys) -> None:
+def _check(results: dict[str, dict], err: str) -> None:
+    failing = {name: row["reasons"] for name, row in results.items()
+               if not row["reference_success"] or row["do_nothing_success"] is not False}
+    assert failing == {}
+    for name, row in results.items():
+        assert set(row) == {"task", "reference_success", "do_nothing_success", "reasons", "duration_s"}
+        assert row["reasons"]["reference"] == [] and row["reasons"]["do_nothing"], name
+        assert f"{name}: ok" in err
+
+
+def test_verify_the_simplest_tasks(capsys) -> None:
+    for name in ("block_in_basket", "close_lid", "plate_orange"):
+        assert main(["tasks", "verify", name, "--simulator", "mujoco"]) == 0
+        captured = capsys.readouterr()
+        results = _results(captured.out)
+        assert list(results) == [name]
+        _check(results, captured.err)
+
+
+@pytest.mark.slow
+def test_verify_all_every_reference_succeeds_and_doing_nothing_fails(capsys) -> None:
+    """About 20 s on 2 cores (the two pouring tasks take most of it)."""
     code = main(["tasks", "verify", "--all", "--simulator", "mujoco"])
     captured = capsys.readouterr()
     results = _results(captured.out)
     assert len(results) == TASK_COUNT
-    failing = {name: row["reasons"] for name, row in results.items()
-               if not row["reference_success"] or row["do_nothing_success"] is not False}
-    assert failing == {}
+    _check(results, captured.err)
     assert code == 0
-    for name, row in results.items():
-        assert set(row) == {"task", "reference_success", "do_nothing_success", "reasons", "duration_s"}
-        assert row["reasons"]["reference"] == [] and row["reasons"]["do_nothing"], name
-        assert f"{name}: ok" in captured.err
 
 
 def test_references_are_on_the_task_clock_within_joint_limits() -> None:
