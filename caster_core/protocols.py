@@ -23,6 +23,7 @@ from caster_core.types import (
     Bounds,
     Evaluation,
     FeatureReference,
+    GroundTruth,
     ObjectTrack,
     Observation,
     OptResult,
@@ -45,6 +46,16 @@ class VideoGenerator(Protocol):
     ) -> Video:
         """One video of ``num_frames`` frames at ``fps``, the same size as ``observation.rgb``,
         whose first frame shows the observed scene. Same arguments -> same video."""
+        ...
+
+    def generate_with_truth(
+        self, task: TaskSpec, observation: Observation, seed: int, num_frames: int, fps: float
+    ) -> tuple[Video, GroundTruth]:
+        """Optional (capability ``ground_truth``), for synthetic generators: the video
+        :meth:`generate` returns for these arguments and what really happens in it (object and
+        hand poses in ``W``, per-frame error flags, knobs, whether it is a wrong-goal video).
+        The truth is for evaluation only: it is never inside the Video; the runner saves it as
+        ``video_generator/<item>.truth.npz`` (+ ``.truth.json``) and passes only the Video on."""
         ...
 
 

@@ -26,6 +26,7 @@ __all__ = [
     "CameraIntrinsics",
     "Observation",
     "Video",
+    "GroundTruth",
     "Verdict",
     "ObjectTrack",
     "Relation",
@@ -165,6 +166,58 @@ class Video:
     def times_s(self) -> NDArray[np.float64]:
         """Frame times ``(T,)`` in seconds from the first frame."""
         return np.arange(self.num_frames) / self.fps
+
+
+@dataclass(frozen=True, eq=False)
+class GroundTruth:
+    """What really happens in a synthetic video, for evaluation only; never part of a
+    :class:`Video` (trackers and validators must not see it).
+
+    ``object_names`` the ``M`` objects of ``object_poses`` ``(T, M, 7)`` (``X_WO`` in ``W``, as
+    shown in the frames); ``nominal_poses`` ``(T, M, 7)`` the same motion before the error model;
+    ``hand_poses`` ``(T, 7)`` the hand (occluder) palm frame in ``W`` with ``hand_visible``
+    ``bool (T,)``; ``error_flags`` label -> ``bool (T,)`` frames where that error shows;
+    ``knobs`` the error-model settings used; ``wrong_goal`` true when the video shows the task
+    failed on purpose; ``metadata`` JSON-compatible details (strategy, sampled events).
+    """
+
+    object_names: tuple[str, ...]
+    object_poses: NDArray[np.float64]
+    nominal_poses: NDArray[np.float64]
+    hand_poses: NDArray[np.float64]
+    hand_visible: NDArray[np.bool_]
+    error_flags: Mapping[str, NDArray[np.bool_]]
+    knobs: Mapping[str, Any]
+    wrong_goal: bool
+    metadata: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        names = tuple(self.object_names)
+        poses = _frozen(self.object_poses, np.float64)
+        _require(poses.ndim == 3 and poses.shape[1:] == (len(names), 7), f"object_poses must be (T, {len(names)}, 7), got {poses.shape}")
+        T = poses.shape[0]
+        nominal = _frozen(self.nominal_poses, np.float64)
+        _require(nominal.shape == poses.shape, f"nominal_poses must be {poses.shape}, got {nominal.shape}")
+        hand = _frozen(self.hand_poses, np.float64)
+        _require(hand.shape == (T, 7), f"hand_poses must be ({T}, 7), got {hand.shape}")
+        visible = _frozen(self.hand_visible, np.bool_)
+        _require(visible.shape == (T,), f"hand_visible must be ({T},), got {visible.shape}")
+        flags = {}
+        for label, value in dict(self.error_flags).items():
+            flag = _frozen(value, np.bool_)
+            _require(flag.shape == (T,), f"error_flags[{label!r}] must be ({T},), got {flag.shape}")
+            flags[str(label)] = flag
+        for name, value in [("object_names", names), ("object_poses", poses), ("nominal_poses", nominal),
+                            ("hand_poses", hand), ("hand_visible", visible)]:
+            object.__setattr__(self, name, value)
+        object.__setattr__(self, "error_flags", _frozen_mapping(flags))
+        object.__setattr__(self, "knobs", _frozen_mapping(self.knobs))
+        object.__setattr__(self, "wrong_goal", bool(self.wrong_goal))
+        object.__setattr__(self, "metadata", _frozen_mapping(self.metadata))
+
+    @property
+    def num_frames(self) -> int:
+        return int(self.object_poses.shape[0])
 
 
 @dataclass(frozen=True)

@@ -242,11 +242,21 @@ class _Run:
             folder = self.run_dir / video_plan.key
 
             def generate(generator: Any, item: Item) -> list[Path]:
-                video = generator.generate(task, observation, seed_of[item], spec.clock.num_frames, spec.clock.fps)
+                truth = None
+                args = (task, observation, seed_of[item], spec.clock.num_frames, spec.clock.fps)
+                if "ground_truth" in video_plan.spec.capabilities:  # saved beside the video, never passed on
+                    video, truth = generator.generate_with_truth(*args)
+                else:
+                    video = generator.generate(*args)
                 if not isinstance(video, Video) or video.num_frames != spec.clock.num_frames:
                     got = video.num_frames if isinstance(video, Video) else type(video).__name__
                     raise CasterError(f"expected a Video of {spec.clock.num_frames} frames, got {got}")
-                return artifacts.save_video(folder, item, video)
+                files = artifacts.save_video(folder, item, video)
+                if truth is not None:
+                    from caster_core.truthfile import save_truth
+
+                    files += save_truth(folder, item, truth)
+                return files
 
             videos = self._stage(
                 video_plan, items, lambda item: (task_hash, observation_hash, clock), generate, artifacts.load_video
