@@ -20,6 +20,7 @@ below the table top) that a scene file gets when it is loaded.
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -496,14 +497,128 @@ def look_at_matrix(position: F, target: F) -> F:
 # --- the scene ----------------------------------------------------------------------------------
 
 
+class RegionSpec(StrictModel):
+    """An axis-aligned box in ``W``."""
+
+    center: Vec3 = Field(description="Centre of the box in W (m).")
+    size: Vec3 = Field(description="Full extents along W's x, y, z (m).")
+
+    @model_validator(mode="after")
+    def _positive(self) -> RegionSpec:
+        if min(self.size) <= 0:
+            raise FieldError(("size",), f"extents must be positive, got {list(self.size)}")
+        return self
+
+
+class ParticleGroup(StrictModel):
+    """Many small spheres (grains, beans, balls) that start in a container or a box region.
+
+    The scene expands a group into ``count`` ordinary sphere objects named ``<name>_<i>``
+    (``i`` from 0) on a square lattice, ``2 radius + gap_m`` apart, filled layer by layer
+    from the bottom, so a simulator sees plain spheres. Those names are reserved for the group.
+    """
+
+    name: str = Field(min_length=1, pattern=r"^[A-Za-z][A-Za-z0-9_]*$", description="Group name; its spheres are <name>_0, <name>_1, ...")
+    count: int = Field(ge=1, le=2000, description="Number of spheres.")
+    radius: float = Field(gt=0, description="Sphere radius (m).")
+    mass_kg: float = Field(default=0.002, gt=0, description="Mass of one sphere (kg).")
+    friction: float = Field(default=0.5, ge=0, description="Sliding friction coefficient of each sphere.")
+    rgba: Colour = Field(default=(0.8, 0.6, 0.2, 1.0), description="Colour of the spheres, components in [0, 1].")
+    inside: str | None = Field(
+        default=None,
+        description="Start in this container object's cavity (above its floor, clear of its walls, below its rim); "
+        "null = in region.",
+    )
+    region: RegionSpec | None = Field(default=None, description="Start in this box in W; null = inside a container.")
+    gap_m: float = Field(default=0.001, ge=0, description="Free space between neighbouring spheres, and to floor and walls (m).")
+
+    @model_validator(mode="after")
+    def _one_start(self) -> ParticleGroup:
+        if (self.inside is None) == (self.region is None):
+            raise FieldError(("inside",), "give exactly one of inside (a container object) and region (a box in W)", self.name)
+        return self
+
+    def names(self) -> tuple[str, ...]:
+        """The names of the group's spheres, in order."""
+        return tuple(f"{self.name}_{i}" for i in range(self.count))
+
+
+def _name_of(item: Any) -> Any:
+    return item.get("name") if isinstance(item, Mapping) else getattr(item, "name", None)
+
+
+def _particle_centres(scene: SceneSpec, index: int, group: ParticleGroup) -> F:
+    """Centres ``(count, 3)`` in ``W`` of the group's spheres; a :class:`FieldError` when
+    they do not fit."""
+    from caster_core.cavities import Cavity, container_cavity, lattice_in_cavity
+    from caster_core.geometry import transform_points
+
+    if group.region is not None:
+        c, s = np.asarray(group.region.center, float), np.asarray(group.region.size, float)
+        cavity = Cavity(-0.5 * s[2], 0.5 * s[2], rects=np.array([[-0.5 * s[0], 0.5 * s[0], -0.5 * s[1], 0.5 * s[1]]]))
+        label = "the region"
+        X_WO = np.array([*c, 1.0, 0.0, 0.0, 0.0])
+    else:
+        label = f"'{group.inside}'"
+        try:
+            container = scene.object(str(group.inside))
+        except KeyError:
+            raise FieldError(("particles", index, "inside"),
+                             f"no object named '{group.inside}' (objects: {sorted(scene.object_names())})", group.name) from None
+        try:
+            cavity = container_cavity(container)
+        except ValueError as exc:
+            raise FieldError(("particles", index, "inside"), str(exc), group.name) from None
+        X_WO = matrix_to_pose(initial_poses(scene)[container.name])
+    centres_O = lattice_in_cavity(cavity, group.radius, group.count, group.gap_m)
+    if len(centres_O) < group.count:
+        raise FieldError(("particles", index, "count"),
+                         f"only {len(centres_O)} spheres of radius {group.radius} m fit in {label}, not {group.count}",
+                         group.name)
+    return transform_points(X_WO, centres_O)
+
+
 class SceneSpec(StrictModel):
     """A tabletop scene: the robot, the table, objects and cameras, all in the world frame W."""
 
     format: Literal[1] = Field(default=FORMAT_VERSION, description="Scene format version.")
     robot: RobotSpec = Field(default_factory=RobotSpec, description="The robot arm.")
     table: TableSpec = Field(default_factory=TableSpec, description="The table.")
-    objects: tuple[ObjectSpec, ...] = Field(default=(), description="Objects in the scene.")
+    objects: tuple[ObjectSpec, ...] = Field(
+        default=(), description="Objects in the scene (after validation: also every particle group's spheres)."
+    )
+    particles: tuple[ParticleGroup, ...] = Field(
+        default=(), description="Groups of small spheres, expanded into objects named <group>_<i>."
+    )
     cameras: tuple[CameraSpec, ...] = Field(default=(), description="Named cameras.")
+
+    @model_validator(mode="wrap")
+    @classmethod
+    def _expand_particles(cls, data: Any, handler: Any) -> SceneSpec:
+        """Validate, then append each particle group's spheres to ``objects`` (dropping any
+        objects already named ``<group>_<i>``, so a dumped scene validates to the same scene)."""
+        if isinstance(data, SceneSpec):
+            return handler(data)
+        if isinstance(data, Mapping) and data.get("particles"):
+            groups = [g.name if isinstance(g, ParticleGroup) else (g.get("name") if isinstance(g, Mapping) else None)
+                      for g in data["particles"]]
+            patterns = [re.compile(rf"^{re.escape(g)}_\d+$") for g in groups if isinstance(g, str)]
+            objects = data.get("objects") or ()
+            if isinstance(objects, list | tuple):
+                kept = [o for o in objects if not any(isinstance(_name_of(o), str) and p.match(_name_of(o)) for p in patterns)]
+                data = {**data, "objects": kept}
+        scene = handler(data)
+        if not scene.particles:
+            return scene
+        spheres = []
+        for i, group in enumerate(scene.particles):
+            shape = SphereShape(type="sphere", radius=group.radius)
+            for name, centre in zip(group.names(), _particle_centres(scene, i, group)):
+                spheres.append(ObjectSpec(name=name, shape=shape, pose=(*(float(c) for c in centre), 1.0, 0.0, 0.0, 0.0),
+                                          mass_kg=group.mass_kg, friction=group.friction, rgba=group.rgba))
+        fields = {name: getattr(scene, name) for name in cls.model_fields}
+        fields["objects"] = (*scene.objects, *spheres)
+        return handler(fields)
 
     @model_validator(mode="after")
     def _unique_names(self) -> SceneSpec:
@@ -512,6 +627,10 @@ class SceneSpec(StrictModel):
             for i, name in enumerate(names):
                 if name in names[:i]:
                     raise FieldError((f"{what}s", i, "name"), f"duplicate {what} name '{name}' (also {what}s[{names.index(name)}])")
+        groups = [g.name for g in self.particles]
+        for i, name in enumerate(groups):
+            if name in groups[:i]:
+                raise FieldError(("particles", i, "name"), f"duplicate particle group name '{name}'")
         self._check_hinges()
         return self
 
@@ -536,6 +655,21 @@ class SceneSpec(StrictModel):
 
     def object_names(self) -> tuple[str, ...]:
         return tuple(o.name for o in self.objects)
+
+    def particle_group(self, name: str) -> ParticleGroup:
+        """The particle group called ``name``; KeyError if there is none."""
+        for group in self.particles:
+            if group.name == name:
+                return group
+        raise KeyError(name)
+
+    def particle_names(self, group: str) -> tuple[str, ...]:
+        """The object names of particle group ``group``'s spheres; KeyError if there is no such group."""
+        return self.particle_group(group).names()
+
+    def all_particle_names(self) -> frozenset[str]:
+        """The object names of every particle group's spheres."""
+        return frozenset(name for group in self.particles for name in group.names())
 
     def object(self, name: str) -> ObjectSpec:
         """The object called ``name``; KeyError if there is none."""

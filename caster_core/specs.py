@@ -11,8 +11,10 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Literal
 
+import numpy as np
 from pydantic import Field, model_validator
 
+from caster_core.predicates import Predicate, predicate_problems
 from caster_core.scene import (  # noqa: F401  (the scene format, re-exported for `from caster_core.specs import ...`)
     CONTAINER_TYPES,
     PRIMITIVE_TYPES,
@@ -24,13 +26,16 @@ from caster_core.scene import (  # noqa: F401  (the scene format, re-exported fo
     CapsuleShape,
     CylinderShape,
     EllipsoidShape,
+    FieldError,
     HingeSpec,
     ImageTexture,
     IntrinsicsSpec,
     MeshShape,
     ObjectSpec,
     PanShape,
+    ParticleGroup,
     ProceduralTexture,
+    RegionSpec,
     RobotSpec,
     SceneSpec,
     Shape,
@@ -41,6 +46,7 @@ from caster_core.scene import (  # noqa: F401  (the scene format, re-exported fo
     TrayShape,
 )
 from caster_core.specbase import FORMAT_VERSION, IDENTITY_POSE7, Pose7, StrictModel, Vec3  # noqa: F401
+from caster_core.yamlio import format_location
 
 
 class PluginConfig(StrictModel):
@@ -69,6 +75,22 @@ class ConstraintsSpec(StrictModel):
     joint_limits: bool = Field(default=True, description="Reject trajectories that violate joint limits.")
 
 
+class ClockSpec(StrictModel):
+    """The video clock: ``num_frames`` frames at ``fps``, frame ``t`` at ``t / fps`` seconds."""
+
+    num_frames: int = Field(default=121, ge=2, description="Frames per video.")
+    fps: float = Field(default=24.0, gt=0, description="Frames per second of the video clock.")
+
+    @property
+    def duration_s(self) -> float:
+        """Time from the first to the last frame (s): ``(num_frames - 1) / fps``."""
+        return (self.num_frames - 1) / self.fps
+
+    def times_s(self) -> np.ndarray:
+        """The frame times ``(num_frames,)`` (s), the first at 0."""
+        return np.arange(self.num_frames) / self.fps
+
+
 class TaskSpec(StrictModel):
     """A task: words, a scene, which objects play which role, and how success is judged."""
 
@@ -80,11 +102,17 @@ class TaskSpec(StrictModel):
     context: tuple[str, ...] = Field(default=(), description="Objects the targets relate to.")
     irrelevant: tuple[str, ...] = Field(default=(), description="Objects that must not be disturbed.")
     relations: tuple[RelationSpec, ...] = Field(default=(), description="Relations that matter, with dimensions.")
-    success: dict[str, Any] | None = Field(
-        default=None, description="Declarative success predicate (see docs/tasks.md)."
+    success: Predicate | None = Field(
+        default=None, description="Success predicate, judged on a rollout's object poses (see docs/tasks.md); null = none."
     )
     constraints: ConstraintsSpec = Field(default_factory=ConstraintsSpec, description="Feasibility limits.")
-    horizon_s: float = Field(default=5.0, gt=0, description="Task duration on the video clock (s).")
+    clock: ClockSpec = Field(
+        default_factory=ClockSpec, description="The task's video clock: frames of its videos, tracks and rollouts."
+    )
+    horizon_s: float = Field(
+        default=5.0, gt=0,
+        description="When the task should be done (s on the clock); at most the clock's duration, the rest lets the scene settle.",
+    )
 
     @model_validator(mode="after")
     def _roles_name_scene_objects(self) -> TaskSpec:
@@ -94,15 +122,26 @@ class TaskSpec(StrictModel):
         unknown = sorted(set(named) - known)
         if unknown:
             raise ValueError(f"names {unknown} are not objects of the scene ({sorted(known)})")
+        if self.horizon_s > self.clock.duration_s + 1e-9:
+            raise _field_error(("horizon_s",), f"{self.horizon_s} s is longer than the clock's duration "
+                               f"({self.clock.num_frames} frames at {self.clock.fps:g} fps = {self.clock.duration_s:g} s)")
+        if self.success is not None:
+            problems = predicate_problems(self.success, self)
+            if problems:
+                loc, reason = problems[0]
+                raise _field_error(("success", *loc), reason)
         return self
 
 
+def _field_error(loc: tuple[str | int, ...], reason: str) -> FieldError:
+    """A :class:`FieldError` whose text also names the field, for errors seen outside the
+    YAML loader (which prints the path itself)."""
+    error = FieldError(loc, reason)
+    error.args = (f"{format_location(loc)}: {reason}",)
+    return error
+
+
 # --- pipelines --------------------------------------------------------------------------------
-
-
-class ClockSpec(StrictModel):
-    num_frames: int = Field(default=121, ge=2, description="Frames per video.")
-    fps: float = Field(default=24.0, gt=0, description="Frames per second of the video clock.")
 
 
 class PipelineSpec(StrictModel):

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from caster_core.predicates import AllPredicate, MaxForcePredicate, NothingOffTablePredicate, OnTopPredicate
 from caster_core.specs import (
     BoxShape,
     CameraSpec,
@@ -32,7 +33,9 @@ def tiny_scene() -> SceneSpec:
 
 
 def tiny_task() -> TaskSpec:
-    """Put the block in the bowl without touching the mug."""
+    """Put the block in the bowl without touching the mug: success is the block resting on
+    the bowl (a solid cylinder here), no more than the allowed force on the mug, and nothing
+    off the table."""
     return TaskSpec(
         name="tiny_block_in_bowl",
         prompt="a person puts the red block into the blue bowl",
@@ -41,6 +44,11 @@ def tiny_task() -> TaskSpec:
         context=("bowl",),
         irrelevant=("mug",),
         relations=(RelationSpec(target="block", context="bowl", dimensions=("x", "y", "z")),),
+        success=AllPredicate(type="all", of=(
+            OnTopPredicate(type="on_top", object="block", support="bowl"),
+            MaxForcePredicate(type="max_force"),
+            NothingOffTablePredicate(type="nothing_off_table"),
+        )),
         horizon_s=1.0,
     )
 
