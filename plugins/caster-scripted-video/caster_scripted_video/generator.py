@@ -116,8 +116,8 @@ class ScriptedVideoGenerator:
             raise BadInputError(f"scripted: the twin's objects {twin.object_names} are not the scene's movable objects {script.names}")
         want_depth = self.config.depth != "none"
         rgb, depth, _ = twin.render_poses(RENDER_CAMERA, script.poses, None, with_depth=want_depth, with_segmentation=False)
-        frames = np.array(rgb, dtype=np.uint8)
-        depth = np.array(depth, dtype=np.float32) if want_depth else None
+        frames = np.asarray(rgb, dtype=np.uint8)  # fresh arrays of the renderer: drawn on in place
+        depth = np.asarray(depth, dtype=np.float32) if want_depth else None
         if self.config.hand:
             self._draw_hands(frames, depth, script, camera)
         if depth is not None and self.config.depth == "monocular":

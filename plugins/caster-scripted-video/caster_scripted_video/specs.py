@@ -94,9 +94,9 @@ class ScriptedConfig(PluginConfig):
         default=None,
         description="Scene camera to render from, at the observation's image size; null = the observation's own pose and intrinsics.",
     )
-    depth: Literal["none", "true", "monocular"] = Field(
+    depth: Literal["none", "metric", "monocular"] = Field(
         default="none",
-        description="Depth attached to the video: none; true (rendered metric depth); monocular (a * depth + b + noise, unknown scale and shift).",
+        description="Depth attached to the video: none; metric (the true rendered depth, m); monocular (a * depth + b + noise, unknown scale and shift).",
     )
     depth_scale_range: tuple[float, float] = Field(
         default=(0.5, 2.0), description="Monocular depth: the scale a is drawn uniformly from this range (> 0)."

@@ -203,7 +203,7 @@ def test_frames_show_the_script(rendered) -> None:
 
 def test_depth_modes(rendered) -> None:
     task, observation, _ = rendered
-    true = ScriptedVideoGenerator(ScriptedConfig(profile="ideal", depth="true", hand=False)).generate(task, observation, 0, 9, 12.0)
+    true = ScriptedVideoGenerator(ScriptedConfig(profile="ideal", depth="metric", hand=False)).generate(task, observation, 0, 9, 12.0)
     np.testing.assert_allclose(true.depth[0], observation.depth, atol=1e-6)
     mono = ScriptedVideoGenerator(ScriptedConfig(profile="ideal", depth="monocular", hand=False, depth_noise=0.0))
     video = mono.generate(task, observation, 0, 9, 12.0)
