@@ -148,6 +148,8 @@ def _plan(task: TaskSpec, T: int, rng: dict[str, np.random.Generator], wrong: bo
         if goal.kind in ("inside", "on_top", "near", "shift"):
             position = planner.goal_position(name, goal, rs)
             yaw = rs.uniform(-0.35, 0.35)
+            if goal.kind == "inside" and task.scene.object(goal.params["container"]).shape.type == "toaster":
+                yaw = 0.0  # a slice goes into a slot only square to it
             if w:
                 position = planner.wrong_position(name, position[:2], rng["wrong_goal"])
             move = planner.place(name, position, a, b, rs, yaw, sink_m=sink, float_m=lift)

@@ -37,6 +37,7 @@ from caster_core.geometry import (
     quat_multiply,
     transform_points,
 )
+from caster_core.containers import toaster_slots
 from caster_core.scene import hinge_transform, initial_poses
 from caster_core.shapes import object_aabb
 from caster_core.specs import SceneSpec, TaskSpec
@@ -210,11 +211,12 @@ def goals_from_task(task: TaskSpec, geometry: SceneGeometry) -> list[tuple[str, 
             add(name, Goal("hinge", {k: float(v) for k, v in value.items() if k in ("min_rad", "max_rad") and v is not None}))
         elif key == "trace_matches":
             if "stroke" in value:  # typed form: 2-D stroke on the surface's top, tip in the tool frame
-                tool = value["tool"]
-                top = geometry.top(value["surface"])
+                tool, surface = value["tool"], value["surface"]
+                top_S = float(object_aabb(task.scene.object(surface), np.eye(4))[1][2])
                 stroke = np.asarray(value["stroke"], float).reshape(-1, 2)
+                points_S = np.column_stack([stroke, np.full(len(stroke), top_S)])
                 tip_W = geometry.X[tool][:3, :3] @ np.asarray(value.get("tip", (0.0, 0.0, 0.0)), float)
-                path = np.column_stack([stroke, np.full(len(stroke), top)]) - tip_W
+                path = transform_points(geometry.pose[surface], points_S) - tip_W
                 add(tool, Goal("stroke", {"path": path}))
             else:
                 path = np.asarray(value["path"], float) - np.asarray(value.get("offset", (0.0, 0.0, 0.0)), float)
@@ -268,6 +270,13 @@ class Planner:
 
     def goal_position(self, name: str, goal: Goal, rng: np.random.Generator) -> F:
         g = self.geometry
+        if goal.kind == "inside" and self.scene.object(goal.params["container"]).shape.type == "toaster":
+            container = goal.params["container"]
+            shape = self.scene.object(container).shape
+            low, high = toaster_slots(shape)[int(rng.integers(shape.slots))]
+            floor = 0.5 * shape.size[2] - shape.slot_size[2]
+            slot_O = np.array([0.0, 0.5 * (low + high), floor + g.below(name) + 0.002])
+            return transform_points(g.pose[container], slot_O[None])[0]
         if goal.kind == "inside":
             container = goal.params["container"]
             lo, _ = g.box[container]

@@ -232,3 +232,32 @@ def test_pipeline_saves_the_truth_beside_the_video(tmp_path) -> None:
     assert truth.object_poses.shape == (12, 3, 7) and truth.num_frames == 12
     assert '"wrong_goal":' not in json.dumps(dict(result.videos[1].provenance))
     assert result.videos[1].num_frames == 12
+
+
+PAPER_TASKS = ("banana_in_pan", "pour_cup", "block_in_basket", "pour_kettle", "plate_orange", "pile_blocks", "stack_bowl",
+               "cover_bucket", "close_lid", "pick_without_collision", "toast_bread", "draw_on_whiteboard")
+
+
+@pytest.fixture(scope="module")
+def paper_tasks():
+    from caster_core.tasks import resolve_task, task_names
+
+    registry = Registry.discover()
+    if not set(PAPER_TASKS) <= set(task_names(registry)):
+        pytest.skip("the paper task suite (plugins/caster-tasks) is not installed")
+    return {name: resolve_task(name, registry) for name in PAPER_TASKS}
+
+
+@pytest.mark.parametrize("name", PAPER_TASKS)
+def test_strategies_succeed_and_wrong_goals_fail_on_the_paper_tasks(paper_tasks, name) -> None:
+    """The nominal strategy of every paper task meets the task's own success predicate for
+    every seed; a wrong-goal video never does."""
+    from caster_core.predicates import evaluate
+
+    task = paper_tasks[name]
+    for label, settings, expected in (("ideal", {}, True), ("wrong goal", {"wrong_goal_rate": 1.0}, False)):
+        scripts = [script(seed, task=task, **settings) for seed in range(6)]
+        poses = np.stack([s.poses for s in scripts])
+        report = evaluate(task.success, task, scripts[0].names, poses, np.zeros(poses.shape[:1] + poses.shape[2:3]))
+        for row, passed in enumerate(report.passed):
+            assert bool(passed) == expected, f"{name}, {label}, seed {row}: {report.explain(row)}"
