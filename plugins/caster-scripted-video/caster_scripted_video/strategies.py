@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from caster_core.containers import toaster_slots
 from caster_core.geometry import (
     compose_poses,
     invert_pose,
@@ -37,7 +38,6 @@ from caster_core.geometry import (
     quat_multiply,
     transform_points,
 )
-from caster_core.containers import toaster_slots
 from caster_core.scene import hinge_transform, initial_poses
 from caster_core.shapes import object_aabb
 from caster_core.specs import SceneSpec, TaskSpec
