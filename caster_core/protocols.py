@@ -48,14 +48,21 @@ class VideoGenerator(Protocol):
         whose first frame shows the observed scene. Same arguments -> same video."""
         ...
 
+
+@runtime_checkable
+class GroundTruthVideoGenerator(Protocol):
+    """Optional capability ``ground_truth`` of a VideoGenerator (a separate protocol, so that
+    generators without it still satisfy :class:`VideoGenerator`): synthetic generators that
+    know what happens in their videos."""
+
     def generate_with_truth(
         self, task: TaskSpec, observation: Observation, seed: int, num_frames: int, fps: float
     ) -> tuple[Video, GroundTruth]:
-        """Optional (capability ``ground_truth``), for synthetic generators: the video
-        :meth:`generate` returns for these arguments and what really happens in it (object and
-        hand poses in ``W``, per-frame error flags, knobs, whether it is a wrong-goal video).
-        The truth is for evaluation only: it is never inside the Video; the runner saves it as
-        ``video_generator/<item>.truth.npz`` (+ ``.truth.json``) and passes only the Video on."""
+        """The video :meth:`VideoGenerator.generate` returns for these arguments and what
+        really happens in it (object and hand poses in ``W``, per-frame error flags, knobs,
+        whether it is a wrong-goal video). The truth is for evaluation only: it is never inside
+        the Video; the runner saves it as ``video_generator/<item>.truth.npz`` (+
+        ``.truth.json``) and passes only the Video on."""
         ...
 
 

@@ -99,6 +99,8 @@ class ScriptedVideoGenerator:
     def script(self, task: TaskSpec, observation: Observation, seed: int, num_frames: int, fps: float) -> Script:
         """The script of video ``seed`` (no rendering)."""
         check_clock(num_frames, fps)
+        if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+            raise BadInputError(f"seed must be a whole number >= 0, got {seed!r}", "pipelines ask for seeds 0 .. num_videos - 1")
         return make_script(task, seed, num_frames, float(fps), self.knobs, observation.X_WC[:3, 3])
 
     def generate(self, task: TaskSpec, observation: Observation, seed: int, num_frames: int, fps: float) -> Video:
