@@ -121,3 +121,22 @@ def rejects_bad_requests(ctx: CheckContext) -> None:
                 f"num_frames={num_frames}, fps={fps} raised {type(exc).__name__}: {exc}, expected BadInputError"
             ) from None
         raise AssertionError(f"num_frames={num_frames}, fps={fps} was accepted, expected BadInputError")
+
+
+@contract(Kind.VIDEO_GENERATOR, requires={"ground_truth"})
+def ground_truth_matches_video(ctx: CheckContext) -> None:
+    """generate_with_truth returns the Video generate returns and a GroundTruth on the same
+    clock; neither the Video nor its provenance holds the truth."""
+    from caster_core.types import GroundTruth
+
+    generator = ctx.build()
+    result = generator.generate_with_truth(tiny_task(), tiny_observation(), 1, 9, 12.0)
+    require(isinstance(result, tuple) and len(result) == 2, "generate_with_truth must return (Video, GroundTruth)")
+    video, truth = result
+    require(isinstance(video, Video), f"generate_with_truth returned a {type(video).__name__}, not a Video")
+    require(isinstance(truth, GroundTruth), f"generate_with_truth returned a {type(truth).__name__}, not a GroundTruth")
+    plain = _generate(generator, seed=1)
+    require(np.array_equal(video.frames, plain.frames), "generate_with_truth's frames differ from generate's for the same seed")
+    require(truth.num_frames == 9, f"the truth has {truth.num_frames} frames, the video 9")
+    leaked = sorted({"truth", "ground_truth", "object_poses", "hand_poses", "error_flags", "wrong_goal"} & set(video.provenance))
+    require(not leaked, f"the Video's provenance carries ground truth: {leaked}")
