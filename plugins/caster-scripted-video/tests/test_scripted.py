@@ -261,3 +261,24 @@ def test_strategies_succeed_and_wrong_goals_fail_on_the_paper_tasks(paper_tasks,
         report = evaluate(task.success, task, scripts[0].names, poses, np.zeros(poses.shape[:1] + poses.shape[2:3]))
         for row, passed in enumerate(report.passed):
             assert bool(passed) == expected, f"{name}, {label}, seed {row}: {report.explain(row)}"
+
+
+class LeakyScripted(ScriptedVideoGenerator):
+    """Broken on purpose: puts the wrong-goal answer into the provenance."""
+
+    def generate_with_truth(self, task, observation, seed, num_frames, fps):  # noqa: ANN001, ANN201 - test double
+        video, truth = super().generate_with_truth(task, observation, seed, num_frames, fps)
+        leaked = Video(frames=video.frames, fps=video.fps, depth=video.depth,
+                       provenance={**video.provenance, "wrong_goal": truth.wrong_goal})
+        return leaked, truth
+
+
+def test_ground_truth_check_catches_a_leak() -> None:
+    from caster_core.plugin import PluginSpec
+    from caster_core.testing.contracts.base import checks_for, run_check
+
+    broken = PluginSpec(kind=SCRIPTED.kind, name="leaky_scripted", factory=LeakyScripted, config=ScriptedConfig,
+                        capabilities=SCRIPTED.capabilities)
+    check = next(c for c in checks_for(broken) if c.name == "video_generator.ground_truth_matches_video")
+    result = run_check(check, broken)
+    assert not result.passed and "provenance carries ground truth" in result.message
