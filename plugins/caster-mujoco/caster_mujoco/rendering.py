@@ -148,7 +148,8 @@ class SceneRenderer:
         in ``W``, ``M`` = ``built.object_names``) and everything else as in ``data`` (the arm at
         ``robot_q`` ``(J,)`` rad when given). Returns RGB ``uint8 (T, H, W, 3)``, depth
         ``float32 (T, H, W)`` m (0 = nothing hit) and segmentation ``int32 (T, H, W)``, the
-        last two ``None`` when not asked for. No physics runs: the geoms are placed directly."""
+        last two ``None`` when not asked for. No physics runs: the geoms are placed directly, and a
+        frame whose poses equal the previous frame's is copied from it instead of rendered."""
         camera_id, spec = self._camera(camera)
         model = self.built.model
         M = len(self.built.object_names)
@@ -180,8 +181,14 @@ class SceneRenderer:
                 scratch.geom_xmat[ids] = (R_WO[t, m] @ R_OG).reshape(-1, 9)
             renderer.update_scene(scratch, camera=camera_id)
 
+        # a frame whose poses equal the previous frame's is that frame again (the renderer is deterministic)
+        repeat = np.zeros(T, dtype=bool)
+        repeat[1:] = np.all(poses[1:] == poses[:-1], axis=(1, 2))
         rgb = np.empty((T, spec.height, spec.width, 3), dtype=np.uint8)
         for t in range(T):
+            if repeat[t]:
+                rgb[t] = rgb[t - 1]
+                continue
             place(t)
             renderer.render(out=rgb[t])
         depth = None
@@ -191,6 +198,9 @@ class SceneRenderer:
             try:
                 renderer.enable_depth_rendering()
                 for t in range(T):
+                    if repeat[t]:
+                        depth[t] = depth[t - 1]
+                        continue
                     place(t)
                     depth[t] = renderer.render()
             finally:
@@ -202,6 +212,9 @@ class SceneRenderer:
             try:
                 renderer.enable_segmentation_rendering()
                 for t in range(T):
+                    if repeat[t]:
+                        segmentation[t] = segmentation[t - 1]
+                        continue
                     place(t)
                     raw = renderer.render()
                     ids, types = raw[..., 0], raw[..., 1]

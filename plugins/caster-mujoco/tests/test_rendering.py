@@ -177,3 +177,18 @@ def test_render_poses_rejects_bad_poses(make_simulator) -> None:
         simulator.render_poses("front", bad)
     with pytest.raises(BadInputError, match="robot_q"):
         simulator.render_poses("front", np.tile([0.5, 0, 0.1, 1, 0, 0, 0], (1, 3, 1)), np.zeros(3))
+
+
+def test_render_poses_repeats_equal_frames_exactly(make_simulator) -> None:
+    scene = scene_with_cameras()
+    simulator = make_simulator(scene)
+    p0 = _scene_poses(simulator, scene)
+    p1 = p0.copy()
+    p1[0, :3] = (0.5, 0.0, 0.3)
+    rgb, depth, seg = simulator.render_poses("front", np.stack([p0, p0, p1, p1]))
+    alone, alone_depth, alone_seg = simulator.render_poses("front", p1[None])
+    still = simulator.render("front")
+    for t, (image, d, s) in enumerate([(still.rgb, still.depth, still.segmentation)] * 2 + [(alone[0], alone_depth[0], alone_seg[0])] * 2):
+        np.testing.assert_array_equal(rgb[t], image)
+        np.testing.assert_array_equal(depth[t], d)
+        np.testing.assert_array_equal(seg[t], s)
