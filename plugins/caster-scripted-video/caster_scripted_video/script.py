@@ -227,7 +227,7 @@ def make_script(task: TaskSpec, seed: int, num_frames: int, fps: float, knobs: d
     flags["wrong_goal"] = after & wrong & (last is not None)
     flags["interpenetration"] = after & (sink_m > 0) & (last is not None) & (last.kind != "pour")
     flags["float"] = after & (float_m > 0) & (last is not None) & (last.kind != "pour")
-    events.update(wrong_goal=bool(flags["wrong_goal"].any() or (wrong and last is not None)),
+    events.update(wrong_goal=bool(wrong and last is not None),
                   interpenetration_m=sink_m if flags["interpenetration"].any() else 0.0,
                   float_m=float_m if flags["float"].any() else 0.0)
 
@@ -240,11 +240,10 @@ def make_script(task: TaskSpec, seed: int, num_frames: int, fps: float, knobs: d
         for move in moves:
             noise = smooth_noise(rng[key], times, 3, knobs[knob]) * move.carry[:, None]
             for name in [move.name, *riders[move.name]]:
+                poses[name] = poses[name].copy()
                 if key == "path":
-                    poses[name] = poses[name].copy()
                     poses[name][:, :3] += noise
                 else:
-                    poses[name] = poses[name].copy()
                     poses[name][:, 3:] = normalize_quat(quat_multiply(quat_from_rotvec(noise), poses[name][:, 3:]))
             flags[label] |= move.carry > 0
 
@@ -295,10 +294,11 @@ def make_script(task: TaskSpec, seed: int, num_frames: int, fps: float, knobs: d
         position = warped * float(fps)
         for name in poses:
             poses[name] = slerp_frames(poses[name], position)
-        hand = {k: (slerp_frames(v, position) if k == "hand_poses" else
-                    (np.stack([np.interp(position, np.arange(T), v[:, k2]) for k2 in range(v.shape[1])], axis=1)
-                     if k in ("palm", "finger_dir") else v)) for k, v in hand.items()}
-        hand["visible"] = np.interp(position, np.arange(T), hand["visible"].astype(float)) > 0.5
+        frames_at = np.arange(T)
+        hand["hand_poses"] = slerp_frames(hand["hand_poses"], position)
+        for key in ("palm", "finger_dir"):
+            hand[key] = np.stack([np.interp(position, frames_at, hand[key][:, k]) for k in range(3)], axis=1)
+        hand["visible"] = np.interp(position, frames_at, hand["visible"].astype(float)) > 0.5
         flags["timing_jitter"] = np.abs(warped - times) > 0.5 / float(fps)
         events["timing_offset_s_max"] = float(np.abs(warped - times).max())
     flags["hand"] = hand["visible"].copy()

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from math import comb
 from typing import Any
 
 import numpy as np
@@ -62,8 +63,6 @@ def slot_progress(u: F, start: float, end: float, power: float = 1.0) -> F:
 def bezier(points: F, s: F) -> F:
     """Points ``(len(s), 3)`` on the Bezier curve with control points ``(n, 3)`` at ``s`` in [0, 1]."""
     n = points.shape[0] - 1
-    from math import comb
-
     s = s[:, None]
     return sum(comb(n, k) * s**k * (1.0 - s) ** (n - k) * points[k] for k in range(n + 1))
 
@@ -103,8 +102,9 @@ class Plan:
 
 @dataclass
 class Goal:
-    """Where a move should go: ``kind`` and its parameters (``position`` (3,) in W; ``angle``
-    rad; ``path`` (n, 3); ``container`` name), plus ``wrong``/``sink_m`` set by the error model."""
+    """What a move should achieve: ``kind`` (inside, on_top, near, shift, hinge, stroke, pour)
+    and its parameters (``container``/``support`` names, ``position`` (3,) m in W and
+    ``tolerance_m``, ``min_rad``/``max_rad``, ``path`` (n, 3) tool positions in W, ``particles``)."""
 
     kind: str
     params: dict[str, Any]
@@ -415,7 +415,7 @@ class Planner:
         for name in particles:
             X_VP = compose_poses(X_VW0, self.geometry.pose[name])
             ride = compose_poses(poses, np.repeat(X_VP[None], self.T, axis=0))
-            leave = rng.uniform(t_tilt - 0.3 * (t_tilt - 0.0) * 0.1, t_hold)
+            leave = rng.uniform(t_tilt - 0.02, t_hold)  # from just before full tilt to the end of the hold
             fall = rng.uniform(0.04, 0.08)
             land = landing(rng)
             i_leave = int(np.searchsorted(self.u, leave))
