@@ -157,7 +157,7 @@ class PipelineSpec(StrictModel):
         default=None, description="Observation file (.npz with rgb, depth, K, X_WC); null = render the twin."
     )
     num_videos: int = Field(default=20, ge=1, description="Videos to generate; their seeds are 0..N-1.")
-    clock: ClockSpec = Field(default_factory=ClockSpec, description="The video clock.")
+    clock: ClockSpec | None = Field(default=None, description="The video clock; null = the task's clock.")
     stages: dict[str, Any] = Field(
         description="One block per stage: {plugin: NAME, ...that plugin's config}."
     )

@@ -227,7 +227,8 @@ class _Run:
         write_text(self.run_dir / "task.yaml", yaml.safe_dump(task_data, sort_keys=False))
         self.manifest["task"] = task.name
         task_hash = content_hash(task_data)
-        clock = spec.clock.model_dump()
+        clock_spec = spec.clock or task.clock
+        clock = clock_spec.model_dump()
 
         observation, observation_hash = self._observation(task)
         if (plan := self.resolved.stage("segmenter")) is not None:
@@ -243,14 +244,14 @@ class _Run:
 
             def generate(generator: Any, item: Item) -> list[Path]:
                 truth = None
-                args = (task, observation, seed_of[item], spec.clock.num_frames, spec.clock.fps)
+                args = (task, observation, seed_of[item], clock_spec.num_frames, clock_spec.fps)
                 if "ground_truth" in video_plan.spec.capabilities:  # saved beside the video, never passed on
                     video, truth = generator.generate_with_truth(*args)
                 else:
                     video = generator.generate(*args)
-                if not isinstance(video, Video) or video.num_frames != spec.clock.num_frames:
+                if not isinstance(video, Video) or video.num_frames != clock_spec.num_frames:
                     got = video.num_frames if isinstance(video, Video) else type(video).__name__
-                    raise CasterError(f"expected a Video of {spec.clock.num_frames} frames, got {got}")
+                    raise CasterError(f"expected a Video of {clock_spec.num_frames} frames, got {got}")
                 files = artifacts.save_video(folder, item, video)
                 if truth is not None:
                     from caster_core.truthfile import save_truth

@@ -248,3 +248,16 @@ def test_config_files_are_part_of_the_cache_key(tmp_path):
     assert sorted(Path(p).name for p in before) == ["0.png", "clip.mp4", "seed_000.mp4", "seed_001.mp4"]
     (tmp_path / "seed_001.mp4").write_bytes(b"edited")
     assert config_file_hashes(config) != before
+
+
+def test_without_a_clock_the_task_clock_is_used(tmp_path, registry):
+    from caster_core.testing.fixtures import tiny_task
+
+    spec = yaml.safe_load(write_spec(tmp_path, num_videos=1).read_text())
+    del spec["clock"]
+    del spec["stages"]["tracker"], spec["stages"]["feature_extractor"]
+    path = tmp_path / "task-clock.yaml"
+    path.write_text(yaml.safe_dump(spec))
+    result = run_pipeline(load_pipeline(path, registry), registry, tmp_path / "run")
+    clock = tiny_task().clock
+    assert result.videos[0].num_frames == clock.num_frames and result.videos[0].fps == clock.fps
