@@ -20,6 +20,7 @@ boxes in ``W`` of an object's convex parts at its pose. Containers' cavities com
 
 from __future__ import annotations
 
+import abc
 import difflib
 import math
 from collections.abc import Callable, Iterator, Sequence
@@ -210,9 +211,9 @@ class _Predicate(StrictModel):
             names += child.needed_objects(task)
         return names
 
+    @abc.abstractmethod
     def judge(self, ctx: _Context) -> tuple[B_, Reasons]:
         """Verdicts ``(B,)`` and, per row, the reasons it failed (empty when it passed)."""
-        raise NotImplementedError
 
 
 @dataclass(frozen=True, eq=False)
@@ -229,8 +230,9 @@ class _Frames:
 class _Timed(_Predicate):
     """A predicate judged per frame, reduced over time by ``at``."""
 
+    @abc.abstractmethod
     def frames(self, ctx: _Context, frames: NDArray[np.int64]) -> _Frames:
-        raise NotImplementedError
+        """The predicate at each of ``frames`` (indices into the rollout's ``T``)."""
 
     def judge(self, ctx: _Context) -> tuple[B_, Reasons]:
         at = self.at  # type: ignore[attr-defined]
