@@ -17,12 +17,26 @@ def get_logger(**bound: Any) -> Any:
     return structlog.get_logger("caster").bind(**bound)
 
 
+class _CurrentStderr:
+    """Writes to whatever ``sys.stderr`` is at the time of writing (it may be replaced, for
+    example by a test harness, after logging is configured)."""
+
+    def write(self, text: str) -> int:
+        return sys.stderr.write(text)
+
+    def flush(self) -> None:
+        sys.stderr.flush()
+
+    def isatty(self) -> bool:
+        return sys.stderr.isatty()
+
+
 def configure(level: str = "info", json: bool | None = None, stream: TextIO | None = None) -> None:
     """Send logs to ``stream`` (stderr): JSON lines unless ``stream`` is a TTY or ``json`` is False."""
     levels = ("debug", "info", "warning", "error")
     if level.lower() not in levels:
         raise BadInputError(f"log level {level!r} is not a level", f"use one of {', '.join(levels)} (--log-level or CASTER_LOG_LEVEL)")
-    stream = stream or sys.stderr
+    stream = stream or _CurrentStderr()  # type: ignore[assignment]
     use_json = (not stream.isatty()) if json is None else json
     renderer: Any = structlog.processors.JSONRenderer() if use_json else structlog.dev.ConsoleRenderer(colors=stream.isatty())
     structlog.configure(
