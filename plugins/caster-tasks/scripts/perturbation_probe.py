@@ -13,9 +13,8 @@ import sys
 from caster_tasks.suite import PaperSuite
 
 from caster_core.predicates import evaluate_rollout
+from caster_core.registry import Registry
 from caster_core.specs import TaskSpec
-from caster_mujoco.simulator import MujocoSimulator
-from caster_mujoco.specs import MujocoConfig
 
 SHIFTS_M = ((0.01, 0.0), (-0.01, 0.0), (0.0, 0.01), (0.0, -0.01))
 
@@ -50,7 +49,7 @@ def shifted(task: TaskSpec, dx: float, dy: float) -> TaskSpec:
 
 def main(names: list[str]) -> None:
     suite = PaperSuite()
-    simulator = MujocoSimulator(MujocoConfig())
+    simulator = Registry.discover().create("simulator", "mujoco")
     try:
         for name in names or suite.names():
             task = suite.load(name)

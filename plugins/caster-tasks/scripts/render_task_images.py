@@ -15,14 +15,13 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import cv2  # noqa: E402
 from caster_tasks.suite import PaperSuite  # noqa: E402
 
-from caster_mujoco.simulator import MujocoSimulator  # noqa: E402
-from caster_mujoco.specs import MujocoConfig  # noqa: E402
+from caster_core.registry import Registry  # noqa: E402
 
 
 def main(out_dir: Path) -> None:
     out_dir.mkdir(parents=True, exist_ok=True)
     suite = PaperSuite()
-    simulator = MujocoSimulator(MujocoConfig(num_threads=1))
+    simulator = Registry.discover().create("simulator", "mujoco", {"num_threads": 1})
     try:
         for name in suite.names():
             simulator.load(suite.load(name).scene)

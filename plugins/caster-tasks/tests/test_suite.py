@@ -67,10 +67,8 @@ def test_task_roles_reach_cameras_and_constraints(name: str) -> None:
 
 @pytest.fixture(scope="module")
 def simulator():
-    from caster_mujoco.simulator import MujocoSimulator
-    from caster_mujoco.specs import MujocoConfig
 
-    sim = MujocoSimulator(MujocoConfig(num_threads=1))
+    sim = Registry.discover().create("simulator", "mujoco", {"num_threads": 1})
     yield sim
     sim.close()
 
