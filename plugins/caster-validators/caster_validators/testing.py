@@ -1,0 +1,151 @@
+"""A fake VLM endpoint for the contract checks and tests: no model, only loopback.
+
+:class:`FakeVLMEndpoint` serves ``POST /v1/chat/completions`` on ``127.0.0.1`` at an ephemeral
+port from a daemon thread. It answers like an OpenAI-compatible server with a verdict computed
+from the request alone, so the same request always gets the same reply: the score is the mean
+brightness of the frames sent (image_url parts, or the JPEG frames of a video_url part) mixed
+with how many frames there are. It is a stand-in for checks, never a validator of anything.
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import threading
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from typing import Any
+
+import cv2
+import numpy as np
+
+__all__ = ["FakeVLMEndpoint", "fake_verdict", "frames_of_request", "shared_fake_endpoint"]
+
+
+def _decode(data_url: str) -> list[np.ndarray]:
+    """The images of a ``data:image/jpeg;base64,...`` or ``data:video/jpeg;base64,F1,F2,...`` URL."""
+    _, _, payload = data_url.partition(";base64,")
+    images = []
+    for chunk in payload.split(","):
+        image = cv2.imdecode(np.frombuffer(base64.b64decode(chunk), np.uint8), cv2.IMREAD_COLOR)
+        if image is None:
+            raise ValueError("a frame is not a decodable image")
+        images.append(image)
+    return images
+
+
+def frames_of_request(body: dict[str, Any]) -> list[np.ndarray]:
+    """Every frame a chat-completions request carries, decoded (BGR ``uint8 (H, W, 3)``)."""
+    frames: list[np.ndarray] = []
+    for message in body.get("messages", []):
+        content = message.get("content")
+        if not isinstance(content, list):
+            continue
+        for part in content:
+            kind = part.get("type")
+            if kind in ("image_url", "video_url"):
+                frames += _decode(part[kind]["url"])
+    return frames
+
+
+def fake_verdict(body: dict[str, Any]) -> dict[str, Any]:
+    """The fake model's verdict on a request: brightness and frame count mapped into [0, 1]."""
+    frames = frames_of_request(body)
+    if not frames:
+        return {"score": 0.0, "success": False, "reasons": ["no frames were sent"]}
+    brightness = float(np.mean([frame.mean() for frame in frames])) / 255.0
+    score = round(0.5 * brightness + 0.5 * min(len(frames), 8) / 8, 4)
+    return {
+        "score": score,
+        "success": score >= 0.75,
+        "reasons": [f"{len(frames)} frames, mean brightness {brightness:.3f}"],
+    }
+
+
+class _Handler(BaseHTTPRequestHandler):
+    server: _Server
+
+    def log_message(self, format: str, *args: Any) -> None:  # noqa: A002 - the base class's name
+        """Keep test output quiet."""
+
+    def do_POST(self) -> None:  # noqa: N802 - http.server's naming
+        if self.path.rstrip("/") != "/v1/chat/completions":
+            self._reply(404, {"error": {"message": f"no route {self.path}"}})
+            return
+        try:
+            body = json.loads(self.rfile.read(int(self.headers.get("Content-Length", 0))))
+            verdict = fake_verdict(body)
+        except (ValueError, KeyError, TypeError, AttributeError) as exc:
+            self._reply(400, {"error": {"message": f"bad request: {exc}"}})
+            return
+        with self.server.lock:
+            self.server.requests += 1
+        self._reply(200, {
+            "id": "fake-1",
+            "object": "chat.completion",
+            "model": body.get("model", ""),
+            "choices": [{
+                "index": 0,
+                "message": {"role": "assistant", "content": json.dumps(verdict)},
+                "finish_reason": "stop",
+            }],
+        })
+
+    def _reply(self, status: int, payload: dict[str, Any]) -> None:
+        data = json.dumps(payload).encode("utf-8")
+        self.send_response(status)
+        self.send_header("Content-Type", "application/json")
+        self.send_header("Content-Length", str(len(data)))
+        self.end_headers()
+        self.wfile.write(data)
+
+
+class _Server(ThreadingHTTPServer):
+    daemon_threads = True
+
+    def __init__(self) -> None:
+        super().__init__(("127.0.0.1", 0), _Handler)
+        self.lock = threading.Lock()
+        self.requests = 0
+
+
+class FakeVLMEndpoint:
+    """The fake endpoint, serving from a daemon thread until :meth:`stop` (or process exit)."""
+
+    def __init__(self) -> None:
+        self._server = _Server()
+        self._thread = threading.Thread(target=self._server.serve_forever, args=(0.05,), name="fake-vlm-endpoint", daemon=True)
+        self._thread.start()
+
+    @property
+    def base_url(self) -> str:
+        """``http://127.0.0.1:PORT/v1``."""
+        return f"http://127.0.0.1:{self._server.server_address[1]}/v1"
+
+    @property
+    def requests(self) -> int:
+        """How many requests it has answered with a verdict."""
+        return self._server.requests
+
+    def stop(self) -> None:
+        self._server.shutdown()
+        self._server.server_close()
+        self._thread.join(timeout=5)
+
+    def __enter__(self) -> FakeVLMEndpoint:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+
+_SHARED: FakeVLMEndpoint | None = None
+_SHARED_LOCK = threading.Lock()
+
+
+def shared_fake_endpoint() -> FakeVLMEndpoint:
+    """One fake endpoint per process, started on first use (the contract checks share it)."""
+    global _SHARED
+    with _SHARED_LOCK:
+        if _SHARED is None:
+            _SHARED = FakeVLMEndpoint()
+        return _SHARED
