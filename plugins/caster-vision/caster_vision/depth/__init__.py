@@ -1,0 +1,1 @@
+"""Depth estimators: ``video_depth`` (:mod:`caster_vision.depth.video_depth`)."""

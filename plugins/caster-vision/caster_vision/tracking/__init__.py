@@ -1,0 +1,1 @@
+"""Trackers: ``rigid_flow`` (:mod:`caster_vision.tracking.rigid_flow`)."""

@@ -1,0 +1,501 @@
+"""The ``rigid_flow`` Tracker: sparse Lucas-Kanade flow lifted to 3-D, with a robust rigid fit.
+
+Per object (frames: ``W`` world, ``C`` the static camera with OpenCV axes, pixels ``(u, v)``
+= (column, row)):
+
+1. First-frame mask from ``observation.segmentation`` + ``labels``; the object's first-frame
+   pose ``X_WO(0)`` is the task scene's initial pose (the observation shows the scene at rest).
+2. Depth per frame: ``video.depth`` aligned to the observation's metric depth by one
+   scale-and-shift ``a * d + b`` fitted over the static background of frame 0 (pixels outside
+   every object mask) with Huber-weighted iteratively reweighted least squares.
+3. Corner features (``cv2.goodFeaturesToTrack``) inside the eroded mask of frame 0, lifted to
+   reference points ``P0`` in ``W`` with the frame-0 depth, ``intrinsics`` and ``X_WC``.
+4. Each frame: pyramidal LK forward and backward; points failing the forward-backward check
+   are dropped. Points are lifted with that frame's depth to ``Q``; a 3-point Kabsch RANSAC
+   + inlier refit gives ``X_t`` with ``Q ~ X_t P0``; outliers are dropped. Without video depth
+   the fit is PnP RANSAC on ``(P0, pixels)`` and confidence is scaled down.
+5. When fewer than ``reseed_ratio`` of the points remain, new corners are seeded inside the
+   propagated mask (the frame-0 object cloud moved by the current ``X_t`` and projected),
+   keeping only those whose depth agrees with the propagated depth (an occluding hand is
+   nearer the camera and is rejected).
+6. ``X_WO(t) = X_t X_WO(0)``; a lost frame holds the last pose with confidence 0.
+   Confidence = inlier fraction x (1 - rms residual / threshold). Poses are smoothed by a
+   forward-backward exponential filter (SLERP on rotation).
+
+Objects with too few corners (tiny or featureless) fall back to a template match of the
+mask's bounding box (translation only, rotation held at the first-frame pose).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from caster_core.errors import BadInputError
+from caster_core.geometry import (
+    matrix_to_pose,
+    normalize_quat,
+    pose_to_matrix,
+    quat_conjugate,
+    quat_from_rotvec,
+    quat_multiply,
+    rotvec_from_quat,
+)
+from caster_core.specs import TaskSpec
+from caster_core.types import CameraIntrinsics, ObjectTrack, Observation, Video
+from caster_vision.specs import RigidFlowConfig
+
+__all__ = [
+    "RigidFlowTracker",
+    "align_depth",
+    "back_project",
+    "first_frame_masks",
+    "kabsch",
+    "project",
+    "ransac_rigid",
+    "smooth_poses",
+]
+
+F = NDArray[np.float64]
+
+
+# --- camera geometry ------------------------------------------------------------------------
+
+
+def back_project(uv: F, z: F, intrinsics: CameraIntrinsics, X_WC: F) -> F:
+    """World points ``(N, 3)`` of pixels ``uv`` ``(N, 2)`` at camera depths ``z`` ``(N,)`` (m)."""
+    uv = np.asarray(uv, float).reshape(-1, 2)
+    z = np.asarray(z, float).reshape(-1)
+    p_C = np.stack([(uv[:, 0] - intrinsics.cx) / intrinsics.fx * z, (uv[:, 1] - intrinsics.cy) / intrinsics.fy * z, z], -1)
+    return p_C @ X_WC[:3, :3].T + X_WC[:3, 3]
+
+
+def project(p_W: F, intrinsics: CameraIntrinsics, X_WC: F) -> tuple[F, F]:
+    """Pixels ``(N, 2)`` and camera depths ``(N,)`` of world points ``(N, 3)``; NaN pixels
+    behind the camera."""
+    R, t = X_WC[:3, :3], X_WC[:3, 3]
+    p_C = (np.asarray(p_W, float).reshape(-1, 3) - t) @ R
+    z = p_C[:, 2]
+    safe = np.where(z > 1e-9, z, np.nan)
+    uv = np.stack([intrinsics.fx * p_C[:, 0] / safe + intrinsics.cx, intrinsics.fy * p_C[:, 1] / safe + intrinsics.cy], -1)
+    return uv, z
+
+
+def _sample(image: NDArray[np.float32], uv: NDArray[np.floating]) -> F:
+    """Nearest-pixel values of ``image`` ``(H, W)`` at ``uv`` ``(N, 2)``; 0 outside."""
+    H, W = image.shape
+    j = np.rint(uv[:, 0]).astype(int)
+    i = np.rint(uv[:, 1]).astype(int)
+    inside = (i >= 0) & (i < H) & (j >= 0) & (j < W)
+    out = np.zeros(len(uv))
+    out[inside] = image[i[inside], j[inside]]
+    return out
+
+
+def _sample_patch(image: NDArray[np.float32], uv: NDArray[np.floating], radius: int) -> F:
+    """Median of the known (> 0) values of ``image`` ``(H, W)`` in the ``(2 radius + 1)``-px
+    square around each of ``uv`` ``(N, 2)`` (suppresses per-pixel depth noise); 0 where none."""
+    if radius <= 0 or len(uv) == 0:
+        return _sample(image, uv)
+    H, W = image.shape
+    offsets = np.arange(-radius, radius + 1)
+    j = np.clip(np.rint(uv[:, 0]).astype(int)[:, None, None] + offsets[None, None, :], 0, W - 1)
+    i = np.clip(np.rint(uv[:, 1]).astype(int)[:, None, None] + offsets[None, :, None], 0, H - 1)
+    values = image[i, j].reshape(len(uv), -1).astype(float)
+    values[values <= 0] = np.nan
+    out = np.zeros(len(uv))
+    known = np.isfinite(values).any(axis=1)
+    out[known] = np.nanmedian(values[known], axis=1)
+    inside = (uv[:, 0] >= 0) & (uv[:, 0] <= W - 1) & (uv[:, 1] >= 0) & (uv[:, 1] <= H - 1)
+    return np.where(inside, out, 0.0)
+
+
+# --- rigid fits -----------------------------------------------------------------------------
+
+
+def kabsch(P: F, Q: F) -> tuple[F, F]:
+    """Least-squares rotations ``(..., 3, 3)`` and translations ``(..., 3)`` with
+    ``Q ~ R P + t`` for point sets ``(..., n, 3)`` (batched)."""
+    cp, cq = P.mean(axis=-2), Q.mean(axis=-2)
+    H = np.swapaxes(P - cp[..., None, :], -1, -2) @ (Q - cq[..., None, :])
+    U, _, Vt = np.linalg.svd(H)
+    V, Ut = np.swapaxes(Vt, -1, -2), np.swapaxes(U, -1, -2)
+    d = np.sign(np.linalg.det(V @ Ut))
+    D = np.zeros(H.shape)
+    D[..., 0, 0] = 1.0
+    D[..., 1, 1] = 1.0
+    D[..., 2, 2] = np.where(d == 0, 1.0, d)
+    R = V @ D @ Ut
+    t = cq - (R @ cp[..., None])[..., 0]
+    return R, t
+
+
+def ransac_rigid(P: F, Q: F, iterations: int, threshold_m: float, rng: np.random.Generator) -> tuple[F, NDArray[np.bool_], float] | None:
+    """Robust ``X`` (4x4) with ``Q ~ X P`` for correspondences ``(n, 3)``: 3-point Kabsch
+    hypotheses, the one with most inliers (residual < ``threshold_m``) refitted on its inliers
+    twice. Returns ``(X, inlier mask (n,), rms inlier residual m)``, or None for n < 3."""
+    n = len(P)
+    if n < 3:
+        return None
+    idx = rng.integers(0, n, size=(iterations, 3))
+    R, t = kabsch(P[idx], Q[idx])
+    residual = np.linalg.norm(np.einsum("bij,nj->bni", R, P) + t[:, None, :] - Q[None], axis=-1)
+    best = int(np.argmax((residual < threshold_m).sum(axis=1)))
+    inliers = residual[best] < threshold_m
+    if inliers.sum() < 3:
+        return None
+    for _ in range(2):
+        R1, t1 = kabsch(P[inliers], Q[inliers])
+        res = np.linalg.norm(P @ R1.T + t1 - Q, axis=1)
+        new = res < threshold_m
+        if new.sum() < 3:
+            break
+        inliers = new
+    R1, t1 = kabsch(P[inliers], Q[inliers])
+    res = np.linalg.norm(P @ R1.T + t1 - Q, axis=1)
+    X = np.eye(4)
+    X[:3, :3], X[:3, 3] = R1, t1
+    return X, inliers, float(np.sqrt(np.mean(res[inliers] ** 2)))
+
+
+# --- inputs ---------------------------------------------------------------------------------
+
+
+def first_frame_masks(observation: Observation, names: Sequence[str]) -> dict[str, NDArray[np.bool_]]:
+    """``bool (H, W)`` mask per object name from the observation's segmentation + labels;
+    raises BadInputError when the segmentation is missing or a mask is empty."""
+    if observation.segmentation is None or not observation.labels:
+        raise BadInputError(
+            "rigid_flow: the observation has no segmentation/labels to take first-frame masks from",
+            "render the observation with segmentation (the twin's render) or build it from mask files (docs/trackers/rigid_flow.md)",
+        )
+    ids = {name: i for i, name in observation.labels.items()}
+    masks: dict[str, NDArray[np.bool_]] = {}
+    for name in names:
+        mask = observation.segmentation == ids[name] if name in ids else np.zeros(observation.segmentation.shape, bool)
+        if not mask.any():
+            raise BadInputError(
+                f"rigid_flow: the first-frame mask of '{name}' is empty (labels: {sorted(ids)})",
+                "the object must be visible in the observation; check the segmentation ids and labels",
+            )
+        masks[name] = mask
+    return masks
+
+
+def _check_calibration(video: Video, observation: Observation) -> None:
+    k = observation.intrinsics
+    if video.size != (k.width, k.height):
+        raise BadInputError(
+            f"rigid_flow: the video is {video.size[0]}x{video.size[1]} but the calibration is {k.width}x{k.height}",
+            "the intrinsics must be those of the camera that recorded the video",
+        )
+    X = observation.X_WC
+    R = X[:3, :3]
+    rigid = bool(np.all(np.isfinite(X))) and np.allclose(R.T @ R, np.eye(3), atol=1e-4) and np.linalg.det(R) > 0
+    if not rigid or not np.allclose(X[3], [0, 0, 0, 1]):
+        raise BadInputError(
+            "rigid_flow: the camera calibration is missing or invalid (X_WC is not a rigid transform)",
+            "give X_WC, the camera pose in the world with OpenCV axes, as a 4x4 rigid transform",
+        )
+    if not np.any(observation.depth > 0):
+        raise BadInputError(
+            "rigid_flow: the observation has no depth (all zeros)",
+            "the observation needs metric depth (m) to lift the first frame to 3-D",
+        )
+
+
+def align_depth(depth: NDArray[np.float32], reference: NDArray[np.float32], background: NDArray[np.bool_],
+                samples: int, iterations: int) -> tuple[float, float]:
+    """Scale ``a`` and shift ``b`` (m) with ``reference ~ a * depth + b`` over ``background``
+    pixels ``(H, W)`` valid in both (Huber IRLS on up to ``samples`` evenly spaced pixels).
+    Raises BadInputError when too few pixels overlap or the fitted scale is not positive."""
+    valid = background & (depth > 0) & (reference > 0) & np.isfinite(depth) & np.isfinite(reference)
+    x, y = depth[valid].astype(float), reference[valid].astype(float)
+    if len(x) < 10:
+        raise BadInputError("rigid_flow: too few background pixels with depth to align the video depth",
+                            "the video depth and the observation depth must overlap outside the object masks")
+    if len(x) > samples:
+        pick = np.linspace(0, len(x) - 1, samples).astype(int)
+        x, y = x[pick], y[pick]
+    A = np.stack([x, np.ones_like(x)], 1)
+    w = np.ones_like(x)
+    a, b = 1.0, 0.0
+    for _ in range(iterations):
+        sw = np.sqrt(w)
+        a, b = np.linalg.lstsq(A * sw[:, None], y * sw, rcond=None)[0]
+        r = np.abs(y - (a * x + b))
+        c = 1.345 * (1.4826 * np.median(r) + 1e-6)
+        w = np.minimum(1.0, c / np.maximum(r, 1e-12))
+    if not a > 0:
+        raise BadInputError(f"rigid_flow: the video depth fits the observed depth with scale {a:.3g} <= 0",
+                            "depth estimators must return depth (growing with distance), not disparity")
+    return float(a), float(b)
+
+
+def _parabola(values: NDArray[np.floating]) -> float:
+    """Sub-pixel offset in [-0.5, 0.5] of the minimum of three samples around the middle one
+    (0 when not three or not a strict minimum)."""
+    if len(values) != 3:
+        return 0.0
+    a, b, c = (float(x) for x in values)
+    curvature = a - 2.0 * b + c
+    return float(np.clip(0.5 * (a - c) / curvature, -0.5, 0.5)) if curvature > 1e-12 else 0.0
+
+
+# --- smoothing ------------------------------------------------------------------------------
+
+
+def smooth_poses(poses: F, alpha: float) -> F:
+    """Forward-backward exponential smoothing of poses ``(T, 7)``: positions linearly,
+    rotations by SLERP toward each sample by ``alpha`` (1 = unchanged)."""
+    if alpha >= 1.0 or len(poses) < 2:
+        return poses.copy()
+
+    def one_pass(x: F) -> F:
+        out = x.copy()
+        for t in range(1, len(x)):
+            out[t, :3] = out[t - 1, :3] + alpha * (x[t, :3] - out[t - 1, :3])
+            step = rotvec_from_quat(quat_multiply(quat_conjugate(out[t - 1, 3:]), x[t, 3:]))
+            out[t, 3:] = normalize_quat(quat_multiply(out[t - 1, 3:], quat_from_rotvec(alpha * step)))
+        return out
+
+    return one_pass(one_pass(poses)[::-1])[::-1].copy()
+
+
+# --- the tracker ----------------------------------------------------------------------------
+
+
+class RigidFlowTracker:
+    """RGB-D rigid object tracker (see the module docstring for the algorithm)."""
+
+    def __init__(self, config: RigidFlowConfig | None = None) -> None:
+        self.config = config or RigidFlowConfig()
+
+    def _names(self, task: TaskSpec) -> list[str]:
+        scene = list(task.scene.object_names())
+        if self.config.objects == "all":
+            return scene
+        wanted = list(task.targets) + (list(task.context) if self.config.objects == "targets_and_context" else [])
+        return [n for n in dict.fromkeys(wanted) if n in scene]
+
+    def track(self, video: Video, observation: Observation, task: TaskSpec) -> dict[str, ObjectTrack]:
+        """Per tracked object its ``ObjectTrack`` in ``W`` (``T`` = ``video.num_frames``)."""
+        cfg = self.config
+        _check_calibration(video, observation)
+        names = self._names(task)
+        masks = first_frame_masks(observation, names)
+        if video.depth is None and cfg.require_depth:
+            raise BadInputError("rigid_flow: the video carries no depth and require_depth is set",
+                                "add a depth_estimator stage or generate videos with depth")
+        depth: NDArray[np.float32] | None = None
+        if video.depth is not None:
+            background = ~(observation.segmentation > 0)  # type: ignore[operator]
+            a, b = align_depth(video.depth[0], observation.depth, background, cfg.align_samples, cfg.align_iterations)
+            raw = np.asarray(video.depth, np.float32)
+            depth = np.where(raw > 0, a * raw + b, 0.0).astype(np.float32)
+        gray = np.stack([cv2.cvtColor(f, cv2.COLOR_RGB2GRAY) for f in video.frames])
+        initial = {obj.name: pose_to_matrix(obj.pose) for obj in task.scene.objects}
+        tracks: dict[str, ObjectTrack] = {}
+        for index, name in enumerate(names):
+            rng = np.random.default_rng([cfg.seed, index])
+            motions, visible, confidence = self._track_object(video, gray, depth, observation, masks[name], rng)
+            X_WO0 = initial[name]
+            poses = np.stack([matrix_to_pose(X @ X_WO0) for X in motions])
+            poses = smooth_poses(poses, cfg.smoothing)
+            poses[:, 3:] = normalize_quat(poses[:, 3:])
+            tracks[name] = ObjectTrack(poses_W=poses, visibility=visible, confidence=np.clip(confidence, 0.0, 1.0))
+        return tracks
+
+    # one object ------------------------------------------------------------------------------
+
+    def _lk(self, a: NDArray[np.uint8], b: NDArray[np.uint8], pts: NDArray[np.float32]) -> tuple[NDArray[np.float32], NDArray[np.bool_]]:
+        cfg = self.config
+        params = dict(
+            winSize=(cfg.lk_window_px, cfg.lk_window_px), maxLevel=cfg.lk_levels,
+            criteria=(cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, cfg.lk_iterations, 0.01),
+        )
+        fwd, st1, _ = cv2.calcOpticalFlowPyrLK(a, b, pts.reshape(-1, 1, 2), None, **params)
+        back, st2, _ = cv2.calcOpticalFlowPyrLK(b, a, fwd, None, **params)
+        fwd, back = fwd.reshape(-1, 2), back.reshape(-1, 2)
+        H, W = a.shape
+        ok = (st1.ravel() == 1) & (st2.ravel() == 1) & (np.linalg.norm(back - pts, axis=1) < cfg.fb_threshold_px)
+        ok &= (fwd[:, 0] >= 0) & (fwd[:, 0] <= W - 1) & (fwd[:, 1] >= 0) & (fwd[:, 1] <= H - 1)
+        return fwd, ok
+
+    def _corners(self, image: NDArray[np.uint8], mask: NDArray[np.bool_], count: int) -> NDArray[np.float32]:
+        cfg = self.config
+        if count < 1 or not mask.any():
+            return np.zeros((0, 2), np.float32)
+        found = cv2.goodFeaturesToTrack(image, maxCorners=count, qualityLevel=cfg.quality_level,
+                                        minDistance=cfg.min_distance_px, mask=mask.astype(np.uint8) * 255, blockSize=3)
+        return np.zeros((0, 2), np.float32) if found is None else found.reshape(-1, 2).astype(np.float32)
+
+    def _track_object(self, video: Video, gray: NDArray[np.uint8], depth: NDArray[np.float32] | None,
+                      obs: Observation, mask0: NDArray[np.bool_], rng: np.random.Generator) -> tuple[list[F], NDArray[np.bool_], F]:
+        cfg = self.config
+        K, X_WC = obs.intrinsics, obs.X_WC
+        T = gray.shape[0]
+        d0 = depth[0] if depth is not None else obs.depth
+        if not np.any(mask0 & (d0 > 0)):
+            raise BadInputError("rigid_flow: no depth inside an object's first-frame mask",
+                                "the observation (and video) depth must cover the object")
+        eroded = mask0
+        if cfg.erode_px > 0:
+            kernel = np.ones((2 * cfg.erode_px + 1,) * 2, np.uint8)
+            e = cv2.erode(mask0.astype(np.uint8), kernel).astype(bool)
+            eroded = e if e.sum() >= 4 else mask0
+        pts = self._corners(gray[0], eroded, cfg.max_points)
+        z0 = _sample_patch(d0, pts, cfg.depth_patch_px)
+        pts = pts[z0 > 0]
+        motions = [np.eye(4)]
+        visible = np.zeros(T, bool)
+        confidence = np.zeros(T)
+        visible[0], confidence[0] = True, 1.0
+        if len(pts) < max(cfg.min_inliers, 3):
+            return self._track_template(video, depth, obs, mask0, d0)
+        P0 = back_project(pts, z0[z0 > 0], K, X_WC)
+        n0 = len(pts)
+        ii, jj = np.nonzero(mask0 & (d0 > 0))
+        step = max(1, len(ii) // 4000)
+        cloud_W = back_project(np.stack([jj, ii], 1)[::step].astype(float), d0[ii, jj][::step], K, X_WC)
+        factor = 1.0 if depth is not None else cfg.no_depth_confidence
+        X = np.eye(4)
+        for t in range(1, T):
+            fitted = None
+            if len(pts):
+                pts, ok = self._lk(gray[t - 1], gray[t], pts)
+                pts, P0 = pts[ok], P0[ok]
+            if len(pts) >= 3:
+                fitted = self._fit(P0, pts, depth[t] if depth is not None else None, obs, rng)
+            if fitted is not None:
+                X_new, keep, rms = fitted
+                threshold = cfg.inlier_threshold_m if depth is not None else cfg.pnp_threshold_px
+                if keep.sum() >= cfg.min_inliers:
+                    X = X_new
+                    visible[t] = True
+                    confidence[t] = factor * min(1.0, keep.sum() / n0) * max(0.0, 1.0 - rms / threshold)
+                    pts, P0 = pts[keep], P0[keep]
+            motions.append(X.copy())
+            if len(pts) < cfg.reseed_ratio * n0:
+                pts, P0 = self._reseed(gray[t], depth[t] if depth is not None else None, obs, cloud_W, X, pts, P0)
+        return motions, visible, confidence
+
+    def _fit(self, P0: F, pts: NDArray[np.float32], depth_t: NDArray[np.float32] | None, obs: Observation,
+             rng: np.random.Generator) -> tuple[F, NDArray[np.bool_], float] | None:
+        """Motion ``X`` (4x4, frame-0 world points -> frame-t world points), inlier mask over
+        all points, and rms residual (m with depth, px with PnP)."""
+        cfg = self.config
+        if depth_t is not None:
+            z = _sample_patch(depth_t, pts, cfg.depth_patch_px)
+            valid = z > 0
+            if valid.sum() < 3:
+                return None
+            Q = back_project(pts[valid], z[valid], obs.intrinsics, obs.X_WC)
+            fit = ransac_rigid(P0[valid], Q, cfg.ransac_iterations, cfg.inlier_threshold_m, rng)
+            if fit is None:
+                return None
+            X, inl, rms = fit
+            keep = np.zeros(len(pts), bool)
+            keep[np.flatnonzero(valid)[inl]] = True
+            return X, keep, rms
+        if len(pts) < 6:
+            return None
+        X_CW = np.linalg.inv(obs.X_WC)
+        P0_C = P0 @ X_CW[:3, :3].T + X_CW[:3, 3]  # reference points in the camera frame
+        ok, rvec, tvec, inl = cv2.solvePnPRansac(
+            P0_C.astype(np.float64), pts.astype(np.float64), obs.intrinsics.K, None,
+            iterationsCount=cfg.ransac_iterations, reprojectionError=cfg.pnp_threshold_px,
+            flags=cv2.SOLVEPNP_ITERATIVE, useExtrinsicGuess=False,
+        )
+        if not ok or inl is None or len(inl) < 4:
+            return None
+        M = np.eye(4)
+        M[:3, :3] = cv2.Rodrigues(rvec)[0]
+        M[:3, 3] = tvec.ravel()
+        keep = np.zeros(len(pts), bool)
+        keep[inl.ravel()] = True
+        proj, _ = cv2.projectPoints(P0_C[keep], rvec, tvec, obs.intrinsics.K, None)
+        rms = float(np.sqrt(np.mean(np.sum((proj.reshape(-1, 2) - pts[keep]) ** 2, axis=1))))
+        return obs.X_WC @ M @ X_CW, keep, rms
+
+    def _reseed(self, image: NDArray[np.uint8], depth_t: NDArray[np.float32] | None, obs: Observation, cloud_W: F,
+                X: F, pts: NDArray[np.float32], P0: F) -> tuple[NDArray[np.float32], F]:
+        """Add corners inside the propagated mask whose depth agrees with the propagated depth."""
+        cfg = self.config
+        K = obs.intrinsics
+        H, W = image.shape
+        uv, z = project(cloud_W @ X[:3, :3].T + X[:3, 3], K, obs.X_WC)
+        good = np.isfinite(uv).all(axis=1)
+        j = np.rint(uv[good, 0]).astype(int)
+        i = np.rint(uv[good, 1]).astype(int)
+        inside = (i >= 0) & (i < H) & (j >= 0) & (j < W)
+        zimg = np.full((H, W), np.inf, np.float32)
+        np.minimum.at(zimg, (i[inside], j[inside]), z[good][inside].astype(np.float32))
+        zimg = cv2.erode(zimg, np.ones((5, 5), np.uint8))  # min-filter: closes the splat's holes
+        mask = np.isfinite(zimg)
+        if cfg.erode_px > 0:
+            mask = cv2.erode(mask.astype(np.uint8), np.ones((2 * cfg.erode_px + 1,) * 2, np.uint8)).astype(bool)
+        if len(pts):  # keep new corners off the existing ones
+            taken = np.zeros((H, W), np.uint8)
+            taken[np.clip(np.rint(pts[:, 1]).astype(int), 0, H - 1), np.clip(np.rint(pts[:, 0]).astype(int), 0, W - 1)] = 1
+            r = max(int(cfg.min_distance_px), 1)
+            mask &= ~cv2.dilate(taken, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))).astype(bool)
+        new = self._corners(image, mask, cfg.max_points - len(pts))
+        if len(new) == 0:
+            return pts, P0
+        z_pred = _sample(np.where(np.isfinite(zimg), zimg, 0).astype(np.float32), new)
+        if depth_t is not None:
+            z_new = _sample_patch(depth_t, new, cfg.depth_patch_px)
+            ok = (z_new > 0) & (np.abs(z_new - z_pred) < cfg.reseed_depth_tolerance_m)
+        else:
+            z_new, ok = z_pred, z_pred > 0
+        new, z_new = new[ok], z_new[ok]
+        if len(new) == 0:
+            return pts, P0
+        X_inv = np.linalg.inv(X)
+        Q = back_project(new, z_new, K, obs.X_WC)
+        return np.concatenate([pts, new]), np.concatenate([P0, Q @ X_inv[:3, :3].T + X_inv[:3, 3]])
+
+    def _track_template(self, video: Video, depth: NDArray[np.float32] | None, obs: Observation,
+                        mask0: NDArray[np.bool_], d0: NDArray[np.float32]) -> tuple[list[F], NDArray[np.bool_], F]:
+        """Translation-only fallback for objects with too few corners: match the mask's
+        bounding box (grown by 3 px) of frame 0 in each frame (normalised squared difference)."""
+        cfg = self.config
+        K, X_WC = obs.intrinsics, obs.X_WC
+        T = video.num_frames
+        H, W = mask0.shape
+        ii, jj = np.nonzero(mask0)
+        top, left = max(ii.min() - 3, 0), max(jj.min() - 3, 0)
+        bottom, right = min(ii.max() + 4, H), min(jj.max() + 4, W)
+        template = np.ascontiguousarray(video.frames[0, top:bottom, left:right])
+        valid0 = d0[ii, jj] > 0
+        centre0 = np.array([[jj.mean(), ii.mean()]])
+        p0 = back_project(centre0, np.array([np.median(d0[ii, jj][valid0])]), K, X_WC)[0]
+        motions = [np.eye(4)]
+        visible = np.zeros(T, bool)
+        confidence = np.zeros(T)
+        visible[0], confidence[0] = True, 1.0
+        X = np.eye(4)
+        factor = 1.0 if depth is not None else cfg.no_depth_confidence
+        for t in range(1, T):
+            score = cv2.matchTemplate(np.ascontiguousarray(video.frames[t]), template, cv2.TM_SQDIFF_NORMED)
+            best = float(score.min())
+            v, u = np.unravel_index(int(np.argmin(score)), score.shape)
+            if best <= cfg.template_threshold:
+                di = v - top + _parabola(score[max(v - 1, 0):v + 2, u])
+                dj = u - left + _parabola(score[v, max(u - 1, 0):u + 2])
+                i1 = np.clip(np.rint(ii + di).astype(int), 0, H - 1)
+                j1 = np.clip(np.rint(jj + dj).astype(int), 0, W - 1)
+                zs = depth[t][i1, j1] if depth is not None else d0[ii, jj]
+                zs = zs[zs > 0]
+                if len(zs):
+                    p = back_project(centre0 + [dj, di], np.array([np.median(zs)]), K, X_WC)[0]
+                    X = np.eye(4)
+                    X[:3, 3] = p - p0
+                    visible[t] = True
+                    confidence[t] = factor * (1.0 - best / cfg.template_threshold)
+            motions.append(X.copy())
+        return motions, visible, confidence

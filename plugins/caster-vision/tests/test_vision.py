@@ -1,0 +1,153 @@
+"""rigid_flow and video_depth: contracts, the robust fits, a scripted paper-task video with
+ground truth (hand occlusion included), and clear errors on bad input."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from caster_core.errors import BadInputError
+from caster_core.geometry import pose_to_matrix
+from caster_core.testing import parametrize_with_contracts
+from caster_core.testing.synthetic import square_scene
+from caster_core.types import Observation, Video
+from caster_vision.depth.video_depth import VideoDepthEstimator
+from caster_vision.evaluation import ScriptedCase, scripted_case, track_errors
+from caster_vision.specs import RIGID_FLOW, VIDEO_DEPTH, RigidFlowConfig, VideoDepthConfig
+from caster_vision.tracking.rigid_flow import RigidFlowTracker, align_depth, ransac_rigid, smooth_poses
+
+TASK, SEED, SIZE, FRAMES = "block_in_basket", 0, (640, 480), 121
+POSITION_TOLERANCE_M = 0.02
+"""Largest median position error (m) of the target on the scripted video (typical profile,
+monocular depth, 640x480)."""
+
+
+@parametrize_with_contracts(RIGID_FLOW)
+def test_rigid_flow_contract(contract) -> None:
+    contract()
+
+
+@parametrize_with_contracts(VIDEO_DEPTH)
+def test_video_depth_contract(contract) -> None:
+    contract()
+
+
+@pytest.fixture(scope="module")
+def case() -> ScriptedCase:
+    return scripted_case(TASK, SEED, *SIZE, FRAMES, generator_config={"profile": "typical", "depth": "monocular"})
+
+
+@pytest.fixture(scope="module")
+def target_track(case: ScriptedCase):
+    target = case.task.targets[0]
+    return target, RigidFlowTracker().track(case.video, case.observation, case.task)[target]
+
+
+def test_ransac_rigid_recovers_a_known_motion_despite_outliers() -> None:
+    rng = np.random.default_rng(3)
+    P = rng.uniform(-0.05, 0.05, size=(60, 3)) + [0.5, 0.0, 0.1]
+    X = pose_to_matrix([0.1, -0.05, 0.2, np.cos(0.3), 0.0, np.sin(0.3), 0.0])
+    Q = P @ X[:3, :3].T + X[:3, 3] + rng.normal(0, 0.001, size=P.shape)
+    Q[:15] += rng.uniform(0.1, 0.3, size=(15, 3))  # a quarter are gross outliers (an occluder)
+    fitted, inliers, rms = ransac_rigid(P, Q, 64, 0.01, np.random.default_rng(0))
+    moved, truth = P @ fitted[:3, :3].T + fitted[:3, 3], P @ X[:3, :3].T + X[:3, 3]
+    assert np.linalg.norm(moved - truth, axis=1).max() < 0.003
+    assert not inliers[:15].any() and inliers[15:].all()
+    assert rms < 0.003
+
+
+def test_align_depth_recovers_scale_and_shift_over_the_background() -> None:
+    rng = np.random.default_rng(1)
+    metric = rng.uniform(0.6, 1.5, size=(48, 64)).astype(np.float32)
+    relative = ((metric - 0.2) / 1.7).astype(np.float32)  # metric = 1.7 * relative + 0.2
+    relative[:10] = 5.0  # a moving object: excluded from the background
+    background = np.ones(metric.shape, bool)
+    background[:10] = False
+    relative[40:, :8] = 0.01  # a few background outliers (reflections)
+    a, b = align_depth(relative, metric, background, 20000, 10)
+    assert a == pytest.approx(1.7, rel=1e-3) and b == pytest.approx(0.2, abs=1e-3)
+
+
+def test_smoothing_off_is_the_identity_and_on_keeps_unit_quaternions() -> None:
+    rng = np.random.default_rng(2)
+    poses = np.concatenate([rng.normal(size=(20, 3)), rng.normal(size=(20, 4))], axis=1)
+    poses[:, 3:] /= np.linalg.norm(poses[:, 3:], axis=1, keepdims=True)
+    np.testing.assert_array_equal(smooth_poses(poses, 1.0), poses)
+    smoothed = smooth_poses(poses, 0.5)
+    np.testing.assert_allclose(np.linalg.norm(smoothed[:, 3:], axis=1), 1.0, atol=1e-9)
+    assert np.abs(np.diff(smoothed[:, :3], axis=0)).mean() < np.abs(np.diff(poses[:, :3], axis=0)).mean()
+
+
+def test_tracks_the_target_of_a_scripted_paper_task(case: ScriptedCase, target_track) -> None:
+    name, track = target_track
+    assert track.num_frames == case.video.num_frames
+    position, _ = track_errors(track, case.truth, name)
+    assert np.median(position) <= POSITION_TOLERANCE_M, f"median position error {np.median(position):.3f} m"
+    assert track.visibility.mean() > 0.8
+
+
+def test_keeps_tracking_through_the_hand_occlusion(case: ScriptedCase, target_track) -> None:
+    name, track = target_track
+    hand = np.asarray(case.truth.hand_visible)
+    first = int(np.argmax(hand))
+    assert hand.any() and first > 2, "the scripted hand must appear after the first frames"
+    before = track.confidence[1:first].mean()
+    assert track.confidence[hand].min() < before, "confidence does not dip while the hand occludes the object"
+    position, _ = track_errors(track, case.truth, name)
+    last = slice(-10, None)
+    assert np.median(position[last]) <= 2 * POSITION_TOLERANCE_M, "tracking lost after the occlusion"
+    assert track.confidence[last].mean() > 0.2
+
+
+def test_without_video_depth_falls_back_to_pnp_with_lower_confidence(case: ScriptedCase) -> None:
+    video = Video(frames=case.video.frames, fps=case.video.fps)
+    target = case.task.targets[0]
+    track = RigidFlowTracker().track(video, case.observation, case.task)[target]
+    assert track.num_frames == video.num_frames
+    assert track.confidence[1:].max() <= RigidFlowConfig().no_depth_confidence
+    position, _ = track_errors(track, case.truth, target)
+    assert np.median(position[:20]) < 0.03
+    with pytest.raises(BadInputError, match="no depth"):
+        RigidFlowTracker(RigidFlowConfig(require_depth=True)).track(video, case.observation, case.task)
+
+
+def test_empty_mask_is_a_clear_error() -> None:
+    square = square_scene(seed=1)
+    seg = np.array(square.observation.segmentation)
+    block = [i for i, n in square.observation.labels.items() if n == square.task.targets[0]][0]
+    seg[seg == block] = 0
+    observation = dataclasses.replace(square.observation, segmentation=seg)
+    with pytest.raises(BadInputError, match="mask of 'block' is empty") as info:
+        RigidFlowTracker().track(square.video, observation, square.task)
+    assert info.value.hint
+
+
+def test_missing_calibration_or_segmentation_is_a_clear_error() -> None:
+    square = square_scene(seed=1)
+    obs = square.observation
+    no_pose = dataclasses.replace(obs, X_WC=np.zeros((4, 4)))
+    with pytest.raises(BadInputError, match="calibration") as info:
+        RigidFlowTracker().track(square.video, no_pose, square.task)
+    assert info.value.hint
+    no_seg = Observation(rgb=obs.rgb, depth=obs.depth, intrinsics=obs.intrinsics, X_WC=obs.X_WC)
+    with pytest.raises(BadInputError, match="segmentation"):
+        RigidFlowTracker().track(square.video, no_seg, square.task)
+    other = dataclasses.replace(obs.intrinsics, width=32, height=24)
+    small = Video(frames=square.video.frames[:, :24, :32], fps=square.video.fps)
+    with pytest.raises(BadInputError, match="calibration is 64x48"):
+        RigidFlowTracker().track(small, obs, square.task)
+    assert other.width == 32
+
+
+def test_video_depth_returns_the_video_depth_and_errors_without() -> None:
+    video = square_scene(seed=2, num_frames=6).video
+    depth = VideoDepthEstimator().estimate(video)
+    assert depth.dtype == np.float32
+    np.testing.assert_array_equal(depth, video.depth)
+    bare = Video(frames=video.frames, fps=video.fps)
+    with pytest.raises(BadInputError, match="no depth") as info:
+        VideoDepthEstimator().estimate(bare)
+    assert "monocular" in info.value.hint
+    assert not VideoDepthEstimator(VideoDepthConfig(on_missing="zeros")).estimate(bare).any()
