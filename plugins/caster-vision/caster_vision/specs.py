@@ -61,7 +61,11 @@ class RigidFlowConfig(PluginConfig):
     )
     smoothing: float = Field(
         default=0.8, gt=0, le=1,
-        description="Forward-backward exponential smoothing factor on position and (SLERP) rotation; 1 = off, smaller = smoother.",
+        description="Forward-backward exponential smoothing factor on position; 1 = off, smaller = smoother.",
+    )
+    rotation_smoothing: float = Field(
+        default=0.3, gt=0, le=1,
+        description="The same factor on rotation (SLERP toward each frame's estimate); 1 = off. Rotation is the noisier estimate.",
     )
 
 

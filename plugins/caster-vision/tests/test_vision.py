@@ -4,7 +4,9 @@ ground truth (hand occlusion included), and clear errors on bad input."""
 from __future__ import annotations
 
 import dataclasses
+import json
 
+import cv2
 import numpy as np
 import pytest
 
@@ -12,7 +14,8 @@ from caster_core.errors import BadInputError
 from caster_core.geometry import pose_to_matrix
 from caster_core.testing import parametrize_with_contracts
 from caster_core.testing.synthetic import square_scene
-from caster_core.types import Observation, Video
+from caster_core.types import CameraIntrinsics, Observation, Video
+from caster_core.videofile import read_video
 from caster_vision.depth.video_depth import VideoDepthEstimator
 from caster_vision.evaluation import ScriptedCase, scripted_case, track_errors
 from caster_vision.specs import RIGID_FLOW, VIDEO_DEPTH, RigidFlowConfig, VideoDepthConfig
@@ -134,11 +137,9 @@ def test_missing_calibration_or_segmentation_is_a_clear_error() -> None:
     no_seg = Observation(rgb=obs.rgb, depth=obs.depth, intrinsics=obs.intrinsics, X_WC=obs.X_WC)
     with pytest.raises(BadInputError, match="segmentation"):
         RigidFlowTracker().track(square.video, no_seg, square.task)
-    other = dataclasses.replace(obs.intrinsics, width=32, height=24)
     small = Video(frames=square.video.frames[:, :24, :32], fps=square.video.fps)
     with pytest.raises(BadInputError, match="calibration is 64x48"):
         RigidFlowTracker().track(small, obs, square.task)
-    assert other.width == 32
 
 
 def test_video_depth_returns_the_video_depth_and_errors_without() -> None:
@@ -151,3 +152,30 @@ def test_video_depth_returns_the_video_depth_and_errors_without() -> None:
         VideoDepthEstimator().estimate(bare)
     assert "monocular" in info.value.hint
     assert not VideoDepthEstimator(VideoDepthConfig(on_missing="zeros")).estimate(bare).any()
+
+
+def test_real_video_files_route(case: ScriptedCase, tmp_path) -> None:
+    """The documented route for a recorded video: an mp4, a mask PNG, a calibration JSON and a
+    first-frame depth file; no video depth (PnP frames)."""
+    writer = cv2.VideoWriter(str(tmp_path / "video.mp4"), cv2.VideoWriter_fourcc(*"mp4v"), case.video.fps, case.video.size)
+    for frame in case.video.frames:
+        writer.write(frame[..., ::-1])
+    writer.release()
+    obs, target = case.observation, case.task.targets[0]
+    ident = [i for i, n in obs.labels.items() if n == target][0]
+    cv2.imwrite(str(tmp_path / "mask.png"), ((obs.segmentation == ident) * 255).astype(np.uint8))
+    k = obs.intrinsics
+    (tmp_path / "calibration.json").write_text(json.dumps(
+        {"fx": k.fx, "fy": k.fy, "cx": k.cx, "cy": k.cy, "width": k.width, "height": k.height, "X_WC": obs.X_WC.tolist()}))
+    np.save(tmp_path / "depth0.npy", np.asarray(obs.depth))
+
+    frames, fps = read_video(tmp_path / "video.mp4")
+    calib = json.loads((tmp_path / "calibration.json").read_text())
+    intrinsics = CameraIntrinsics(calib["fx"], calib["fy"], calib["cx"], calib["cy"], calib["width"], calib["height"])
+    mask = cv2.imread(str(tmp_path / "mask.png"), cv2.IMREAD_GRAYSCALE) > 0
+    observation = Observation(rgb=frames[0], depth=np.load(tmp_path / "depth0.npy"), intrinsics=intrinsics,
+                              X_WC=np.asarray(calib["X_WC"], float), segmentation=mask.astype(np.int32), labels={1: target})
+    track = RigidFlowTracker().track(Video(frames=frames, fps=fps), observation, case.task)[target]
+    position, _ = track_errors(track, case.truth, target)
+    assert track.num_frames == case.video.num_frames
+    assert np.median(position) < 0.05, f"median position error {np.median(position):.3f} m"

@@ -248,10 +248,12 @@ def _parabola(values: NDArray[np.floating]) -> float:
 # --- smoothing ------------------------------------------------------------------------------
 
 
-def smooth_poses(poses: F, alpha: float) -> F:
-    """Forward-backward exponential smoothing of poses ``(T, 7)``: positions linearly,
-    rotations by SLERP toward each sample by ``alpha`` (1 = unchanged)."""
-    if alpha >= 1.0 or len(poses) < 2:
+def smooth_poses(poses: F, alpha: float, rotation_alpha: float | None = None) -> F:
+    """Forward-backward exponential smoothing of poses ``(T, 7)``: positions linearly by
+    ``alpha``, rotations by SLERP toward each sample by ``rotation_alpha`` (default ``alpha``);
+    1 = unchanged."""
+    beta = alpha if rotation_alpha is None else rotation_alpha
+    if (alpha >= 1.0 and beta >= 1.0) or len(poses) < 2:
         return poses.copy()
 
     def one_pass(x: F) -> F:
@@ -259,7 +261,7 @@ def smooth_poses(poses: F, alpha: float) -> F:
         for t in range(1, len(x)):
             out[t, :3] = out[t - 1, :3] + alpha * (x[t, :3] - out[t - 1, :3])
             step = rotvec_from_quat(quat_multiply(quat_conjugate(out[t - 1, 3:]), x[t, 3:]))
-            out[t, 3:] = normalize_quat(quat_multiply(out[t - 1, 3:], quat_from_rotvec(alpha * step)))
+            out[t, 3:] = normalize_quat(quat_multiply(out[t - 1, 3:], quat_from_rotvec(beta * step)))
         return out
 
     return one_pass(one_pass(poses)[::-1])[::-1].copy()
@@ -304,7 +306,7 @@ class RigidFlowTracker:
             motions, visible, confidence = self._track_object(video, gray, depth, observation, masks[name], rng)
             X_WO0 = initial[name]
             poses = np.stack([matrix_to_pose(X @ X_WO0) for X in motions])
-            poses = smooth_poses(poses, cfg.smoothing)
+            poses = smooth_poses(poses, cfg.smoothing, cfg.rotation_smoothing)
             poses[:, 3:] = normalize_quat(poses[:, 3:])
             tracks[name] = ObjectTrack(poses_W=poses, visibility=visible, confidence=np.clip(confidence, 0.0, 1.0))
         return tracks
