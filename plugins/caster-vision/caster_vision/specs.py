@@ -42,6 +42,10 @@ class RigidFlowConfig(PluginConfig):
         default=0.02, gt=0, description="A re-seeded point is kept only when its depth is within this (m) of the propagated object's depth (rejects occluders)."
     )
     min_inliers: int = Field(default=4, ge=3, description="Fewest rigid-fit inliers for a frame to count as tracked (visible).")
+    min_rotation_points: int = Field(
+        default=20, ge=3,
+        description="With fewer rigid-fit inliers than this, only the translation is updated (rotation held): few points give a biased rotation.",
+    )
     ransac_iterations: int = Field(default=64, ge=1, description="RANSAC hypotheses (3-point Kabsch) per frame.")
     depth_patch_px: int = Field(
         default=3, ge=0, description="A point's depth is the median of the known depths within this radius (px): suppresses per-pixel noise."

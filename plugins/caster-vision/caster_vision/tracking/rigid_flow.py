@@ -12,7 +12,8 @@ Per object (frames: ``W`` world, ``C`` the static camera with OpenCV axes, pixel
    reference points ``P0`` in ``W`` with the frame-0 depth, ``intrinsics`` and ``X_WC``.
 4. Each frame: pyramidal LK forward and backward; points failing the forward-backward check
    are dropped. Points are lifted with that frame's depth to ``Q``; a 3-point Kabsch RANSAC
-   + inlier refit gives ``X_t`` with ``Q ~ X_t P0``; outliers are dropped. Without video depth
+   + inlier refit gives ``X_t`` with ``Q ~ X_t P0`` (translation only, rotation held, with
+   fewer than ``min_rotation_points`` inliers); outliers are dropped. Without video depth
    the fit is PnP RANSAC on ``(P0, pixels)`` and confidence is scaled down.
 5. When fewer than ``reseed_ratio`` of the points remain, new corners are seeded inside the
    propagated mask (the frame-0 object cloud moved by the current ``X_t`` and projected),
@@ -235,6 +236,20 @@ def align_depth(depth: NDArray[np.float32], reference: NDArray[np.float32], back
     return float(a), float(b)
 
 
+def _translation_only(X: F, P0: F, pts: NDArray[np.float32], depth_t: NDArray[np.float32], obs: Observation,
+                      radius: int) -> F:
+    """``X`` with its rotation kept and its translation refitted (mean residual) to the points
+    ``pts`` lifted with ``depth_t``: used when too few points remain to trust a rotation."""
+    z = _sample_patch(depth_t, pts, radius)
+    known = z > 0
+    if not known.any():
+        return X
+    Q = back_project(pts[known], z[known], obs.intrinsics, obs.X_WC)
+    out = X.copy()
+    out[:3, 3] = np.mean(Q - P0[known] @ X[:3, :3].T, axis=0)
+    return out
+
+
 def _parabola(values: NDArray[np.floating]) -> float:
     """Sub-pixel offset in [-0.5, 0.5] of the minimum of three samples around the middle one
     (0 when not three or not a strict minimum)."""
@@ -376,6 +391,8 @@ class RigidFlowTracker:
                 X_new, keep, rms = fitted
                 threshold = cfg.inlier_threshold_m if depth is not None else cfg.pnp_threshold_px
                 if keep.sum() >= cfg.min_inliers:
+                    if keep.sum() < cfg.min_rotation_points and depth is not None:
+                        X_new = _translation_only(X, P0[keep], pts[keep], depth[t], obs, cfg.depth_patch_px)
                     X = X_new
                     visible[t] = True
                     confidence[t] = factor * min(1.0, keep.sum() / n0) * max(0.0, 1.0 - rms / threshold)
