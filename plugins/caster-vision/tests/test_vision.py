@@ -179,3 +179,22 @@ def test_real_video_files_route(case: ScriptedCase, tmp_path) -> None:
     position, _ = track_errors(track, case.truth, target)
     assert track.num_frames == case.video.num_frames
     assert np.median(position) < 0.05, f"median position error {np.median(position):.3f} m"
+
+
+def test_few_points_update_translation_only() -> None:
+    """Below min_rotation_points inliers the rotation of the last motion is kept and only the
+    translation is refitted to the lifted points."""
+    from caster_vision.tracking.rigid_flow import _translation_only, project
+
+    square = square_scene(seed=1)
+    obs = square.observation
+    X = pose_to_matrix([0.0, 0.0, 0.0, np.cos(0.1), 0.0, 0.0, np.sin(0.1)])
+    P0 = np.array([[0.45, -0.1, 0.03], [0.46, -0.09, 0.03], [0.44, -0.11, 0.03]])
+    shift = np.array([0.02, -0.01, 0.0])
+    Q = P0 @ X[:3, :3].T + shift
+    uv, z = project(Q, obs.intrinsics, obs.X_WC)
+    depth = np.zeros(obs.depth.shape, np.float32)
+    depth[np.rint(uv[:, 1]).astype(int), np.rint(uv[:, 0]).astype(int)] = z
+    moved = _translation_only(X, P0, uv.astype(np.float32), depth, obs, 0)
+    np.testing.assert_array_equal(moved[:3, :3], X[:3, :3])
+    np.testing.assert_allclose(moved[:3, 3], shift, atol=0.01)
