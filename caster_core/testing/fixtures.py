@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from caster_core.predicates import AllPredicate, MaxForcePredicate, NothingOffTablePredicate, OnTopPredicate
+from caster_core.scene import look_at_matrix
 from caster_core.specs import (
     BoxShape,
     CameraSpec,
@@ -53,27 +54,13 @@ def tiny_task() -> TaskSpec:
     )
 
 
-def look_at(position: np.ndarray, target: np.ndarray) -> np.ndarray:
-    """``X_WC`` (4x4) of a camera at ``position`` whose optical axis (+z) passes through
-    ``target``, image x to the right and y down (OpenCV axes), world z up."""
-    z = target - position
-    z = z / np.linalg.norm(z)
-    x = np.cross(z, np.array([0.0, 0.0, 1.0]))
-    x = x / np.linalg.norm(x)
-    y = np.cross(z, x)
-    X_WC = np.eye(4)
-    X_WC[:3, :3] = np.stack([x, y, z], axis=1)
-    X_WC[:3, 3] = position
-    return X_WC
-
-
 def tiny_observation(width: int = 64, height: int = 48, seed: int = 0) -> Observation:
     """A textured RGB-D picture of a plane 1 m in front of a camera looking along world -x."""
     rng = np.random.default_rng(seed)
     texture = rng.integers(40, 216, size=(height // 4 + 1, width // 4 + 1, 3), dtype=np.uint8)
     rgb = np.repeat(np.repeat(texture, 4, axis=0), 4, axis=1)[:height, :width]
     depth = np.full((height, width), 1.0, dtype=np.float32)
-    X_WC = look_at(np.array([1.5, 0.0, 0.5]), np.array([0.5, 0.0, 0.5]))
+    X_WC = look_at_matrix(np.array([1.5, 0.0, 0.5]), np.array([0.5, 0.0, 0.5]))
     return Observation(
         rgb=rgb,
         depth=depth,

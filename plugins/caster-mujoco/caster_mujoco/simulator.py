@@ -229,25 +229,18 @@ class MujocoSimulator:
     # --- rollout -------------------------------------------------------------------------
 
     def rollout(self, joint_targets: F, gripper_targets: F, fps: float) -> RolloutBatch:
-        built = self._require()
-        q, g = self._check_targets(joint_targets, gripper_targets, fps)
-        out = self._simulate(q, g, fps)
-        return RolloutBatch(
-            object_names=built.object_names,
-            object_poses=out["object_poses"],
-            ee_poses=out["ee_poses"],
-            joint_positions=out["joint_positions"],
-            peak_contact_force_n=out["peak_contact_force_n"],
-            joint_limit_margin=out["joint_limit_margin"],
-            unstable=out["unstable"],
-        )
+        return self._rollout(joint_targets, gripper_targets, fps, keep_states=False)[0]
 
     def rollout_states(self, joint_targets: F, gripper_targets: F, fps: float) -> tuple[RolloutBatch, F]:
         """:meth:`rollout` plus the full physics state ``(B, T, S)`` (``mjSTATE_FULLPHYSICS``)
         at the end of every frame, for rendering or inspection."""
+        batch, states = self._rollout(joint_targets, gripper_targets, fps, keep_states=True)
+        return batch, states
+
+    def _rollout(self, joint_targets: F, gripper_targets: F, fps: float, keep_states: bool) -> tuple[RolloutBatch, F | None]:
         built = self._require()
         q, g = self._check_targets(joint_targets, gripper_targets, fps)
-        out = self._simulate(q, g, fps, keep_states=True)
+        out = self._simulate(q, g, fps, keep_states=keep_states)
         batch = RolloutBatch(
             object_names=built.object_names,
             object_poses=out["object_poses"],
@@ -257,7 +250,7 @@ class MujocoSimulator:
             joint_limit_margin=out["joint_limit_margin"],
             unstable=out["unstable"],
         )
-        return batch, out["states"]
+        return batch, out.get("states")
 
     def _check_targets(self, joint_targets: F, gripper_targets: F, fps: float) -> tuple[F, F]:
         J = self.num_joints
