@@ -151,10 +151,15 @@ class BrokenFakeOutOfBounds(FakeRandomSearch):
 
 
 class BrokenFakeNondeterministic(FakeRandomSearch):
-    """Ignores the seed: draws from fresh OS entropy every run."""
+    """Adds unseeded jitter (1e-9 of the bound width) to every candidate.
 
-    def _rng(self, seed: int) -> np.random.Generator:
-        return np.random.default_rng()
+    The search itself stays seeded, so it solves as well as the honest fake and fails only the
+    determinism check, never a quality check by bad luck.
+    """
+
+    def _into_bounds(self, x: NDArray[np.float64], bounds: Bounds) -> NDArray[np.float64]:
+        jitter = np.random.default_rng().uniform(-1e-9, 1e-9, x.shape) * (bounds.upper - bounds.lower)
+        return bounds.clip(x + jitter)
 
 
 class BrokenFakeAcceptsBadInit(FakeRandomSearch):
@@ -214,7 +219,7 @@ FAKE_REPLAY = _spec("fake_replay", FakeReplay, {"replay"}, "Fake: honest replay 
 BROKEN: tuple[tuple[PluginSpec, str], ...] = (
     (_spec("broken_fake_out_of_bounds", BrokenFakeOutOfBounds, {"search"}, "Broken fake: leaves the box."),
      "optimizer.stays_inside_bounds"),
-    (_spec("broken_fake_nondeterministic", BrokenFakeNondeterministic, {"search"}, "Broken fake: ignores the seed."),
+    (_spec("broken_fake_nondeterministic", BrokenFakeNondeterministic, {"search"}, "Broken fake: unseeded jitter on every candidate."),
      "optimizer.is_deterministic"),
     (_spec("broken_fake_accepts_bad_init", BrokenFakeAcceptsBadInit, {"search"}, "Broken fake: clips a bad init."),
      "optimizer.rejects_bad_init"),
