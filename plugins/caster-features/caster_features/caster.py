@@ -19,7 +19,7 @@ mean of the rotations (the SVD projection of their sum onto SO(3), see
 Weights: ``d_t = sum_r (1 / |U_{r,t}|) sum_{k in U_{r,t}} ||f^r_{k,t} - ref^r_t||^2`` (m^2, the
 mean squared feature distance of the videos from the reference, summed over relations) and
 ``w_t = exp(-d_t / temperature_m2)``. With one video, ``d_t = 0`` and every ``w_t = 1``. Should
-every ``w_t`` underflow to 0 (disagreement above ~700 temperatures everywhere) the weights are
+every ``w_t`` underflow to 0 (d_t above ~745 temperatures at every frame) the weights are
 ``exp(-(d_t - min_t d_t) / temperature_m2)`` instead: a constant factor, so
 :func:`~caster_features.encoding.weighted_cost` is unchanged.
 """
