@@ -1,0 +1,655 @@
+"""Grasps for a parallel-jaw gripper on a scene object's geometry, and the choice of one.
+
+A grasp is ``X_OT``: the tool-centre-point frame ``T`` in the object frame ``O``. The TCP
+convention is the one of :mod:`caster_core.trajectory` and the Panda URDF (``panda_hand_tcp``):
+the TCP's z axis points along the approach, out of the hand towards the object (a top-down
+TCP has z along -z of ``W``, :data:`~caster_core.trajectory.TOP_DOWN_ROTVEC`), the fingers
+close along its y axis, and the TCP sits between the finger pads, about at their centre.
+
+:func:`grasp_candidates` lists top-down grasps of one object: it finds the object axis that
+points up at the object's pose and closes the fingers across a horizontal dimension that fits
+the gripper's opening (boxes, ellipsoids and meshes across their bounding box axes; standing
+cylinders, capsules and spheres in 12 directions around the axis; lying cylinders and
+capsules across and along the axis), with the TCP :data:`GRASP_DEPTH_M` below the top (never
+so deep that the palm reaches the top, nor so low that the pads reach the table); open
+containers (pan, bowl, bucket, basket, tray) by their rim, and a pan by its handle. Each
+candidate has a width and a score in [0, 1] (see :func:`grasp_candidates`).
+
+:func:`choose_grasp` keeps the candidates whose approach from above is collision-plausible
+(the open fingers swept down from the pre-grasp, and the palm at the grasp, clear of the
+table and the other objects) and which inverse kinematics reaches at the start pose, preferring
+those reachable all along the object's path and inside a parameterization's rotation bounds.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from caster_core.errors import BadInputError
+from caster_core.geometry import (
+    compose_poses,
+    invert_pose,
+    matrix_to_pose,
+    matrix_to_quat,
+    pose_to_matrix,
+    quat_angle,
+    quat_conjugate,
+    quat_from_rotvec,
+    quat_multiply,
+    quat_to_matrix,
+    rotvec_from_quat,
+)
+from caster_core.kinematics import RobotKinematics
+from caster_core.scene import (
+    BasketShape,
+    BowlShape,
+    BoxShape,
+    BucketShape,
+    CapsuleShape,
+    CylinderShape,
+    EllipsoidShape,
+    ObjectSpec,
+    PanShape,
+    SceneSpec,
+    SphereShape,
+    TrayShape,
+    initial_poses,
+)
+from caster_core.shapes import GeomPart, object_parts, part_aabb, penetration_depth, place_parts, table_part
+from caster_core.trajectory import TrajectoryParameterization
+
+__all__ = [
+    "FINGER_CLEARANCE_M",
+    "GRASP_DEPTH_M",
+    "GraspCandidate",
+    "GraspChoice",
+    "PANDA_MAX_OPENING_M",
+    "RIM_DEPTH_M",
+    "choose_grasp",
+    "grasp_candidates",
+    "gripper_max_opening_m",
+]
+
+F = NDArray[np.float64]
+GraspKind = Literal["top", "rim", "handle"]
+
+# --- the Panda hand (panda_description URDF, collision boxes), in the TCP frame -------------
+
+PANDA_MAX_OPENING_M = 0.08
+"""Largest distance between the Panda's finger pads (m): two prismatic fingers of 0..0.04 m."""
+
+FINGER_CLEARANCE_M = 0.005
+"""Free space left between each open finger pad and the object (m): a grasp fits when its
+width is at most ``max_opening - 2 * FINGER_CLEARANCE_M``."""
+
+GRASP_DEPTH_M = 0.025
+"""How far below the object's top the TCP goes for a top-down grasp (m), at most half the
+object's height (a 5 cm cube is held at its centre, as the reference scripts do)."""
+
+RIM_DEPTH_M = 0.012
+"""How far below a container's rim the TCP goes for a rim or handle grasp (m; the reference
+script of ``stack_bowl`` uses 12 mm)."""
+
+PAD_REACH_M = 0.0095
+"""How far the finger pads reach past the TCP along the approach (m): the rubber tip is 18.5 mm
+tall, centred 0.3 mm past ``panda_hand_tcp``."""
+
+PALM_OFFSET_M = 0.040
+"""Distance (m) from the TCP back to the underside of the hand, along the approach: the fingers
+start 45 mm behind the TCP; 5 mm are added for the hand's mesh."""
+
+TABLE_CLEARANCE_M = 0.003
+"""Least height of the pads' tips above the table top at the grasp (m)."""
+
+_PAD_SIZE_X_M = 0.0175
+"""Finger width across the closing direction (m)."""
+
+_FINGER_THICKNESS_M = 0.020
+"""Finger thickness along the closing direction (m), the pad and the slanted finger behind it."""
+
+_FINGER_LENGTH_M = 0.0545
+"""Finger length along the approach, from the hand to the pad tips (m)."""
+
+_PALM_SIZE_M = (0.065, 0.21, 0.065)
+"""The hand's box (m): x, y (the closing direction, the full width of the hand) and height."""
+
+_AROUND = 12
+"""Closing directions tried around a round object's axis (every 30 degrees)."""
+
+_RIM_SITES = 8
+"""Rim points tried around a round container (every 45 degrees)."""
+
+_SCORE_WEIGHTS = (0.4, 0.4, 0.2)
+"""Weights of the width, top-down and centre terms of a candidate's score."""
+
+
+def gripper_max_opening_m(kinematics: RobotKinematics | None = None) -> float:
+    """The largest pad-to-pad opening (m): ``2 * finger_open_m`` of the robot description,
+    or :data:`PANDA_MAX_OPENING_M` without one."""
+    if kinematics is None:
+        return PANDA_MAX_OPENING_M
+    return 2.0 * float(kinematics.description.finger_open_m)
+
+
+# --- candidates -----------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class GraspCandidate:
+    """One grasp of an object.
+
+    ``X_OT`` ``(7,)`` the TCP in the object frame; ``width_m`` the object's extent between the
+    pads (m); ``depth_m`` how far below the object's top (or rim) along the up direction the
+    TCP sits (m); ``kind`` ``"top"`` (across the body), ``"rim"`` (across a container wall) or
+    ``"handle"``; ``score`` in [0, 1], higher is better (see :func:`grasp_candidates`);
+    ``approach_W`` ``(3,)`` the TCP's z axis in ``W`` at the pose the candidate was made for.
+    """
+
+    X_OT: F
+    width_m: float
+    depth_m: float
+    kind: GraspKind
+    score: float
+    approach_W: F
+
+    def __post_init__(self) -> None:
+        for name in ("X_OT", "approach_W"):
+            value = np.array(getattr(self, name), dtype=np.float64)
+            value.setflags(write=False)
+            object.__setattr__(self, name, value)
+        object.__setattr__(self, "width_m", float(self.width_m))
+        object.__setattr__(self, "depth_m", float(self.depth_m))
+        object.__setattr__(self, "score", float(self.score))
+
+
+@dataclass(frozen=True)
+class _Site:
+    """A grasp before scoring: TCP position ``p`` (3,), up direction ``u`` (3,) and closing
+    direction ``c`` (3,), all in ``O``; width and depth in m; horizontal offset from the
+    object's centre (m) and the object's largest horizontal half extent (m)."""
+
+    p: tuple[float, float, float]
+    u: tuple[float, float, float]
+    c: tuple[float, float, float]
+    width: float
+    depth: float
+    kind: GraspKind
+    offset: float
+    half_extent: float
+
+
+def _tcp_rotation(u: F, c: F) -> F:
+    """``R_OT`` (3, 3): z along ``-u`` (the approach, down into the object), y along ``c``."""
+    z = -u / np.linalg.norm(u)
+    y = c - np.dot(c, z) * z
+    y = y / np.linalg.norm(y)
+    return np.stack([np.cross(y, z), y, z], axis=1)
+
+
+def _unit(i: int, sign: float = 1.0) -> F:
+    e = np.zeros(3)
+    e[i] = sign
+    return e
+
+
+def _top_depth(top_m: float, centre_above_table_m: float) -> float:
+    """TCP depth below a top ``top_m`` above the centre (m): :data:`GRASP_DEPTH_M` capped at
+    the centre, at the palm's reach and at the table's clearance."""
+    palm = PALM_OFFSET_M - FINGER_CLEARANCE_M
+    table = top_m + centre_above_table_m - PAD_REACH_M - TABLE_CLEARANCE_M
+    return max(0.0, min(GRASP_DEPTH_M, top_m, palm, table))
+
+
+def _box_sites(half: F, centre: F, up_O: F, height_above_table: float) -> list[_Site]:
+    """Top-down sites of a box of half extents ``half`` (3,) centred at ``centre`` (3,) in O."""
+    i = int(np.argmax(np.abs(up_O)))
+    u = _unit(i, math.copysign(1.0, up_O[i]))
+    depth = _top_depth(float(half[i]), height_above_table)
+    p = centre + u * (half[i] - depth)
+    horizontal = float(max(half[j] for j in range(3) if j != i))
+    sites = []
+    for j in range(3):
+        if j == i:
+            continue
+        for sign in (1.0, -1.0):
+            sites.append(_Site(tuple(p), tuple(u), tuple(_unit(j, sign)), 2.0 * float(half[j]), depth, "top",
+                               float(np.linalg.norm(centre - u * np.dot(centre, u))), horizontal))
+    return sites
+
+
+def _around(u: F) -> list[F]:
+    """:data:`_AROUND` unit directions perpendicular to ``u`` (3,), evenly around it."""
+    a = np.cross(u, _unit(int(np.argmin(np.abs(u)))))
+    a /= np.linalg.norm(a)
+    b = np.cross(u, a)
+    return [math.cos(t) * a + math.sin(t) * b for t in np.arange(_AROUND) * (2.0 * math.pi / _AROUND)]
+
+
+def _round_sites(radius: float, half_length: float, cap: bool, up_O: F, height_above_table: float) -> list[_Site]:
+    """Sites of a cylinder (``cap=False``) or capsule (``cap=True``) along z of O with
+    ``radius`` and half length ``half_length`` of the straight part (m)."""
+    z = _unit(2)
+    if abs(float(up_O[2])) >= math.cos(math.pi / 4):  # standing: across the axis, all around
+        u = _unit(2, math.copysign(1.0, up_O[2]))
+        top = half_length + (radius if cap else 0.0)
+        depth = _top_depth(top, height_above_table)
+        # A capsule's dome is narrower than its straight part above z = half_length.
+        height = top - depth
+        width = 2.0 * radius if (not cap or height <= half_length) else 2.0 * math.sqrt(max(radius**2 - (height - half_length) ** 2, 0.0))
+        p = u * height
+        return [_Site(tuple(p), tuple(u), tuple(c), width, depth, "top", 0.0, radius) for c in _around(u)]
+    # Lying: the up direction is the horizontal one nearest W's z; across the axis at the axis'
+    # height (the widest section) and, when it fits, along the axis.
+    u = up_O - up_O[2] * z
+    u /= np.linalg.norm(u)
+    depth = _top_depth(radius, height_above_table)
+    chord = 2.0 * math.sqrt(max(radius**2 - (radius - depth) ** 2, 0.0))
+    across = np.cross(z, u)
+    sites = []
+    for shift in (0.0, 0.5 * half_length, -0.5 * half_length):
+        p = u * (radius - depth) + z * shift
+        for sign in (1.0, -1.0):
+            sites.append(_Site(tuple(p), tuple(u), tuple(sign * across), chord, depth, "top", abs(shift), half_length + radius))
+    length = 2.0 * half_length + (2.0 * radius if cap else 0.0)
+    for sign in (1.0, -1.0):
+        sites.append(_Site(tuple(u * (radius - depth)), tuple(u), tuple(sign * z), length, depth, "top", 0.0, half_length + radius))
+    return sites
+
+
+def _sphere_sites(radius: float, up_O: F, height_above_table: float) -> list[_Site]:
+    u = up_O / np.linalg.norm(up_O)
+    depth = _top_depth(radius, height_above_table)
+    width = 2.0 * math.sqrt(max(radius**2 - (radius - depth) ** 2, 0.0))
+    p = u * (radius - depth)
+    return [_Site(tuple(p), tuple(u), tuple(c), width, depth, "top", 0.0, radius) for c in _around(u)]
+
+
+def _rim_sites(shape: Any) -> list[_Site]:
+    """Rim (and handle) sites of an upright open container, in its frame (z up)."""
+    u = _unit(2)
+    sites: list[_Site] = []
+    if isinstance(shape, PanShape | BowlShape | BucketShape):
+        if isinstance(shape, PanShape):
+            outer, thickness, height = shape.radius, shape.wall_thickness, shape.wall_height
+        elif isinstance(shape, BowlShape):
+            outer, thickness, height = shape.radius, shape.thickness, shape.height
+        else:
+            outer, thickness, height = shape.radius_top, shape.thickness, shape.height
+        rho = outer - 0.5 * thickness
+        depth = min(RIM_DEPTH_M, height - thickness)
+        for k in range(_RIM_SITES):
+            angle = 2.0 * math.pi * k / _RIM_SITES
+            radial = np.array([math.cos(angle), math.sin(angle), 0.0])
+            p = radial * rho + u * (0.5 * height - depth)
+            sites.append(_Site(tuple(p), tuple(u), tuple(radial), thickness, depth, "rim", rho, outer))
+        if isinstance(shape, PanShape) and shape.handle_length > 0:
+            depth = 0.5 * shape.handle_thickness
+            for along in (0.5, 0.8):
+                p = np.array([shape.radius + along * shape.handle_length, 0.0, 0.5 * height - depth])
+                for sign in (1.0, -1.0):
+                    sites.append(_Site(tuple(p), tuple(u), (0.0, sign, 0.0), shape.handle_width, depth, "handle",
+                                       float(p[0]), shape.radius + shape.handle_length))
+        return sites
+    if isinstance(shape, BasketShape):
+        inner, thickness = shape.inner_size, shape.wall_thickness
+        outer_height = inner[2] + thickness
+    else:  # TrayShape
+        thickness = shape.thickness
+        inner = (shape.size[0] - 2 * thickness, shape.size[1] - 2 * thickness, shape.height - thickness)
+        outer_height = shape.height
+    depth = min(RIM_DEPTH_M, inner[2])
+    z = 0.5 * outer_height - depth
+    half_outer = max(0.5 * inner[0] + thickness, 0.5 * inner[1] + thickness)
+    for axis in (0, 1):
+        wall = 0.5 * (inner[axis] + thickness)
+        for sign in (1.0, -1.0):
+            normal = _unit(axis, sign)
+            p = normal * wall + u * z
+            sites.append(_Site(tuple(p), tuple(u), tuple(normal), thickness, depth, "rim", wall, half_outer))
+    return sites
+
+
+def _bounding_box(parts: Sequence[GeomPart]) -> tuple[F, F]:
+    """Centre and half extents ``(3,)`` of the parts' bounding box in O."""
+    boxes = [part_aabb(part) for part in parts]
+    lower = np.min([b[0] for b in boxes], axis=0)
+    upper = np.max([b[1] for b in boxes], axis=0)
+    return 0.5 * (lower + upper), 0.5 * (upper - lower)
+
+
+def _as_pose7(X: ArrayLike, name: str) -> F:
+    X = np.asarray(X, dtype=np.float64)
+    if X.shape == (4, 4):
+        X = matrix_to_pose(X)
+    if X.shape != (7,) or not np.all(np.isfinite(X)) or np.linalg.norm(X[3:]) < 1e-9:
+        raise BadInputError(f"{name} must be one finite pose (7,) or 4x4 matrix, got shape {X.shape}",
+                            "[x, y, z, qw, qx, qy, qz] with a non-zero quaternion")
+    return np.concatenate([X[:3], X[3:] / np.linalg.norm(X[3:])])
+
+
+def grasp_candidates(
+    obj: ObjectSpec,
+    X_WO: ArrayLike | None = None,
+    *,
+    table_height_m: float = 0.0,
+    max_opening_m: float = PANDA_MAX_OPENING_M,
+    base_dir: Path | None = None,
+) -> tuple[GraspCandidate, ...]:
+    """Grasps of ``obj`` at the pose ``X_WO`` (``(7,)`` or 4x4; default its scene pose) that
+    fit a gripper opening ``max_opening_m`` (m), best first.
+
+    The object's "up" is the object axis closest to W's z at ``X_WO`` (for a sphere, W's z
+    itself). The TCP approaches against it (its z axis along -up), closes across a horizontal
+    dimension and sits :data:`GRASP_DEPTH_M` below the top (capped at half the height, at
+    :data:`PALM_OFFSET_M` minus :data:`FINGER_CLEARANCE_M` so the palm stays clear, and so
+    that the pad tips stay :data:`TABLE_CLEARANCE_M` above the table at ``table_height_m``);
+    containers are held :data:`RIM_DEPTH_M` below the rim across the wall. A candidate fits
+    when its width is at most ``max_opening_m - 2 * FINGER_CLEARANCE_M``; the others are left
+    out. ``score = 0.4 (1 - width / usable) + 0.4 max(0, -approach_W . z_W) + 0.2 (1 -
+    min(offset / half_extent, 1))``: narrow, top-down, near the object's centre (``offset``
+    the grasp's horizontal distance from the centre, ``half_extent`` the object's largest
+    horizontal half extent). Meshes and shapes without a dedicated rule (toasters, upturned
+    containers) use the bounding box of their convex parts. Ties keep a fixed order, so the
+    result is deterministic.
+    """
+    pose = _as_pose7(obj.pose if X_WO is None else X_WO, "X_WO")
+    R_WO = quat_to_matrix(pose[3:])
+    up_O = R_WO.T @ np.array([0.0, 0.0, 1.0])
+    usable = float(max_opening_m) - 2.0 * FINGER_CLEARANCE_M
+    if not usable > 0:
+        raise BadInputError(f"max_opening_m = {max_opening_m} leaves no room for the {FINGER_CLEARANCE_M} m clearances",
+                            "the Panda opens 0.08 m")
+    centre_above_table = float(pose[2]) - float(table_height_m)
+    shape = obj.shape
+    if isinstance(shape, BoxShape):
+        sites = _box_sites(0.5 * np.asarray(shape.size, float), np.zeros(3), up_O, centre_above_table)
+    elif isinstance(shape, CylinderShape):
+        sites = _round_sites(shape.radius, 0.5 * shape.height, False, up_O, centre_above_table)
+    elif isinstance(shape, CapsuleShape):
+        sites = _round_sites(shape.radius, 0.5 * shape.length, True, up_O, centre_above_table)
+    elif isinstance(shape, SphereShape):
+        sites = _sphere_sites(shape.radius, up_O, centre_above_table)
+    elif isinstance(shape, EllipsoidShape):
+        sites = _box_sites(np.asarray(shape.radii, float), np.zeros(3), up_O, centre_above_table)
+    elif isinstance(shape, PanShape | BowlShape | BucketShape | BasketShape | TrayShape) and up_O[2] >= math.cos(math.pi / 4):
+        sites = _rim_sites(shape)
+    else:
+        centre, half = _bounding_box(object_parts(obj, base_dir))
+        lifted = centre_above_table + float((R_WO @ centre)[2])
+        sites = _box_sites(half, centre, up_O, lifted)
+    out = []
+    for site in sites:
+        if not 0.0 < site.width <= usable:
+            continue
+        u, c = np.asarray(site.u), np.asarray(site.c)
+        R_OT = _tcp_rotation(u, c)
+        approach_W = R_WO @ R_OT[:, 2]
+        terms = (1.0 - site.width / usable, max(0.0, -float(approach_W[2])),
+                 1.0 - min(site.offset / max(site.half_extent, 1e-9), 1.0))
+        score = float(np.dot(_SCORE_WEIGHTS, terms))
+        X_OT = np.concatenate([np.asarray(site.p, float), matrix_to_quat(R_OT)])
+        out.append(GraspCandidate(X_OT=X_OT, width_m=site.width, depth_m=site.depth, kind=site.kind, score=score,
+                                  approach_W=approach_W))
+    order = sorted(range(len(out)), key=lambda k: -out[k].score)
+    return tuple(out[k] for k in order)
+
+
+# --- collision plausibility -----------------------------------------------------------------
+
+
+def _gripper_boxes(X_WT_grasp: F, approach_m: float, opening_m: float, margin_m: float) -> tuple[list[GeomPart], list[GeomPart]]:
+    """Boxes (in W, as parts of an identity object) of the open fingers swept from the
+    pre-grasp (``approach_m`` back along the approach) to the grasp, and of the palm at the
+    grasp; each grown by ``margin_m`` per side."""
+    R = quat_to_matrix(X_WT_grasp[3:])
+    q = X_WT_grasp[3:]
+    p = X_WT_grasp[:3]
+    z = R[:, 2]
+    fingers = []
+    length = _FINGER_LENGTH_M + approach_m
+    # Along z_T the swept fingers span from the tips (PAD_REACH_M past the TCP) back to the
+    # hand at the pre-grasp (approach_m + fingers' length behind).
+    centre_z = PAD_REACH_M - 0.5 * length
+    for side in (1.0, -1.0):
+        y = side * (0.5 * opening_m + 0.5 * _FINGER_THICKNESS_M)
+        centre = p + R @ np.array([0.0, y, centre_z])
+        size = (_PAD_SIZE_X_M + 2 * margin_m, _FINGER_THICKNESS_M + 2 * margin_m, length + 2 * margin_m)
+        fingers.append(GeomPart("box", size, (*centre, *q)))
+    palm_centre = p - z * (PALM_OFFSET_M + 0.5 * _PALM_SIZE_M[2])
+    palm = [GeomPart("box", tuple(s + 2 * margin_m for s in _PALM_SIZE_M), (*palm_centre, *q))]
+    return fingers, palm
+
+
+def _collision_depth(
+    scene: SceneSpec, obj: ObjectSpec, X_WO: F, X_WT: F, approach_m: float, opening_m: float, margin_m: float,
+    base_dir: Path | None, cache: dict[str, Any],
+) -> float:
+    """Deepest overlap (m) of the swept open fingers and the palm with the table and the other
+    objects (at their initial poses), and of the fingers and palm at the grasp with ``obj``
+    itself at ``X_WO``; 0 = collision-plausible."""
+    if "others" not in cache:
+        poses = initial_poses(scene)
+        others = []
+        for other in scene.objects:
+            if other.name == obj.name:
+                continue
+            others.append(place_parts(object_parts(other, base_dir), poses[other.name]))
+        cache["others"] = others
+        cache["table"] = [table_part(scene.table)]
+        cache["self"] = object_parts(obj, base_dir)
+    fingers, palm = _gripper_boxes(X_WT, approach_m, opening_m, margin_m)
+    placed = place_parts(fingers + palm, np.eye(4))
+    deepest = penetration_depth(placed, cache["table"])
+    for other in cache["others"]:
+        deepest = max(deepest, penetration_depth(placed, other, margin=0.0))
+    # The target itself: only the gripper at the grasp (fingers from the TCP up), not the sweep.
+    at_grasp, palm_at = _gripper_boxes(X_WT, 0.0, opening_m, margin_m)
+    own = place_parts(cache["self"], pose_to_matrix(X_WO))
+    deepest = max(deepest, penetration_depth(place_parts(at_grasp + palm_at, np.eye(4)), own))
+    return float(deepest)
+
+
+# --- the choice -----------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class GraspChoice:
+    """The grasp :func:`choose_grasp` picked and why.
+
+    ``candidate`` the grasp (its ``X_OT``); ``X_WT_grasp`` ``(7,)`` the TCP at the grasp on the
+    object's start pose and ``X_WT_pregrasp`` ``(7,)`` the pre-grasp ``approach_m`` back along
+    the approach; ``collision_free`` the approach is collision-plausible; ``reachable_at_start``
+    IK reaches pre-grasp and grasp (``None`` without kinematics); ``reachable_fraction`` of the
+    checked waypoints (pre-grasp, grasp, path samples) IK reaches; ``reachable_along_path``
+    every one of them; ``within_bounds`` every checked TCP pose lies inside the
+    parameterization's position and rotation bounds (``None`` without one);
+    ``ik_error_m`` / ``ik_error_rad`` the worst IK error over the checked waypoints;
+    ``num_candidates`` how many fitting candidates there were, ``num_collision_free`` how many
+    passed the collision check.
+    """
+
+    candidate: GraspCandidate
+    X_WT_grasp: F
+    X_WT_pregrasp: F
+    collision_free: bool
+    reachable_at_start: bool | None
+    reachable_along_path: bool | None
+    reachable_fraction: float
+    within_bounds: bool | None
+    ik_error_m: float
+    ik_error_rad: float
+    num_candidates: int
+    num_collision_free: int
+
+    def __post_init__(self) -> None:
+        for name in ("X_WT_grasp", "X_WT_pregrasp"):
+            value = np.array(getattr(self, name), dtype=np.float64)
+            value.setflags(write=False)
+            object.__setattr__(self, name, value)
+
+    @property
+    def X_OT(self) -> F:
+        """The chosen grasp ``(7,)``: the TCP in the object frame."""
+        return self.candidate.X_OT
+
+
+def _path_samples(path: F, count: int) -> F:
+    """Up to ``count`` poses of ``path`` ``(T, 7)``, evenly spaced, first and last included."""
+    T = path.shape[0]
+    index = np.unique(np.round(np.linspace(0, T - 1, min(count, T))).astype(np.int64))
+    return path[index]
+
+
+def _within_bounds(X_WT: F, parameterization: TrajectoryParameterization) -> NDArray[np.bool_]:
+    """``bool (N,)``: every pose of ``X_WT`` ``(N, K, 7)`` inside the position and rotation
+    bounds of ``parameterization`` (rotations as ``rho`` of its layout, the equivalent nearest
+    the bounds' centre)."""
+    lower = np.asarray(parameterization.position_lower)
+    upper = np.asarray(parameterization.position_upper)
+    inside = np.all((X_WT[..., :3] >= lower - 1e-9) & (X_WT[..., :3] <= upper + 1e-9), axis=(-1, -2))
+    ref = quat_from_rotvec(np.asarray(parameterization.rotation_reference))
+    rho = rotvec_from_quat(quat_multiply(X_WT[..., 3:], quat_conjugate(ref)))
+    r_low = np.asarray(parameterization.rotation_lower)
+    r_high = np.asarray(parameterization.rotation_upper)
+    centre = 0.5 * (r_low + r_high)
+    # Among rho + 2 pi m axis, take the one nearest the centre (as encode does).
+    angle = np.linalg.norm(rho, axis=-1, keepdims=True)
+    axis = rho / np.where(angle < 1e-12, 1.0, angle)
+    turns = np.round((np.sum(centre * axis, axis=-1, keepdims=True) - angle) / (2 * math.pi))
+    rho = axis * (angle + 2 * math.pi * turns)
+    inside &= np.all((rho >= r_low - 1e-9) & (rho <= r_high + 1e-9), axis=(-1, -2))
+    return inside
+
+
+def choose_grasp(
+    scene: SceneSpec,
+    object_name: str,
+    X_WO_path: ArrayLike | None = None,
+    kinematics: RobotKinematics | None = None,
+    *,
+    parameterization: TrajectoryParameterization | None = None,
+    q_start: ArrayLike | None = None,
+    approach_m: float = 0.10,
+    path_samples: int = 12,
+    collision_margin_m: float = 0.003,
+    ik_tolerance_m: float = 1e-3,
+    ik_tolerance_rad: float = 1e-2,
+    base_dir: Path | None = None,
+) -> GraspChoice:
+    """The best grasp of ``object_name`` for the path ``X_WO_path`` ``(T, 7)`` (or one pose;
+    default: its initial scene pose).
+
+    Candidates come from :func:`grasp_candidates` at the path's first pose with the gripper's
+    opening from ``kinematics`` (:func:`gripper_max_opening_m`). A candidate must be
+    collision-plausible: the open fingers swept from the pre-grasp (``approach_m`` back along
+    the approach) down to the grasp, and the palm at the grasp, all grown by
+    ``collision_margin_m``, overlap neither the table nor another object at its initial pose,
+    and the gripper at the grasp does not overlap the object itself. With ``kinematics``, IK
+    (:meth:`RobotKinematics.solve_ik_batch` from ``q_start``, default home, warm-started
+    along pre-grasp, grasp and ``path_samples`` evenly spaced path poses carried through the
+    grasp; the base pose from ``scene.robot``; a waypoint counts as reached within
+    ``ik_tolerance_m`` and ``ik_tolerance_rad``) must reach pre-grasp and grasp. Among those the
+    order is: reachable along the whole path, then inside ``parameterization``'s bounds (when
+    given), then the candidate's score minus ``0.1 * angle / pi`` of the turn from the home TCP
+    orientation to the grasp (the wrist's work). Raises :class:`BadInputError` naming the
+    reason when no candidate qualifies.
+    """
+    try:
+        obj = scene.object(object_name)
+    except KeyError:
+        raise BadInputError(f"choose_grasp: no object named '{object_name}' in the scene",
+                            f"objects: {', '.join(scene.object_names())}") from None
+    if X_WO_path is None:
+        path = matrix_to_pose(initial_poses(scene)[object_name])[None]
+    else:
+        path = np.asarray(X_WO_path, dtype=np.float64)
+        if path.shape == (7,):
+            path = path[None]
+        if path.ndim != 2 or path.shape[1] != 7 or path.shape[0] < 1 or not np.all(np.isfinite(path)):
+            raise BadInputError(f"choose_grasp: X_WO_path must be finite (T, 7) poses, got shape {path.shape}",
+                                "one object pose per frame, in W")
+    if not (math.isfinite(approach_m) and approach_m >= 0):
+        raise BadInputError(f"choose_grasp: approach_m must be >= 0, got {approach_m}", "e.g. 0.1 m")
+    opening = gripper_max_opening_m(kinematics)
+    candidates = grasp_candidates(obj, path[0], table_height_m=scene.table.height, max_opening_m=opening, base_dir=base_dir)
+    if not candidates:
+        raise BadInputError(
+            f"choose_grasp: no grasp of '{object_name}' fits the gripper's {opening:.3f} m opening",
+            f"a grasp must be at most {opening - 2 * FINGER_CLEARANCE_M:.3f} m wide; containers are held by the rim",
+        )
+    N = len(candidates)
+    X_OT = np.stack([c.X_OT for c in candidates])
+    X_WT_grasp = compose_poses(path[0][None], X_OT)
+    approach_W = quat_to_matrix(X_WT_grasp[:, 3:])[:, :, 2]
+    X_WT_pre = np.concatenate([X_WT_grasp[:, :3] - approach_m * approach_W, X_WT_grasp[:, 3:]], axis=1)
+
+    cache: dict[str, Any] = {}
+    free = np.array([
+        _collision_depth(scene, obj, path[0], X_WT_grasp[n], approach_m, opening, collision_margin_m, base_dir, cache) <= 0.0
+        for n in range(N)
+    ])
+    if not np.any(free):
+        raise BadInputError(
+            f"choose_grasp: every one of the {N} grasps of '{object_name}' collides on the way down "
+            "(the open fingers or the palm meet the table or another object)",
+            "move the neighbouring objects apart, or check the object's pose",
+        )
+    samples = _path_samples(path, path_samples)
+    X_WT_path = compose_poses(samples[None, :, :], X_OT[:, None, :])  # (N, S, 7)
+    waypoints = np.concatenate([X_WT_pre[:, None], X_WT_grasp[:, None], X_WT_path], axis=1)  # (N, 2 + S, 7)
+    within = _within_bounds(waypoints, parameterization) if parameterization is not None else None
+
+    reach_start = reach_path = None
+    fraction = np.ones(N)
+    err_m = np.zeros(N)
+    err_rad = np.zeros(N)
+    wrist = np.zeros(N)
+    if kinematics is not None:
+        X_WB = _as_pose7(scene.robot.base_pose, "scene.robot.base_pose")
+        q0 = kinematics.home if q_start is None else np.asarray(q_start, dtype=np.float64)
+        X_BT = compose_poses(invert_pose(X_WB)[None, None], waypoints)
+        ik = kinematics.solve_ik_batch(X_BT, q0, tolerance_m=ik_tolerance_m, tolerance_rad=ik_tolerance_rad)
+        ok = ik.success
+        reach_start = ok[:, 0] & ok[:, 1]
+        reach_path = np.all(ok, axis=1)
+        fraction = ok.mean(axis=1)
+        err_m = ik.position_error_m.max(axis=1)
+        err_rad = ik.rotation_error_rad.max(axis=1)
+        X_WT_home = compose_poses(X_WB, kinematics.tcp_pose(q0))
+        wrist = quat_angle(X_WT_home[None, 3:], X_WT_grasp[:, 3:])
+        if not np.any(free & reach_start):
+            raise BadInputError(
+                f"choose_grasp: none of the {int(free.sum())} collision-free grasps of '{object_name}' is reachable "
+                f"at its start pose (smallest IK error {float(np.min(err_m[free])):.3f} m)",
+                "the object may be out of the arm's reach; check the robot base pose and the object's position",
+            )
+    rank = np.array([c.score for c in candidates]) - 0.1 * wrist / math.pi
+    keys = []
+    for n in range(N):
+        qualified = bool(free[n]) and (reach_start is None or bool(reach_start[n]))
+        keys.append((not qualified,
+                     reach_path is not None and not bool(reach_path[n]),
+                     within is not None and not bool(within[n]),
+                     -float(rank[n]), n))
+    best = min(keys)[-1]
+    return GraspChoice(
+        candidate=candidates[best],
+        X_WT_grasp=X_WT_grasp[best],
+        X_WT_pregrasp=X_WT_pre[best],
+        collision_free=bool(free[best]),
+        reachable_at_start=None if reach_start is None else bool(reach_start[best]),
+        reachable_along_path=None if reach_path is None else bool(reach_path[best]),
+        reachable_fraction=float(fraction[best]),
+        within_bounds=None if within is None else bool(within[best]),
+        ik_error_m=float(err_m[best]),
+        ik_error_rad=float(err_rad[best]),
+        num_candidates=N,
+        num_collision_free=int(free.sum()),
+    )

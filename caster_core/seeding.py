@@ -1,0 +1,450 @@
+"""Seeding an optimization run from one video: an object track -> an initial decision vector.
+
+:func:`detect_motion` finds when the target object starts and stops moving in its track;
+:func:`seed_from_track` picks a grasp (:func:`caster_core.grasps.choose_grasp`), builds the TCP
+path that does what the video shows, fits it with :func:`caster_core.trajectory.fit_spline`
+and encodes it with a :class:`~caster_core.trajectory.TrajectoryParameterization`.
+
+The path, on the parameterization's clock (frame ``i`` at ``i / fps``):
+
+1. from the home TCP pose to the pre-grasp (``approach_m`` above the grasp along the approach)
+   in ``approach_s`` (at least ``min_approach_s``, at most ``max_tcp_speed_m_s``), then hold;
+2. descend to the grasp in ``descend_s``, arriving at ``close_s``, when the gripper starts
+   closing; hold while it closes (``gripper_ramp_s``) and settles (``settle_s``);
+3. carry: ``X_WT(t) = X_WO(t) * X_OT`` while the object moves in the video;
+4. hold for ``settle_s`` after the object stops, open (``open_s``), wait for the fingers
+   (``gripper_ramp_s``), retreat ``retreat_m`` straight up in ``retreat_s``, hold to the end.
+
+Each move uses a cosine speed profile (zero speed at both ends); orientations turn about one
+axis (``R_a exp(s log(R_a^T R_b))``). When the video's object moves too early for steps 1-2, the
+carry starts later (``time_shift_s``); when it would then end too late for step 4, the carry is
+played faster (``carry_scale`` < 1). By default the track is anchored to the scene: its motion
+relative to its resting pose is applied to the object's scene pose, so the grasp closes where
+the twin's object really is (``anchor_offset_m`` records how far the track's resting pose was
+from it).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from caster_core.errors import BadInputError
+from caster_core.geometry import (
+    compose_poses,
+    invert_pose,
+    matrix_to_pose,
+    normalize_quat,
+    quat_angle,
+    quat_conjugate,
+    quat_from_rotvec,
+    quat_multiply,
+    rotvec_from_quat,
+)
+from caster_core.grasps import GraspChoice, choose_grasp
+from caster_core.kinematics import RobotKinematics
+from caster_core.scene import SceneSpec, initial_poses
+from caster_core.trajectory import GripperSchedule, JointPlan, TrajectoryParameterization, fit_spline
+from caster_core.types import ObjectTrack
+
+__all__ = [
+    "MOVE_THRESHOLD_M",
+    "MOVE_THRESHOLD_RAD",
+    "MIN_CONFIDENCE",
+    "MotionSegment",
+    "Seed",
+    "SeedDiagnostics",
+    "detect_motion",
+    "seed_from_track",
+]
+
+F = NDArray[np.float64]
+
+MOVE_THRESHOLD_M = 0.01
+"""The object counts as moved when its (median-filtered) position is more than this far from
+its resting position (m)."""
+
+MOVE_THRESHOLD_RAD = 0.15
+"""... or its orientation is turned more than this from its resting orientation (rad)."""
+
+MIN_CONFIDENCE = 0.3
+"""Frames that are invisible or tracked with a lower confidence are ignored (filled from
+their neighbours)."""
+
+SUSTAIN_FRAMES = 3
+"""A motion counts only when it lasts this many frames in a row (a one- or two-frame jump of
+the tracker does not)."""
+
+SMOOTH_FRAMES = 5
+"""Window (frames, odd) of the running median over positions that removes tracking spikes."""
+
+GRASP_WEIGHT = 10.0
+"""Weight of the samples around the grasp (from the descent's end to the carry's start) in the
+spline fit, relative to 1 elsewhere: the fingers must close where the object is."""
+
+
+# --- motion ---------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class MotionSegment:
+    """When the object moves in its track (frame indices on the track's clock, and seconds at
+    ``fps``): ``onset`` the last frame at rest before the motion, ``stop`` the first frame at
+    rest after it (the last frame when ``still_moving_at_end``); ``travel_m`` the distance
+    from the resting position at the start to the one at the end (m); ``visible_fraction`` of
+    the frames the track is usable in."""
+
+    onset: int
+    stop: int
+    onset_s: float
+    stop_s: float
+    travel_m: float
+    still_moving_at_end: bool
+    visible_fraction: float
+
+
+def _fill(track: ObjectTrack, min_confidence: float) -> tuple[F, F, NDArray[np.bool_]]:
+    """Positions ``(T, 3)`` (linearly interpolated over unusable frames, ends held) and
+    quaternions ``(T, 4)`` (those of the nearest usable frame), and the usable mask ``(T,)``."""
+    usable = track.visibility & (track.confidence >= min_confidence)
+    if not np.any(usable):
+        raise BadInputError(
+            f"the track is never visible with confidence >= {min_confidence} ({track.num_frames} frames)",
+            "the tracker lost the object in every frame: check the masks, or drop this video",
+        )
+    index = np.arange(track.num_frames)
+    good = np.flatnonzero(usable)
+    positions = np.stack([np.interp(index, good, track.poses_W[good, k]) for k in range(3)], axis=1)
+    nearest = good[np.clip(np.searchsorted(good, index), 0, good.size - 1)]
+    before = good[np.clip(np.searchsorted(good, index) - 1, 0, good.size - 1)]
+    nearest = np.where(np.abs(before - index) <= np.abs(nearest - index), before, nearest)
+    quats = normalize_quat(track.poses_W[nearest, 3:])
+    return positions, quats, usable
+
+
+def _running_median(values: F, window: int) -> F:
+    """Running median ``(T, k)`` over ``window`` frames (edges padded with the end values)."""
+    half = max(int(window) // 2, 0)
+    if half == 0:
+        return values.copy()
+    padded = np.concatenate([np.repeat(values[:1], half, axis=0), values, np.repeat(values[-1:], half, axis=0)])
+    stacked = np.stack([padded[k:k + values.shape[0]] for k in range(2 * half + 1)])
+    return np.median(stacked, axis=0)
+
+
+def _first_sustained(moving: NDArray[np.bool_], sustain: int) -> int | None:
+    """First index where ``moving`` holds for ``sustain`` frames in a row."""
+    run = 0
+    for i, m in enumerate(moving):
+        run = run + 1 if m else 0
+        if run >= sustain:
+            return i - sustain + 1
+    return None
+
+
+def detect_motion(
+    track: ObjectTrack,
+    fps: float,
+    *,
+    threshold_m: float = MOVE_THRESHOLD_M,
+    threshold_rad: float = MOVE_THRESHOLD_RAD,
+    min_confidence: float = MIN_CONFIDENCE,
+    sustain_frames: int = SUSTAIN_FRAMES,
+    smooth_frames: int = SMOOTH_FRAMES,
+) -> MotionSegment:
+    """When the tracked object starts and stops moving.
+
+    Unusable frames (invisible, or ``confidence < min_confidence``) are filled from their
+    neighbours and positions are median-filtered over ``smooth_frames``. The resting pose at
+    the start is the median position of the first ``smooth_frames`` usable frames (orientation:
+    the first usable frame); the object *moves* once its position leaves it by more than
+    ``threshold_m`` (m) or its orientation by more than ``threshold_rad`` (rad) for
+    ``sustain_frames`` frames in a row; the onset is the last frame before that within half the
+    thresholds. The stop is found the same way backwards from the resting pose at the end (the
+    median of the last ``2 * smooth_frames`` usable frames); when the medians of the two halves
+    of those frames lie more than ``threshold_m`` apart the object is still moving at the end
+    and the stop is the last frame. Raises :class:`BadInputError` when the track is never usable or never moves.
+    """
+    if not (math.isfinite(fps) and fps > 0):
+        raise BadInputError(f"detect_motion: fps must be > 0, got {fps}", "the video clock, e.g. 24 fps")
+    if not (threshold_m > 0 and threshold_rad > 0 and sustain_frames >= 1 and smooth_frames >= 1):
+        raise BadInputError("detect_motion: thresholds must be > 0 and frame counts >= 1",
+                            f"defaults: {MOVE_THRESHOLD_M} m, {MOVE_THRESHOLD_RAD} rad, {SUSTAIN_FRAMES} and {SMOOTH_FRAMES} frames")
+    positions, quats, usable = _fill(track, min_confidence)
+    smooth = _running_median(positions, smooth_frames)
+    good = np.flatnonzero(usable)
+    T = track.num_frames
+
+    def deviation(rest_p: F, rest_q: F) -> tuple[F, F]:
+        return np.linalg.norm(smooth - rest_p, axis=1), quat_angle(quats, rest_q[None])
+
+    start_p = np.median(smooth[good[:smooth_frames]], axis=0)
+    d0, r0 = deviation(start_p, quats[good[0]])
+    first = _first_sustained((d0 > threshold_m) | (r0 > threshold_rad), sustain_frames)
+    if first is None:
+        raise BadInputError(
+            f"the object never moves: it stays within {threshold_m} m and {threshold_rad} rad of where it starts "
+            f"(largest displacement {float(d0.max()):.4f} m)",
+            "this video shows no motion of the target to imitate: drop it or check the tracker",
+        )
+    rest0 = np.flatnonzero((d0[:first + 1] <= 0.5 * threshold_m) & (r0[:first + 1] <= 0.5 * threshold_rad))
+    onset = int(rest0[-1]) if rest0.size else 0
+
+    tail = good[-2 * smooth_frames:]
+    end_p = np.median(smooth[tail], axis=0)
+    half = tail.size // 2
+    drift = float(np.linalg.norm(np.median(smooth[tail[:half]], axis=0) - np.median(smooth[tail[half:]], axis=0))) if half else 0.0
+    still_moving = drift > threshold_m
+    if still_moving:
+        stop = T - 1
+    else:
+        d1, r1 = deviation(end_p, quats[good[-1]])
+        moving1 = (d1 > threshold_m) | (r1 > threshold_rad)
+        last_run = _first_sustained(moving1[::-1], sustain_frames)
+        last = T - 1 - int(last_run) if last_run is not None else onset
+        after = np.flatnonzero((d1 <= 0.5 * threshold_m) & (r1 <= 0.5 * threshold_rad) & (np.arange(T) >= last))
+        stop = int(after[0]) if after.size else T - 1
+    stop = max(stop, onset + 1)
+    return MotionSegment(
+        onset=onset, stop=stop, onset_s=onset / fps, stop_s=stop / fps,
+        travel_m=float(np.linalg.norm(end_p - start_p)), still_moving_at_end=bool(still_moving),
+        visible_fraction=float(usable.mean()),
+    )
+
+
+# --- the seed -------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class SeedDiagnostics:
+    """How good a seed is.
+
+    ``ik_success`` every frame of the encoded (clipped) trajectory has an IK solution, with
+    ``ik_error_m`` / ``ik_error_rad`` the worst errors; ``fit_error_m`` / ``fit_error_rad`` the
+    largest distance between the fitted spline and the built TCP path, and
+    ``grasp_fit_error_m`` that distance over the grasp (from the descent's end to the carry's
+    start); ``clip_change`` the largest change clipping to the bounds made to an entry of the
+    vector (m, rad or s); ``time_shift_s`` how much later than in the video the carry starts,
+    ``carry_scale`` its speed-up (1 = the video's timing, < 1 faster); ``anchor_offset_m``
+    the distance between the track's resting position and the object's scene position;
+    ``grasp_reachable_along_path`` from :class:`~caster_core.grasps.GraspChoice`.
+    """
+
+    ik_success: bool
+    ik_error_m: float
+    ik_error_rad: float
+    fit_error_m: float
+    fit_error_rad: float
+    grasp_fit_error_m: float
+    clip_change: float
+    time_shift_s: float
+    carry_scale: float
+    anchor_offset_m: float
+    grasp_reachable_along_path: bool | None
+
+
+@dataclass(frozen=True, eq=False)
+class Seed:
+    """An initial decision vector and how it was made.
+
+    ``vector`` ``(D,)`` inside the parameterization's bounds; ``grasp`` the chosen grasp;
+    ``tcp_path`` ``(T, 7)`` the TCP path ``X_WT`` that was fitted, at ``times_s`` ``(T,)``;
+    ``grasp_time_s`` when the gripper starts closing, ``release_time_s`` when it starts
+    opening (``inf``: never); ``motion`` the detected motion; ``plan`` the joint targets of
+    ``vector`` (batch of one) through IK; ``diagnostics`` its quality figures.
+    """
+
+    vector: F
+    grasp: GraspChoice
+    tcp_path: F
+    times_s: F
+    grasp_time_s: float
+    release_time_s: float
+    motion: MotionSegment
+    plan: JointPlan
+    diagnostics: SeedDiagnostics
+
+    def __post_init__(self) -> None:
+        for name in ("vector", "tcp_path", "times_s"):
+            value = np.array(getattr(self, name), dtype=np.float64)
+            value.setflags(write=False)
+            object.__setattr__(self, name, value)
+
+
+def _profile(times: F, t0: float, t1: float) -> F:
+    """Cosine progress ``(T,)`` from 0 (at or before ``t0``) to 1 (at or after ``t1``)."""
+    if t1 <= t0:
+        return (times >= t1).astype(np.float64)
+    s = np.clip((times - t0) / (t1 - t0), 0.0, 1.0)
+    return 0.5 * (1.0 - np.cos(np.pi * s))
+
+
+def _blend(a: F, b: F, s: F) -> F:
+    """Poses ``(T, 7)`` from ``a`` to ``b`` (each ``(7,)``) at progress ``s`` ``(T,)``: the
+    straight line in position, the one-axis turn in orientation."""
+    turn = rotvec_from_quat(quat_multiply(quat_conjugate(a[3:]), b[3:]))
+    quats = quat_multiply(np.broadcast_to(a[3:], (s.size, 4)), quat_from_rotvec(s[:, None] * turn[None]))
+    return np.concatenate([a[:3] + s[:, None] * (b[:3] - a[:3]), quats], axis=1)
+
+
+def _at_times(positions: F, quats: F, frame_times: F) -> F:
+    """Poses ``(N, 7)`` of a track (positions ``(T, 3)``, quaternions ``(T, 4)``) at fractional
+    frame indices ``frame_times`` ``(N,)``: positions linear, orientations the nearer frame's
+    turned the rest of the way towards the next one."""
+    T = positions.shape[0]
+    f = np.clip(frame_times, 0.0, T - 1.0)
+    i0 = np.floor(f).astype(np.int64)
+    i1 = np.minimum(i0 + 1, T - 1)
+    a = (f - i0)[:, None]
+    p = (1.0 - a) * positions[i0] + a * positions[i1]
+    turn = rotvec_from_quat(quat_multiply(quat_conjugate(quats[i0]), quats[i1]))
+    q = quat_multiply(quats[i0], quat_from_rotvec(a * turn))
+    return np.concatenate([p, normalize_quat(q)], axis=1)
+
+
+def seed_from_track(
+    track: ObjectTrack,
+    scene: SceneSpec,
+    object_name: str,
+    parameterization: TrajectoryParameterization,
+    kinematics: RobotKinematics,
+    *,
+    q_start: ArrayLike | None = None,
+    grasp: GraspChoice | None = None,
+    anchor_to_scene: bool = True,
+    approach_m: float = 0.10,
+    retreat_m: float = 0.10,
+    min_approach_s: float = 1.0,
+    max_tcp_speed_m_s: float = 0.4,
+    descend_s: float = 0.7,
+    settle_s: float = 0.15,
+    retreat_s: float = 0.6,
+    threshold_m: float = MOVE_THRESHOLD_M,
+    threshold_rad: float = MOVE_THRESHOLD_RAD,
+    min_confidence: float = MIN_CONFIDENCE,
+    base_dir: Path | None = None,
+) -> Seed:
+    """The initial decision vector that picks ``object_name`` and moves it as ``track`` shows.
+
+    ``track`` is on the parameterization's clock (``num_frames`` frames at ``fps``); the robot
+    starts at ``q_start`` (default: home) with its base at ``scene.robot.base_pose``. Steps: the
+    motion (:func:`detect_motion` with ``threshold_m``, ``threshold_rad``, ``min_confidence``),
+    the grasp (``grasp``, or :func:`~caster_core.grasps.choose_grasp` along the object's path
+    from the onset on, with the parameterization's bounds), the TCP path of the module
+    docstring, :func:`~caster_core.trajectory.fit_spline` with ``P`` control points (the grasp's
+    samples weighted :data:`GRASP_WEIGHT`), ``encode`` and clipping into the bounds. The
+    gripper closes at ``grasp_time_s`` and opens ``settle_s`` after the object stops (never
+    when it is still moving at the end). Deterministic. Raises :class:`BadInputError` when the
+    track does not fit the clock, is never visible, never moves, or leaves no time to carry it.
+    """
+    param = parameterization
+    T, fps = param.num_frames, param.fps
+    if track.num_frames != T:
+        raise BadInputError(
+            f"seed_from_track: the track has {track.num_frames} frames, the parameterization's clock {T}",
+            "track the video on the task clock (num_frames frames at fps)",
+        )
+    for name, value in (("approach_m", approach_m), ("retreat_m", retreat_m), ("min_approach_s", min_approach_s),
+                        ("descend_s", descend_s), ("settle_s", settle_s), ("retreat_s", retreat_s)):
+        if not (math.isfinite(value) and value >= 0):
+            raise BadInputError(f"seed_from_track: {name} must be finite and >= 0, got {value}", "see the defaults")
+    if not (math.isfinite(max_tcp_speed_m_s) and max_tcp_speed_m_s > 0):
+        raise BadInputError(f"seed_from_track: max_tcp_speed_m_s must be > 0, got {max_tcp_speed_m_s}", "e.g. 0.4 m/s")
+    try:
+        scene_pose = matrix_to_pose(initial_poses(scene)[object_name])
+    except KeyError:
+        raise BadInputError(f"seed_from_track: no object named '{object_name}' in the scene",
+                            f"objects: {', '.join(scene.object_names())}") from None
+    motion = detect_motion(track, fps, threshold_m=threshold_m, threshold_rad=threshold_rad, min_confidence=min_confidence)
+    positions, quats, usable = _fill(track, min_confidence)
+    positions = _running_median(positions, SMOOTH_FRAMES)
+    rest = np.concatenate([positions[motion.onset], quats[motion.onset]])
+    anchor_offset = float(np.linalg.norm(rest[:3] - scene_pose[:3]))
+    if anchor_to_scene:
+        # X'(t) = X(t) * inv(X_rest) * X_scene: the track's motion relative to its rest, applied to the scene pose.
+        delta = compose_poses(invert_pose(rest), scene_pose)
+        track_poses = compose_poses(np.concatenate([positions, quats], axis=1), delta[None])
+    else:
+        track_poses = np.concatenate([positions, quats], axis=1)
+    X_WO_path = track_poses[motion.onset:motion.stop + 1]
+
+    X_WB = np.asarray(scene.robot.base_pose, dtype=np.float64)
+    q0 = kinematics.home if q_start is None else np.asarray(q_start, dtype=np.float64)
+    if grasp is None:
+        grasp = choose_grasp(scene, object_name, X_WO_path, kinematics, parameterization=param, q_start=q0,
+                             approach_m=approach_m, base_dir=base_dir)
+    X_OT = grasp.X_OT
+    X_WT_grasp = compose_poses(X_WO_path[0], X_OT)
+    approach_W = X_WT_grasp[:3] - grasp.X_WT_pregrasp[:3]
+    norm = float(np.linalg.norm(approach_W))
+    approach_dir = approach_W / norm if norm > 1e-9 else np.array([0.0, 0.0, -1.0])
+    X_WT_pre = np.concatenate([X_WT_grasp[:3] - approach_m * approach_dir, X_WT_grasp[3:]])
+    X_WT_home = compose_poses(X_WB, kinematics.tcp_pose(q0))
+
+    # --- timing
+    duration = param.duration_s
+    ramp = param.gripper_ramp_s
+    approach_s = max(min_approach_s, float(np.linalg.norm(X_WT_pre[:3] - X_WT_home[:3])) / max_tcp_speed_m_s)
+    close_s = motion.onset_s - ramp - settle_s
+    shift = max(0.0, approach_s + descend_s - close_s)
+    close_s += shift
+    carry_start = motion.onset_s + shift
+    releases = not motion.still_moving_at_end
+    tail = settle_s + ramp + retreat_s if releases else 0.0
+    carry_end = min(motion.stop_s + shift, duration - tail)
+    if carry_end - carry_start < 2.0 / fps:
+        raise BadInputError(
+            f"seed_from_track: the object moves from {motion.onset_s:.2f} s to {motion.stop_s:.2f} s, which leaves no time "
+            f"to approach ({approach_s + descend_s:.2f} s), carry and release it within {duration:.2f} s",
+            "use a longer clock, or a video in which the object moves later",
+        )
+    scale = (carry_end - carry_start) / max(motion.stop_s - motion.onset_s, 1e-9)
+    open_s = carry_end + settle_s if releases else math.inf
+
+    # --- the path
+    times = param.times_s
+    path = _blend(X_WT_home, X_WT_pre, _profile(times, 0.0, approach_s))
+    descend = times >= close_s - descend_s
+    path[descend] = _blend(X_WT_pre, X_WT_grasp, _profile(times[descend], close_s - descend_s, close_s))
+    carrying = times >= carry_start
+    video_frames = motion.onset + (times[carrying] - carry_start) / scale * fps
+    X_WO_carry = _at_times(track_poses[:, :3], track_poses[:, 3:], np.minimum(video_frames, motion.stop))
+    path[carrying] = compose_poses(X_WO_carry, X_OT[None])
+    if releases:
+        X_WT_release = compose_poses(_at_times(track_poses[:, :3], track_poses[:, 3:], np.array([float(motion.stop)]))[0], X_OT)
+        X_WT_retreat = np.concatenate([X_WT_release[:3] + np.array([0.0, 0.0, retreat_m]), X_WT_release[3:]])
+        leaving = times >= open_s + ramp
+        path[leaving] = _blend(X_WT_release, X_WT_retreat, _profile(times[leaving], open_s + ramp, open_s + ramp + retreat_s))
+
+    # --- fit, encode, clip
+    weights = np.where((times >= close_s - 0.1) & (times <= carry_start), GRASP_WEIGHT, 1.0)
+    spline = fit_spline(path, times, param.num_control_points, duration_s=duration, weights=weights)
+    schedule = GripperSchedule(close_s=close_s, open_s=open_s, ramp_s=ramp)
+    raw = param.encode(spline, schedule)
+    vector = param.bounds.clip(raw)
+    fitted = param.tcp_paths(vector[None])[0]
+    position_error = np.linalg.norm(fitted[:, :3] - path[:, :3], axis=1)
+    rotation_error = quat_angle(fitted[:, 3:], path[:, 3:])
+    grasp_window = (times >= close_s) & (times <= carry_start)
+    plan = param.joint_targets(vector[None], kinematics, X_WB, q0)
+    diagnostics = SeedDiagnostics(
+        ik_success=bool(plan.ik_success[0]),
+        ik_error_m=float(plan.ik_error_m[0]),
+        ik_error_rad=float(plan.ik_error_rad[0]),
+        fit_error_m=float(position_error.max()),
+        fit_error_rad=float(rotation_error.max()),
+        grasp_fit_error_m=float(position_error[grasp_window].max()) if np.any(grasp_window) else 0.0,
+        clip_change=float(np.max(np.abs(vector - raw))),
+        time_shift_s=float(shift),
+        carry_scale=float(scale),
+        anchor_offset_m=anchor_offset,
+        grasp_reachable_along_path=grasp.reachable_along_path,
+    )
+    return Seed(
+        vector=vector, grasp=grasp, tcp_path=path, times_s=times, grasp_time_s=float(close_s),
+        release_time_s=float(open_s), motion=motion, plan=plan, diagnostics=diagnostics,
+    )
