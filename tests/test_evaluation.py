@@ -330,3 +330,12 @@ def test_bad_outcomes_and_empty_inputs() -> None:
     with pytest.raises(BadInputError):
         summarize_tasks([])
     assert RunOutcome(np.bool_(True)).success is True
+
+
+def test_the_page_shows_the_default_settings() -> None:
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "evaluation.md").read_text(encoding="utf-8")
+    for name, value in DEFAULT_EVALUATION_WORLD.model_dump().items():
+        shown = f"[{value[0]:g}, {value[1]:g}]" if isinstance(value, tuple) else f"{value:.3g}"
+        assert f"| `{name}` | {shown}" in text, (name, shown)

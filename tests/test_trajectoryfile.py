@@ -224,3 +224,25 @@ def test_from_plan_takes_one_row_of_a_joint_plan() -> None:
     assert chosen.tcp_frame == "panda_hand_tcp" and chosen.duration_s == pytest.approx(5 / 24)
     with pytest.raises(BadInputError):
         RobotTrajectory.from_plan(plan, 2, robot, fps=24.0)
+
+
+DOC = Path(__file__).resolve().parents[1] / "docs" / "trajectory-format.md"
+
+
+def test_the_pages_numpy_example_reads_a_written_file(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    text = DOC.read_text(encoding="utf-8")
+    block = text.split("Without caster, with numpy alone:", 1)[1].split("```python\n", 1)[1].split("```", 1)[0]
+    write_trajectory(tmp_path / "chosen_0", trajectory())
+    monkeypatch.chdir(tmp_path)
+    scope: dict = {}
+    exec(compile(block, str(DOC), "exec"), scope)
+    assert scope["q"].shape == (9, 7) and scope["X_WT"].shape == (9, 7)
+    assert scope["meta"]["joint_names"] == list(JOINTS)
+
+
+def test_the_page_lists_every_array_and_sidecar_key(tmp_path: Path) -> None:
+    text = DOC.read_text(encoding="utf-8")
+    write_trajectory(tmp_path / "t", trajectory())
+    meta = json.loads((tmp_path / "t.json").read_text())
+    for key in [*tf.ARRAYS, *meta]:
+        assert f"| `{key}` |" in text, key
