@@ -8,7 +8,8 @@ and encodes it with a :class:`~caster_core.trajectory.TrajectoryParameterization
 The path, on the parameterization's clock (frame ``i`` at ``i / fps``):
 
 1. from the home TCP pose to the pre-grasp (``approach_m`` above the grasp along the approach)
-   in ``approach_s`` (at least ``min_approach_s``, at most ``max_tcp_speed_m_s``), then hold;
+   in ``approach_s`` (at least ``min_approach_s``, at most ``max_tcp_speed_m_s`` on average),
+   then hold;
 2. descend to the grasp in ``descend_s``, arriving at ``close_s``, when the gripper starts
    closing; hold while it closes (``gripper_ramp_s``) and settles (``settle_s``);
 3. carry: ``X_WT(t) = X_WO(t) * X_OT`` while the object moves in the video;
@@ -17,8 +18,9 @@ The path, on the parameterization's clock (frame ``i`` at ``i / fps``):
 
 Each move uses a cosine speed profile (zero speed at both ends); orientations turn about one
 axis (``R_a exp(s log(R_a^T R_b))``). When the video's object moves too early for steps 1-2, the
-carry starts later (``time_shift_s``); when it would then end too late for step 4, the carry is
-played faster (``carry_scale`` < 1). By default the track is anchored to the scene: its motion
+carry starts later (``time_shift_s``) and is played faster (``carry_scale`` < 1, down to
+``min_carry_scale``) so that it still ends when the video's does; when it would end too late
+for step 4 it is played faster still. By default the track is anchored to the scene: its motion
 relative to its resting pose is applied to the object's scene pose, so the grasp closes where
 the twin's object really is (``anchor_offset_m`` records how far the track's resting pose was
 from it).
@@ -82,7 +84,7 @@ the tracker does not)."""
 SMOOTH_FRAMES = 5
 """Window (frames, odd) of the running median over positions that removes tracking spikes."""
 
-GRASP_WEIGHT = 10.0
+GRASP_WEIGHT = 30.0
 """Weight of the samples around the grasp (from the descent's end to the carry's start) in the
 spline fit, relative to 1 elsewhere: the fingers must close where the object is."""
 
@@ -318,11 +320,12 @@ def seed_from_track(
     anchor_to_scene: bool = True,
     approach_m: float = 0.10,
     retreat_m: float = 0.10,
-    min_approach_s: float = 1.0,
-    max_tcp_speed_m_s: float = 0.4,
-    descend_s: float = 0.7,
-    settle_s: float = 0.15,
+    min_approach_s: float = 0.8,
+    max_tcp_speed_m_s: float = 0.5,
+    descend_s: float = 0.5,
+    settle_s: float = 0.1,
     retreat_s: float = 0.6,
+    min_carry_scale: float = 0.6,
     threshold_m: float = MOVE_THRESHOLD_M,
     threshold_rad: float = MOVE_THRESHOLD_RAD,
     min_confidence: float = MIN_CONFIDENCE,
@@ -352,8 +355,10 @@ def seed_from_track(
                         ("descend_s", descend_s), ("settle_s", settle_s), ("retreat_s", retreat_s)):
         if not (math.isfinite(value) and value >= 0):
             raise BadInputError(f"seed_from_track: {name} must be finite and >= 0, got {value}", "see the defaults")
+    if not (math.isfinite(min_carry_scale) and 0 < min_carry_scale <= 1):
+        raise BadInputError(f"seed_from_track: min_carry_scale must be in (0, 1], got {min_carry_scale}", "e.g. 0.6")
     if not (math.isfinite(max_tcp_speed_m_s) and max_tcp_speed_m_s > 0):
-        raise BadInputError(f"seed_from_track: max_tcp_speed_m_s must be > 0, got {max_tcp_speed_m_s}", "e.g. 0.4 m/s")
+        raise BadInputError(f"seed_from_track: max_tcp_speed_m_s must be > 0, got {max_tcp_speed_m_s}", "e.g. 0.5 m/s")
     try:
         scene_pose = matrix_to_pose(initial_poses(scene)[object_name])
     except KeyError:
@@ -395,7 +400,8 @@ def seed_from_track(
     carry_start = motion.onset_s + shift
     releases = not motion.still_moving_at_end
     tail = settle_s + ramp + retreat_s if releases else 0.0
-    carry_end = min(motion.stop_s + shift, duration - tail)
+    # Keep the video's end time when the carry can catch up (at most 1 / min_carry_scale faster).
+    carry_end = min(max(motion.stop_s, carry_start + min_carry_scale * (motion.stop_s - motion.onset_s)), duration - tail)
     if carry_end - carry_start < 2.0 / fps:
         raise BadInputError(
             f"seed_from_track: the object moves from {motion.onset_s:.2f} s to {motion.stop_s:.2f} s, which leaves no time "

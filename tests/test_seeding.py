@@ -112,7 +112,7 @@ def test_seed_from_the_block_track_grasps_then_carries(kin, param):
     assert seed.tcp_path[-1, 2] == pytest.approx(END[2] + seed.grasp.X_OT[2] + 0.10, abs=0.01)
     d = seed.diagnostics
     assert d.ik_success and d.clip_change == 0.0
-    assert d.grasp_fit_error_m < 0.006 and d.fit_error_m < 0.02
+    assert d.grasp_fit_error_m < 0.005 and d.fit_error_m < 0.03  # measured 3.8 mm and 24 mm with P = 16
     assert d.anchor_offset_m < 0.003
     assert seed.plan.joint_targets.shape == (1, T, 7)
     again = seed_from_track(track, task.scene, "block", param, kin)
@@ -122,9 +122,11 @@ def test_seed_from_the_block_track_grasps_then_carries(kin, param):
 def test_an_early_motion_shifts_the_carry_and_a_late_one_is_refused(kin, param):
     task = tiny_task()
     early = seed_from_track(block_track(t0=0.2, t1=2.0), task.scene, "block", param, kin)
-    assert early.diagnostics.time_shift_s > 1.0
-    assert early.grasp_time_s >= 1.0 + 0.7 - 1e-9  # approach (>= 1 s) and descent (0.7 s) first
-    assert early.diagnostics.carry_scale == pytest.approx(1.0)
+    assert early.diagnostics.time_shift_s > 0.8
+    assert early.grasp_time_s >= 0.8 + 0.5 - 1e-9  # approach (>= 0.8 s) and descent (0.5 s) first
+    assert early.diagnostics.carry_scale == pytest.approx(0.6)  # catching up as fast as allowed
+    on_time = seed_from_track(block_track(t0=1.8, t1=3.5), task.scene, "block", param, kin)
+    assert on_time.diagnostics.time_shift_s == 0.0 and on_time.diagnostics.carry_scale == pytest.approx(1.0)
     squeezed = seed_from_track(block_track(t0=0.2, t1=4.8), task.scene, "block", param, kin)
     assert squeezed.diagnostics.carry_scale < 1.0
     assert squeezed.release_time_s <= param.duration_s
