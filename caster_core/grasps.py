@@ -106,7 +106,7 @@ PALM_OFFSET_M = 0.040
 start 45 mm behind the TCP; 5 mm are added for the hand's mesh."""
 
 TABLE_CLEARANCE_M = 0.003
-"""Least height of the pads' tips above the table top at the grasp (m)."""
+"""Least height of the pads' tips above the object's support (the table top) at the grasp (m)."""
 
 _PAD_SIZE_X_M = 0.0175
 """Finger width across the closing direction (m)."""
@@ -199,19 +199,20 @@ def _unit(i: int, sign: float = 1.0) -> F:
     return e
 
 
-def _top_depth(top_m: float, centre_above_table_m: float) -> float:
+def _top_depth(top_m: float, centre_above_support_m: float) -> float:
     """TCP depth below a top ``top_m`` above the centre (m): :data:`GRASP_DEPTH_M` capped at
-    the centre, at the palm's reach and at the table's clearance."""
+    the centre, at the palm's reach and so that the pad tips stay clear of the support (the
+    centre being ``centre_above_support_m`` above it)."""
     palm = PALM_OFFSET_M - FINGER_CLEARANCE_M
-    table = top_m + centre_above_table_m - PAD_REACH_M - TABLE_CLEARANCE_M
-    return max(0.0, min(GRASP_DEPTH_M, top_m, palm, table))
+    support = top_m + centre_above_support_m - PAD_REACH_M - TABLE_CLEARANCE_M
+    return max(0.0, min(GRASP_DEPTH_M, top_m, palm, support))
 
 
-def _box_sites(half: F, centre: F, up_O: F, height_above_table: float) -> list[_Site]:
+def _box_sites(half: F, centre: F, up_O: F, height_above_support: float) -> list[_Site]:
     """Top-down sites of a box of half extents ``half`` (3,) centred at ``centre`` (3,) in O."""
     i = int(np.argmax(np.abs(up_O)))
     u = _unit(i, math.copysign(1.0, up_O[i]))
-    depth = _top_depth(float(half[i]), height_above_table)
+    depth = _top_depth(float(half[i]), height_above_support)
     p = centre + u * (half[i] - depth)
     horizontal = float(max(half[j] for j in range(3) if j != i))
     sites = []
@@ -219,8 +220,7 @@ def _box_sites(half: F, centre: F, up_O: F, height_above_table: float) -> list[_
         if j == i:
             continue
         for sign in (1.0, -1.0):
-            sites.append(_Site(tuple(p), tuple(u), tuple(_unit(j, sign)), 2.0 * float(half[j]), depth, "top",
-                               float(np.linalg.norm(centre - u * np.dot(centre, u))), horizontal))
+            sites.append(_Site(tuple(p), tuple(u), tuple(_unit(j, sign)), 2.0 * float(half[j]), depth, "top", 0.0, horizontal))
     return sites
 
 
@@ -232,14 +232,14 @@ def _around(u: F) -> list[F]:
     return [math.cos(t) * a + math.sin(t) * b for t in np.arange(_AROUND) * (2.0 * math.pi / _AROUND)]
 
 
-def _round_sites(radius: float, half_length: float, cap: bool, up_O: F, height_above_table: float) -> list[_Site]:
+def _round_sites(radius: float, half_length: float, cap: bool, up_O: F, height_above_support: float) -> list[_Site]:
     """Sites of a cylinder (``cap=False``) or capsule (``cap=True``) along z of O with
     ``radius`` and half length ``half_length`` of the straight part (m)."""
     z = _unit(2)
     if abs(float(up_O[2])) >= math.cos(math.pi / 4):  # standing: across the axis, all around
         u = _unit(2, math.copysign(1.0, up_O[2]))
         top = half_length + (radius if cap else 0.0)
-        depth = _top_depth(top, height_above_table)
+        depth = _top_depth(top, height_above_support)
         # A capsule's dome is narrower than its straight part above z = half_length.
         height = top - depth
         width = 2.0 * radius if (not cap or height <= half_length) else 2.0 * math.sqrt(max(radius**2 - (height - half_length) ** 2, 0.0))
@@ -249,7 +249,7 @@ def _round_sites(radius: float, half_length: float, cap: bool, up_O: F, height_a
     # height (the widest section) and, when it fits, along the axis.
     u = up_O - up_O[2] * z
     u /= np.linalg.norm(u)
-    depth = _top_depth(radius, height_above_table)
+    depth = _top_depth(radius, height_above_support)
     chord = 2.0 * math.sqrt(max(radius**2 - (radius - depth) ** 2, 0.0))
     across = np.cross(z, u)
     sites = []
@@ -263,9 +263,9 @@ def _round_sites(radius: float, half_length: float, cap: bool, up_O: F, height_a
     return sites
 
 
-def _sphere_sites(radius: float, up_O: F, height_above_table: float) -> list[_Site]:
+def _sphere_sites(radius: float, up_O: F, height_above_support: float) -> list[_Site]:
     u = up_O / np.linalg.norm(up_O)
-    depth = _top_depth(radius, height_above_table)
+    depth = _top_depth(radius, height_above_support)
     width = 2.0 * math.sqrt(max(radius**2 - (radius - depth) ** 2, 0.0))
     p = u * (radius - depth)
     return [_Site(tuple(p), tuple(u), tuple(c), width, depth, "top", 0.0, radius) for c in _around(u)]
@@ -338,7 +338,7 @@ def grasp_candidates(
     obj: ObjectSpec,
     X_WO: ArrayLike | None = None,
     *,
-    table_height_m: float = 0.0,
+    support_height_m: float | None = None,
     max_opening_m: float = PANDA_MAX_OPENING_M,
     base_dir: Path | None = None,
 ) -> tuple[GraspCandidate, ...]:
@@ -349,7 +349,8 @@ def grasp_candidates(
     itself). The TCP approaches against it (its z axis along -up), closes across a horizontal
     dimension and sits :data:`GRASP_DEPTH_M` below the top (capped at half the height, at
     :data:`PALM_OFFSET_M` minus :data:`FINGER_CLEARANCE_M` so the palm stays clear, and so
-    that the pad tips stay :data:`TABLE_CLEARANCE_M` above the table at ``table_height_m``);
+    that the pad tips stay :data:`TABLE_CLEARANCE_M` above the support at ``support_height_m``
+    in W, by default the object's own lowest point at ``X_WO``: whatever it stands on);
     containers are held :data:`RIM_DEPTH_M` below the rim across the wall. A candidate fits
     when its width is at most ``max_opening_m - 2 * FINGER_CLEARANCE_M``; the others are left
     out. ``score = 0.4 (1 - width / usable) + 0.4 max(0, -approach_W . z_W) + 0.2 (1 -
@@ -366,24 +367,27 @@ def grasp_candidates(
     if not usable > 0:
         raise BadInputError(f"max_opening_m = {max_opening_m} leaves no room for the {FINGER_CLEARANCE_M} m clearances",
                             "the Panda opens 0.08 m")
-    centre_above_table = float(pose[2]) - float(table_height_m)
+    X_WO_matrix = pose_to_matrix(pose)
+    parts = object_parts(obj, base_dir)
+    if support_height_m is None:
+        support_height_m = float(min(part_aabb(part, X_WO_matrix)[0][2] for part in parts))
+    centre_above_support = float(pose[2]) - float(support_height_m)
     shape = obj.shape
     if isinstance(shape, BoxShape):
-        sites = _box_sites(0.5 * np.asarray(shape.size, float), np.zeros(3), up_O, centre_above_table)
+        sites = _box_sites(0.5 * np.asarray(shape.size, float), np.zeros(3), up_O, centre_above_support)
     elif isinstance(shape, CylinderShape):
-        sites = _round_sites(shape.radius, 0.5 * shape.height, False, up_O, centre_above_table)
+        sites = _round_sites(shape.radius, 0.5 * shape.height, False, up_O, centre_above_support)
     elif isinstance(shape, CapsuleShape):
-        sites = _round_sites(shape.radius, 0.5 * shape.length, True, up_O, centre_above_table)
+        sites = _round_sites(shape.radius, 0.5 * shape.length, True, up_O, centre_above_support)
     elif isinstance(shape, SphereShape):
-        sites = _sphere_sites(shape.radius, up_O, centre_above_table)
+        sites = _sphere_sites(shape.radius, up_O, centre_above_support)
     elif isinstance(shape, EllipsoidShape):
-        sites = _box_sites(np.asarray(shape.radii, float), np.zeros(3), up_O, centre_above_table)
+        sites = _box_sites(np.asarray(shape.radii, float), np.zeros(3), up_O, centre_above_support)
     elif isinstance(shape, PanShape | BowlShape | BucketShape | BasketShape | TrayShape) and up_O[2] >= math.cos(math.pi / 4):
         sites = _rim_sites(shape)
     else:
-        centre, half = _bounding_box(object_parts(obj, base_dir))
-        lifted = centre_above_table + float((R_WO @ centre)[2])
-        sites = _box_sites(half, centre, up_O, lifted)
+        centre, half = _bounding_box(parts)
+        sites = _box_sites(half, centre, up_O, centre_above_support + float((R_WO @ centre)[2]))
     out = []
     for site in sites:
         if not 0.0 < site.width <= usable:
@@ -578,7 +582,7 @@ def choose_grasp(
     if not (math.isfinite(approach_m) and approach_m >= 0):
         raise BadInputError(f"choose_grasp: approach_m must be >= 0, got {approach_m}", "e.g. 0.1 m")
     opening = gripper_max_opening_m(kinematics)
-    candidates = grasp_candidates(obj, path[0], table_height_m=scene.table.height, max_opening_m=opening, base_dir=base_dir)
+    candidates = grasp_candidates(obj, path[0], max_opening_m=opening, base_dir=base_dir)
     if not candidates:
         raise BadInputError(
             f"choose_grasp: no grasp of '{object_name}' fits the gripper's {opening:.3f} m opening",

@@ -116,9 +116,11 @@ def test_a_sphere_is_held_below_its_top_with_the_chord_as_width():
 
 def test_small_objects_keep_the_pads_off_the_table():
     chip = obj("chip", BoxShape(type="box", size=(0.03, 0.03, 0.015)), (0.5, 0.0, 0.0075))
-    best = grasp_candidates(chip, table_height_m=0.0)[0]
+    best = grasp_candidates(chip)[0]
     tcp_z = compose_poses(np.asarray(chip.pose), best.X_OT)[2]
-    assert tcp_z >= 0.0095 + 0.003 - 1e-9
+    assert tcp_z == pytest.approx(0.0095 + 0.003)  # the pad tips 3 mm above the table
+    on_a_stand = obj("chip", BoxShape(type="box", size=(0.03, 0.03, 0.015)), (0.5, 0.0, 0.1075))
+    np.testing.assert_allclose(grasp_candidates(on_a_stand)[0].X_OT, best.X_OT, atol=1e-12)  # above what it stands on
 
 
 def test_containers_are_held_by_the_rim_and_a_pan_also_by_its_handle():

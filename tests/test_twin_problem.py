@@ -112,7 +112,7 @@ T_SMALL = 25
 OFFSETS = [(0.0, 0.0, 0.0), (0.03, 0.0, 0.04), (0.05, 0.0, 0.0)]  # block off its reference by these
 
 
-def scripted_case(joint_limits: bool = True):
+def scripted_case(joint_limits: bool = True, max_batch: int | None = None):
     """A problem over a scripted twin whose 4 rows are: on the reference; 5 cm off, 32 N on the
     mug and 0.02 rad past a joint limit; off by 5 cm in the second half only, 20 N on the mug
     (the limit itself) and a candidate out of the IK's reach; unstable."""
@@ -142,7 +142,8 @@ def scripted_case(joint_limits: bool = True):
     sim = ScriptedSimulator(batch, config.joint_lower, config.joint_upper)
     param = parameterization(T)
     problem = TwinProblem(parameterization=param, kinematics=kin, simulator=sim,
-                          feature_extractor=FakeFeatureExtractor(FakeFeatureExtractorConfig()), reference=reference, task=task)
+                          feature_extractor=FakeFeatureExtractor(FakeFeatureExtractorConfig()), reference=reference, task=task,
+                          max_batch=max_batch)
     centre = 0.5 * (param.bounds.lower + param.bounds.upper)
     candidates = np.tile(centre, (4, 1))
     candidates[2, 0:6 * param.num_control_points:6] = 1.05  # every control x beyond the joint box (x <= 1.0)
@@ -195,8 +196,7 @@ def test_non_finite_candidates_never_reach_the_simulator():
 def test_batches_are_split_when_asked():
     problem, sim, candidates, _ = scripted_case()
     whole = problem.evaluate(candidates)
-    sim.offset, sim.calls, sim.restores = 0, [], 0
-    problem._max_batch = 3  # the constructor argument, set on the same problem
+    problem, sim, candidates, _ = scripted_case(max_batch=3)
     split = problem.evaluate(candidates)
     assert sim.calls == [3, 1] and sim.restores == 2
     np.testing.assert_array_equal(split.costs, whole.costs)
