@@ -70,8 +70,12 @@ class GroundTruthVideoGenerator(Protocol):
 class Validator(Protocol):
     """Judges whether a video shows the task done."""
 
-    def validate(self, video: Video, task: TaskSpec) -> Verdict:
-        """A score in [0, 1]; ``passed`` applies the validator's own threshold."""
+    def validate(self, video: Video, task: TaskSpec, observation: Observation) -> Verdict:
+        """A score in [0, 1] with reasons; ``passed`` applies the validator's own threshold.
+
+        ``observation`` is the picture the video was generated from (segmented when the
+        pipeline has a segmenter): validators that compare the video with the scene or track
+        its objects need it; others may ignore it."""
         ...
 
 

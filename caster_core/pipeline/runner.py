@@ -269,7 +269,7 @@ class _Run:
             if (plan := self.resolved.stage("validator")) is not None:
                 verdicts = self._stage(
                     plan, items, lambda item: (inputs[item], task_hash),
-                    lambda validator, item: artifacts.save_verdict(self.run_dir / plan.key, item, validator.validate(videos[item], task)),
+                    lambda validator, item: artifacts.save_verdict(self.run_dir / plan.key, item, validator.validate(videos[item], task, observation)),
                     artifacts.load_verdict,
                 )
                 result.verdicts = {seed_of[i]: v for i, v in verdicts.items()}

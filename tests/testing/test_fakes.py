@@ -119,11 +119,13 @@ def test_tracker_holds_pose_when_lost_and_scene_pose_before_first_sighting() -> 
 def test_validator_scores_seen_moving_square() -> None:
     video, _ = _generated(seed=1)
     still = Video(frames=np.repeat(video.frames[:1], 5, axis=0), fps=FPS)
-    blank = Video(frames=np.repeat(render_scene(tiny_scene(), "front", texture_seed=1).rgb[None], 5, axis=0), fps=FPS)
+    observation = render_scene(tiny_scene(), "front", texture_seed=1)
+    blank = Video(frames=np.repeat(observation.rgb[None], 5, axis=0), fps=FPS)
     validator = FAKE_VALIDATOR.create()
-    assert validator.validate(video, tiny_task()).score == 1.0 and validator.validate(video, tiny_task()).passed
-    assert validator.validate(still, tiny_task()).score == 0.0
-    verdict = validator.validate(blank, tiny_task())
+    task = tiny_task()
+    assert validator.validate(video, task, observation).score == 1.0 and validator.validate(video, task, observation).passed
+    assert validator.validate(still, task, observation).score == 0.0
+    verdict = validator.validate(blank, task, observation)
     assert verdict.score == 0.0 and not verdict.passed and "never seen" in verdict.reasons[0]
 
 

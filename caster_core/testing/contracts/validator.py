@@ -29,9 +29,9 @@ def _videos() -> tuple[tuple[str, Video], ...]:
 def returns_verdict_in_range(ctx: CheckContext) -> None:
     """validate returns a Verdict: finite score in [0, 1], bool passed, reasons as strings."""
     validator = ctx.build()
-    task = square_scene(seed=1).task
+    case = square_scene(seed=1)
     for what, video in _videos():
-        verdict = validator.validate(video, task)
+        verdict = validator.validate(video, case.task, case.observation)
         require(isinstance(verdict, Verdict), f"{what}: validate returned a {type(verdict).__name__}, not a Verdict")
         score = verdict.score
         require(isinstance(score, (int, float)) and math.isfinite(score) and 0.0 <= score <= 1.0,
@@ -44,10 +44,10 @@ def returns_verdict_in_range(ctx: CheckContext) -> None:
 def deterministic(ctx: CheckContext) -> None:
     """The same video gives the same verdict twice, and from a fresh instance."""
     first, second = ctx.build(), ctx.build()
-    task = square_scene(seed=1).task
+    case = square_scene(seed=1)
     for what, video in _videos():
-        a = first.validate(video, task)
-        b = first.validate(video, task)
-        c = second.validate(video, task)
+        a = first.validate(video, case.task, case.observation)
+        b = first.validate(video, case.task, case.observation)
+        c = second.validate(video, case.task, case.observation)
         require(a == b, f"{what}: two calls gave {a!r} then {b!r}")
         require(a == c, f"{what}: a fresh instance gave {c!r}, the first gave {a!r}")

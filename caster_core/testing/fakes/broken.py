@@ -62,7 +62,7 @@ def _broken(honest: PluginSpec, name: str, factory: type, summary: str) -> Plugi
 class BrokenNondeterministicValidator(FakeValidator):
     """Jitters the score with an unseeded random number."""
 
-    def validate(self, video: Video, task: TaskSpec) -> Verdict:
+    def validate(self, video: Video, task: TaskSpec, observation: Observation) -> Verdict:
         score, reasons = self._score(video)
         jitter = float(np.random.default_rng().uniform(0.001, 0.01))
         score = score + jitter if score < 0.5 else score - jitter
@@ -81,7 +81,7 @@ class PercentVerdict:
 class BrokenPercentValidator(FakeValidator):
     """Reports the score in percent (0-100) in its own verdict type."""
 
-    def validate(self, video: Video, task: TaskSpec) -> PercentVerdict:  # type: ignore[override]
+    def validate(self, video: Video, task: TaskSpec, observation: Observation) -> PercentVerdict:  # type: ignore[override]
         score, reasons = self._score(video)
         return PercentVerdict(score=100.0 * score, passed=score >= self.config.threshold, reasons=reasons)
 

@@ -10,7 +10,7 @@ from pydantic import Field
 from caster_core.plugin import Kind, PluginSpec
 from caster_core.specs import PluginConfig, TaskSpec
 from caster_core.testing.synthetic import SQUARE_RGB, square_masks
-from caster_core.types import Verdict, Video
+from caster_core.types import Observation, Verdict, Video
 
 Channel = Annotated[int, Field(ge=0, le=255)]
 
@@ -50,7 +50,7 @@ class FakeValidator:
         score = seen_fraction * min(1.0, travel / self.config.min_travel_px)
         return score, (f"square seen in {seen_fraction:.0%} of frames", f"it travels {travel:.1f} px")
 
-    def validate(self, video: Video, task: TaskSpec) -> Verdict:
+    def validate(self, video: Video, task: TaskSpec, observation: Observation) -> Verdict:
         score, reasons = self._score(video)
         return Verdict(score=score, passed=score >= self.config.threshold, reasons=reasons)
 

@@ -1,8 +1,10 @@
-"""The ``vlm`` Validator's config and spec. Light: imports no OpenCV and opens no connection.
+"""Configs and specs of the ``vlm`` and ``predicate`` Validators. Light: imports no OpenCV,
+builds no tracker and opens no connection.
 
-Pipeline stage block::
+Pipeline stage blocks::
 
     validator: {plugin: vlm, base_url: "http://127.0.0.1:8000/v1", model: Qwen/Qwen2.5-VL-7B-Instruct}
+    validator: {plugin: predicate, tracker: rigid_flow}
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ from pydantic import Field, field_validator
 from caster_core.plugin import Kind, PluginSpec
 from caster_core.specs import PluginConfig
 
-__all__ = ["DEFAULT_PROMPT", "VLMConfig", "VLM", "check_config"]
+__all__ = ["DEFAULT_PROMPT", "VLMConfig", "VLM", "check_config", "PredicateConfig", "PREDICATE"]
 
 DEFAULT_PROMPT = (
     "These are frames, in time order, of a video of a robot manipulation scene. "
@@ -142,4 +144,52 @@ VLM = PluginSpec(
     summary="Asks a vision-language model on an OpenAI-compatible server (vLLM, SGLang, Ollama) to score the video.",
     install_hint="pip install -e plugins/caster-validators",
     check_config="caster_validators.specs:check_config",
+)
+
+
+class PredicateConfig(PluginConfig):
+    """Which tracker recovers the objects' motion, and how the task's success predicate is read on it."""
+
+    tracker: str = Field(default="rigid_flow", min_length=1, description="Tracker plugin (by name) that recovers the objects' motion.")
+    tracker_config: dict[str, Any] = Field(
+        default_factory=dict, description="That tracker's config (its own fields, validated by the tracker)."
+    )
+    window_s: float = Field(
+        default=0.5, ge=0.0,
+        description=(
+            "The predicate is judged with the motion held still at each frame of the video's last window_s seconds "
+            "(at least the last frame); the score is the share of those frames at which it holds."
+        ),
+    )
+    threshold: float = Field(default=0.5, ge=0.0, le=1.0, description="A video passes when its score is at least this.")
+    min_confidence: float = Field(
+        default=0.3, ge=0.0, le=1.0,
+        description="Frames whose track confidence is below this hold the object's last trusted pose (its scene pose before the first).",
+    )
+    slack_m: float = Field(
+        default=0.06, ge=0.0,
+        description=(
+            "Every length tolerance of the predicate grows by this (m): a video shows the goal even when the object "
+            "floats or sinks a few cm (the scripted 'typical' profile floats objects 5 cm, sinks them 2 cm)."
+        ),
+    )
+    slack_deg: float = Field(
+        default=10.0, ge=0.0, le=90.0, description="Every angle tolerance (and hinge range) of the predicate grows by this (deg)."
+    )
+    spill_tilt_deg: float = Field(
+        default=70.0, gt=0.0, lt=180.0,
+        description=(
+            "Kinematic pouring: particles ride in their container until its axis tilts this far from vertical (deg), "
+            "then drop straight down from its lowest rim point."
+        ),
+    )
+
+
+PREDICATE = PluginSpec(
+    kind=Kind.VALIDATOR,
+    name="predicate",
+    factory="caster_validators.predicate:PredicateValidator",
+    config=PredicateConfig,
+    summary="Tracks the objects in the video and applies the task's success predicate to their motion (a kinematic replay).",
+    install_hint="pip install -e plugins/caster-validators (and a tracker, e.g. pip install -e plugins/caster-vision)",
 )

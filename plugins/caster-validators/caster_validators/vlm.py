@@ -26,7 +26,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from caster_core.errors import BadInputError, CasterError
 from caster_core.specs import TaskSpec
-from caster_core.types import Verdict, Video
+from caster_core.types import Observation, Verdict, Video
 from caster_validators.specs import VLMConfig
 
 __all__ = [
@@ -191,8 +191,9 @@ class VLMValidator:
                 )
             self._key = key
 
-    def validate(self, video: Video, task: TaskSpec) -> Verdict:
-        """Ask the model once (retrying failed tries) and map its reply to a :class:`Verdict`."""
+    def validate(self, video: Video, task: TaskSpec, observation: Observation) -> Verdict:
+        """Ask the model once (retrying failed tries) and map its reply to a :class:`Verdict`.
+        The model sees only the video's frames; ``observation`` is not sent."""
         body = json.dumps(build_request(self.config, video, task)).encode("utf-8")
         verdict = self._ask(body)
         threshold = self.config.threshold

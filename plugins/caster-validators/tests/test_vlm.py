@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from caster_core.errors import BadInputError, CasterError
-from caster_core.testing.fixtures import tiny_task
+from caster_core.testing.fixtures import tiny_observation, tiny_task
 from caster_core.types import Verdict, Video
 from caster_validators.specs import VLM, VLMConfig, check_config
 from caster_validators.testing import FakeVLMEndpoint, shared_fake_endpoint
@@ -120,14 +120,14 @@ def validator(base_url: str, **overrides: Any) -> VLMValidator:
 
 def test_good_reply(server: Scripted) -> None:
     server.script = [("reply", completion(json.dumps(GOOD)))]
-    verdict = validator(server.base_url).validate(video(), tiny_task())
+    verdict = validator(server.base_url).validate(video(), tiny_task(), tiny_observation())
     assert verdict == Verdict(0.9, True, ("the cube is on the plate", "score 0.900 >= threshold 0.75"))
     assert len(server.bodies) == 1
 
 
 def test_below_threshold_fails_and_notes_disagreement(server: Scripted) -> None:
     server.script = [("reply", completion(json.dumps({"score": 0.6, "success": True, "reasons": []})))]
-    verdict = validator(server.base_url).validate(video(), tiny_task())
+    verdict = validator(server.base_url).validate(video(), tiny_task(), tiny_observation())
     assert verdict.score == 0.6 and not verdict.passed
     assert verdict.reasons == ("score 0.600 < threshold 0.75", "the model said success=true")
 
@@ -135,13 +135,13 @@ def test_below_threshold_fails_and_notes_disagreement(server: Scripted) -> None:
 def test_fenced_reply_amid_text(server: Scripted) -> None:
     text = "Here is my verdict:\n```json\n" + json.dumps(GOOD, indent=2) + "\n```\nHope that helps {not json}."
     server.script = [("reply", completion(text))]
-    verdict = validator(server.base_url).validate(video(), tiny_task())
+    verdict = validator(server.base_url).validate(video(), tiny_task(), tiny_observation())
     assert verdict.score == 0.9 and verdict.passed
 
 
 def test_malformed_json_then_good_is_retried(server: Scripted) -> None:
     server.script = [("reply", completion('{"score": 0.9, "success": tru')), ("reply", completion(json.dumps(GOOD)))]
-    verdict = validator(server.base_url).validate(video(), tiny_task())
+    verdict = validator(server.base_url).validate(video(), tiny_task(), tiny_observation())
     assert verdict.score == 0.9
     assert len(server.bodies) == 2
     assert server.bodies[0] == server.bodies[1]
@@ -150,7 +150,7 @@ def test_malformed_json_then_good_is_retried(server: Scripted) -> None:
 def test_truncated_reply_is_retried_then_fails_clearly(server: Scripted) -> None:
     server.script = [("truncate", None)]
     with pytest.raises(VLMError) as info:
-        validator(server.base_url, retries=1).validate(video(), tiny_task())
+        validator(server.base_url, retries=1).validate(video(), tiny_task(), tiny_observation())
     assert len(server.bodies) == 2
     assert "truncated" in info.value.message or "connection" in info.value.message
     assert server.base_url in info.value.hint
@@ -158,13 +158,13 @@ def test_truncated_reply_is_retried_then_fails_clearly(server: Scripted) -> None
 
 def test_truncated_then_good(server: Scripted) -> None:
     server.script = [("truncate", None), ("reply", completion(json.dumps(GOOD)))]
-    assert validator(server.base_url).validate(video(), tiny_task()).score == 0.9
+    assert validator(server.base_url).validate(video(), tiny_task(), tiny_observation()).score == 0.9
 
 
 def test_score_outside_unit_interval_is_rejected(server: Scripted) -> None:
     server.script = [("reply", completion(json.dumps({"score": 7, "success": True, "reasons": ["very"]})))]
     with pytest.raises(VLMError) as info:
-        validator(server.base_url, retries=1).validate(video(), tiny_task())
+        validator(server.base_url, retries=1).validate(video(), tiny_task(), tiny_observation())
     assert "score" in info.value.message and "malformed" in info.value.message
     assert "max_tokens" in info.value.hint and server.base_url in info.value.hint
     assert len(server.bodies) == 2
@@ -174,21 +174,21 @@ def test_http_500_then_success(server: Scripted) -> None:
     server.script = [("status", (500, {"error": {"message": "engine overloaded"}})),
                      ("status", (429, {"error": {"message": "slow down"}})),
                      ("reply", completion(json.dumps(GOOD)))]
-    assert validator(server.base_url).validate(video(), tiny_task()).passed
+    assert validator(server.base_url).validate(video(), tiny_task(), tiny_observation()).passed
     assert len(server.bodies) == 3
 
 
 def test_http_500_every_time_fails_after_retries(server: Scripted) -> None:
     server.script = [("status", (503, "service unavailable"))]
     with pytest.raises(VLMError, match="after 3 tries.*HTTP 503: service unavailable"):
-        validator(server.base_url).validate(video(), tiny_task())
+        validator(server.base_url).validate(video(), tiny_task(), tiny_observation())
     assert len(server.bodies) == 3
 
 
 def test_http_400_fails_at_once_with_the_servers_message(server: Scripted) -> None:
     server.script = [("status", (400, {"error": {"message": "model 'test-vl' does not support video_url"}}))]
     with pytest.raises(VLMRequestRejected) as info:
-        validator(server.base_url, media="video").validate(video(), tiny_task())
+        validator(server.base_url, media="video").validate(video(), tiny_task(), tiny_observation())
     assert len(server.bodies) == 1
     assert "HTTP 400" in info.value.message and "does not support video_url" in info.value.message
     assert "media" in info.value.hint and info.value.exit_code == 2
@@ -198,7 +198,7 @@ def test_timeout_is_retried_then_fails_clearly(server: Scripted) -> None:
     server.script = [("sleep", 0.6)]
     start = time.perf_counter()
     with pytest.raises(VLMError) as info:
-        validator(server.base_url, timeout_s=0.15, retries=1).validate(video(), tiny_task())
+        validator(server.base_url, timeout_s=0.15, retries=1).validate(video(), tiny_task(), tiny_observation())
     assert time.perf_counter() - start < 0.6 * 2
     assert "timed out" in info.value.message and "timeout_s" in info.value.hint
     assert len(server.bodies) == 2
@@ -210,7 +210,7 @@ def test_connection_refused_fails_clearly_after_retries() -> None:
         url = f"http://127.0.0.1:{bound.getsockname()[1]}/v1"
         start = time.perf_counter()
         with pytest.raises(VLMError) as info:
-            validator(url, retries=2, retry_delay_s=0.05).validate(video(), tiny_task())
+            validator(url, retries=2, retry_delay_s=0.05).validate(video(), tiny_task(), tiny_observation())
         waited = time.perf_counter() - start
     assert isinstance(info.value, CasterError) and not isinstance(info.value, VLMRequestRejected)
     assert "after 3 tries" in info.value.message and "cannot connect" in info.value.message
@@ -228,7 +228,7 @@ def decode(url: str, prefix: str) -> list[np.ndarray]:
 def test_request_body_structure(server: Scripted) -> None:
     server.script = [("reply", completion(json.dumps(GOOD)))]
     task = tiny_task()
-    validator(server.base_url, seed=7, max_tokens=99, json_response_format=True).validate(video(), task)
+    validator(server.base_url, seed=7, max_tokens=99, json_response_format=True).validate(video(), task, tiny_observation())
     body = server.bodies[0]
     assert body["model"] == "test-vl" and body["temperature"] == 0.0 and body["seed"] == 7
     assert body["max_tokens"] == 99 and body["response_format"] == {"type": "json_object"}
@@ -249,7 +249,7 @@ def test_request_body_structure(server: Scripted) -> None:
 def test_no_response_format_unless_asked_and_api_key_from_env(server: Scripted, monkeypatch: pytest.MonkeyPatch) -> None:
     server.script = [("reply", completion(json.dumps(GOOD)))]
     monkeypatch.setenv("CASTER_TEST_VLM_KEY", "sekret")
-    validator(server.base_url, api_key_env="CASTER_TEST_VLM_KEY").validate(video(), tiny_task())
+    validator(server.base_url, api_key_env="CASTER_TEST_VLM_KEY").validate(video(), tiny_task(), tiny_observation())
     assert "response_format" not in server.bodies[0]
     assert server.headers_seen[0]["Authorization"] == "Bearer sekret"
     monkeypatch.delenv("CASTER_TEST_VLM_KEY")
@@ -259,7 +259,7 @@ def test_no_response_format_unless_asked_and_api_key_from_env(server: Scripted, 
 
 def test_video_mode_sends_one_video_url_part(server: Scripted) -> None:
     server.script = [("reply", completion(json.dumps(GOOD)))]
-    validator(server.base_url, media="video", num_frames=3).validate(video(), tiny_task())
+    validator(server.base_url, media="video", num_frames=3).validate(video(), tiny_task(), tiny_observation())
     parts = server.bodies[0]["messages"][0]["content"]
     assert [p["type"] for p in parts] == ["video_url", "text"]
     frames = decode(parts[0]["video_url"]["url"], "data:video/jpeg;base64,")
@@ -269,11 +269,11 @@ def test_video_mode_sends_one_video_url_part(server: Scripted) -> None:
 def test_deterministic_requests_and_verdicts(server: Scripted) -> None:
     server.script = [("reply", completion(json.dumps(GOOD)))]
     a = validator(server.base_url)
-    verdicts = [a.validate(video(), tiny_task()), a.validate(video(), tiny_task()),
-                validator(server.base_url).validate(video(), tiny_task())]
+    verdicts = [a.validate(video(), tiny_task(), tiny_observation()), a.validate(video(), tiny_task(), tiny_observation()),
+                validator(server.base_url).validate(video(), tiny_task(), tiny_observation())]
     assert verdicts[0] == verdicts[1] == verdicts[2]
     assert server.bodies[0] == server.bodies[1] == server.bodies[2]
-    validator(server.base_url, seed=1).validate(video(), tiny_task())
+    validator(server.base_url, seed=1).validate(video(), tiny_task(), tiny_observation())
     assert server.bodies[3]["seed"] == 1 and server.bodies[3] != server.bodies[0]
 
 
@@ -320,8 +320,8 @@ def test_fake_endpoint_scores_from_the_request() -> None:
     with FakeVLMEndpoint() as endpoint:
         dark, bright = video(), Video(frames=np.full((10, 48, 64, 3), 230, np.uint8), fps=12.0)
         judge = validator(endpoint.base_url)
-        low, high = judge.validate(dark, tiny_task()), judge.validate(bright, tiny_task())
-        fewer = validator(endpoint.base_url, num_frames=1).validate(bright, tiny_task())
+        low, high = judge.validate(dark, tiny_task(), tiny_observation()), judge.validate(bright, tiny_task(), tiny_observation())
+        fewer = validator(endpoint.base_url, num_frames=1).validate(bright, tiny_task(), tiny_observation())
         assert endpoint.requests == 3
     assert low.score < high.score and fewer.score < high.score
     assert high.reasons[0].startswith("4 frames")

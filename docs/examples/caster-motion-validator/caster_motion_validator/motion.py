@@ -6,13 +6,14 @@ import numpy as np
 
 from caster_core.errors import BadInputError
 from caster_core.specs import TaskSpec
-from caster_core.types import Verdict, Video
+from caster_core.types import Observation, Verdict, Video
 from caster_motion_validator.specs import MotionConfig
 
 
 class MotionValidator:
     """Score = share of the ``T - 1`` frame steps in which at least ``min_changed_fraction`` of
-    the pixels change by ``pixel_threshold`` levels or more. The task is not used.
+    the pixels change by ``pixel_threshold`` levels or more. Neither the task nor the
+    observation is used.
     Deterministic: the same video gives the same verdict."""
 
     def __init__(self, config: MotionConfig) -> None:
@@ -27,7 +28,7 @@ class MotionValidator:
             moving[t] = np.mean(change >= self.config.pixel_threshold) >= self.config.min_changed_fraction
         return moving
 
-    def validate(self, video: Video, task: TaskSpec) -> Verdict:
+    def validate(self, video: Video, task: TaskSpec, observation: Observation) -> Verdict:
         if not isinstance(video, Video):
             raise BadInputError(f"expected a caster_core.types.Video, got {type(video).__name__}")
         moving = self.moving_steps(video)
