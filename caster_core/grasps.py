@@ -149,7 +149,10 @@ class GraspCandidate:
     pads (m); ``depth_m`` how far below the object's top (or rim) along the up direction the
     TCP sits (m); ``kind`` ``"top"`` (across the body), ``"rim"`` (across a container wall) or
     ``"handle"``; ``score`` in [0, 1], higher is better (see :func:`grasp_candidates`);
-    ``approach_W`` ``(3,)`` the TCP's z axis in ``W`` at the pose the candidate was made for.
+    ``approach_W`` ``(3,)`` the TCP's z axis in ``W`` at the pose the candidate was made for;
+    ``part`` the object the fingers close on when it is not the object itself (a knob hinged
+    to a lid: :func:`choose_grasp` also tries the objects attached to the one it grasps),
+    ``None`` otherwise.
     """
 
     X_OT: F
@@ -158,6 +161,7 @@ class GraspCandidate:
     kind: GraspKind
     score: float
     approach_W: F
+    part: str | None = None
 
     def __post_init__(self) -> None:
         for name in ("X_OT", "approach_W"):
@@ -316,6 +320,31 @@ def _rim_sites(shape: Any) -> list[_Site]:
     return sites
 
 
+def _container_body_sites(shape: Any, height_above_support: float) -> list[_Site]:
+    """Top-down sites across the whole body of an upright open container (a cup held from the
+    outside), in its frame (z up); the width is the widest the fingers must pass, from the
+    grasp height up to the rim."""
+    if isinstance(shape, BasketShape | TrayShape):
+        if isinstance(shape, BasketShape):
+            t = shape.wall_thickness
+            half = 0.5 * np.array([shape.inner_size[0] + 2 * t, shape.inner_size[1] + 2 * t, shape.inner_size[2] + t])
+        else:
+            half = 0.5 * np.array([shape.size[0], shape.size[1], shape.height])
+        return _box_sites(half, np.zeros(3), _unit(2), height_above_support)
+    if isinstance(shape, PanShape):
+        radius_at, height = (lambda z: shape.radius), shape.wall_height
+    elif isinstance(shape, BowlShape):
+        radius_at, height = (lambda z: shape.radius), shape.height
+    else:  # BucketShape: the wall is straight from radius_bottom to radius_top
+        radius_at = (lambda z: shape.radius_bottom + (shape.radius_top - shape.radius_bottom) * (z / shape.height + 0.5))
+        height = shape.height
+    u = _unit(2)
+    depth = _top_depth(0.5 * height, height_above_support)
+    z = 0.5 * height - depth
+    width = 2.0 * max(radius_at(z), radius_at(0.5 * height))
+    return [_Site(tuple(u * z), tuple(u), tuple(c), width, depth, "top", 0.0, 0.5 * width) for c in _around(u)]
+
+
 def _bounding_box(parts: Sequence[GeomPart]) -> tuple[F, F]:
     """Centre and half extents ``(3,)`` of the parts' bounding box in O."""
     boxes = [part_aabb(part) for part in parts]
@@ -384,7 +413,7 @@ def grasp_candidates(
     elif isinstance(shape, EllipsoidShape):
         sites = _box_sites(np.asarray(shape.radii, float), np.zeros(3), up_O, centre_above_support)
     elif isinstance(shape, PanShape | BowlShape | BucketShape | BasketShape | TrayShape) and up_O[2] >= math.cos(math.pi / 4):
-        sites = _rim_sites(shape)
+        sites = _rim_sites(shape) + _container_body_sites(shape, centre_above_support)
     else:
         centre, half = _bounding_box(parts)
         sites = _box_sites(half, centre, up_O, centre_above_support + float((R_WO @ centre)[2]))
@@ -432,30 +461,25 @@ def _gripper_boxes(X_WT_grasp: F, approach_m: float, opening_m: float, margin_m:
 
 
 def _collision_depth(
-    scene: SceneSpec, obj: ObjectSpec, X_WO: F, X_WT: F, approach_m: float, opening_m: float, margin_m: float,
+    scene: SceneSpec, held: ObjectSpec, X_WH: F, X_WT: F, approach_m: float, opening_m: float, margin_m: float,
     base_dir: Path | None, cache: dict[str, Any],
 ) -> float:
-    """Deepest overlap (m) of the swept open fingers and the palm with the table and the other
-    objects (at their initial poses), and of the fingers and palm at the grasp with ``obj``
-    itself at ``X_WO``; 0 = collision-plausible."""
-    if "others" not in cache:
+    """Deepest overlap (m) of the swept open fingers and the palm with the table and the
+    objects other than ``held`` (at their initial poses), and of the fingers and palm at the
+    grasp with ``held`` itself at ``X_WH``; 0 = collision-plausible."""
+    if "placed" not in cache:
         poses = initial_poses(scene)
-        others = []
-        for other in scene.objects:
-            if other.name == obj.name:
-                continue
-            others.append(place_parts(object_parts(other, base_dir), poses[other.name]))
-        cache["others"] = others
+        cache["placed"] = {o.name: place_parts(object_parts(o, base_dir), poses[o.name]) for o in scene.objects}
         cache["table"] = [table_part(scene.table)]
-        cache["self"] = object_parts(obj, base_dir)
     fingers, palm = _gripper_boxes(X_WT, approach_m, opening_m, margin_m)
     placed = place_parts(fingers + palm, np.eye(4))
     deepest = penetration_depth(placed, cache["table"])
-    for other in cache["others"]:
-        deepest = max(deepest, penetration_depth(placed, other, margin=0.0))
-    # The target itself: only the gripper at the grasp (fingers from the TCP up), not the sweep.
+    for name, other in cache["placed"].items():
+        if name != held.name:
+            deepest = max(deepest, penetration_depth(placed, other))
+    # The held object itself: only the gripper at the grasp (fingers from the TCP up), not the sweep.
     at_grasp, palm_at = _gripper_boxes(X_WT, 0.0, opening_m, margin_m)
-    own = place_parts(cache["self"], pose_to_matrix(X_WO))
+    own = place_parts(object_parts(held, base_dir), pose_to_matrix(X_WH))
     deepest = max(deepest, penetration_depth(place_parts(at_grasp + palm_at, np.eye(4)), own))
     return float(deepest)
 
@@ -532,6 +556,38 @@ def _within_bounds(X_WT: F, parameterization: TrajectoryParameterization) -> NDA
     return inside
 
 
+def _candidates_with_parts(
+    scene: SceneSpec, obj: ObjectSpec, X_WO: F, opening_m: float, base_dir: Path | None,
+) -> tuple[list[GraspCandidate], list[tuple[str, ObjectSpec, F]]]:
+    """Candidates of ``obj`` at ``X_WO`` and of the objects hinged to it (children, any depth)
+    carried along rigidly, every ``X_OT`` in ``obj``'s frame, best first; and the held objects
+    as ``(name, spec, X_WH)`` (``obj`` first)."""
+    poses = initial_poses(scene)
+    X_WO_init = matrix_to_pose(poses[obj.name])
+    held: list[tuple[str, ObjectSpec, F]] = [(obj.name, obj, X_WO)]
+    family = {obj.name}
+    changed = True
+    while changed:
+        changed = False
+        for other in scene.objects:
+            if other.attached is not None and other.attached.parent in family and other.name not in family:
+                family.add(other.name)
+                X_OH = compose_poses(invert_pose(X_WO_init), matrix_to_pose(poses[other.name]))
+                held.append((other.name, other, compose_poses(X_WO, X_OH)))
+                changed = True
+    out: list[GraspCandidate] = []
+    for name, spec, X_WH in held:
+        X_OH = compose_poses(invert_pose(X_WO), X_WH)
+        for c in grasp_candidates(spec, X_WH, max_opening_m=opening_m, base_dir=base_dir):
+            if name == obj.name:
+                out.append(c)
+            else:
+                out.append(GraspCandidate(X_OT=compose_poses(X_OH, c.X_OT), width_m=c.width_m, depth_m=c.depth_m,
+                                          kind=c.kind, score=c.score, approach_W=c.approach_W, part=name))
+    order = sorted(range(len(out)), key=lambda k: -out[k].score)
+    return [out[k] for k in order], held
+
+
 def choose_grasp(
     scene: SceneSpec,
     object_name: str,
@@ -582,10 +638,12 @@ def choose_grasp(
     if not (math.isfinite(approach_m) and approach_m >= 0):
         raise BadInputError(f"choose_grasp: approach_m must be >= 0, got {approach_m}", "e.g. 0.1 m")
     opening = gripper_max_opening_m(kinematics)
-    candidates = grasp_candidates(obj, path[0], max_opening_m=opening, base_dir=base_dir)
+    candidates, held = _candidates_with_parts(scene, obj, path[0], opening, base_dir)
     if not candidates:
+        parts = [name for name, _, _ in held[1:]]
         raise BadInputError(
-            f"choose_grasp: no grasp of '{object_name}' fits the gripper's {opening:.3f} m opening",
+            f"choose_grasp: no grasp of '{object_name}'{' or ' + ', '.join(parts) if parts else ''} fits the gripper's "
+            f"{opening:.3f} m opening",
             f"a grasp must be at most {opening - 2 * FINGER_CLEARANCE_M:.3f} m wide; containers are held by the rim",
         )
     N = len(candidates)
@@ -595,9 +653,11 @@ def choose_grasp(
     X_WT_pre = np.concatenate([X_WT_grasp[:, :3] - approach_m * approach_W, X_WT_grasp[:, 3:]], axis=1)
 
     cache: dict[str, Any] = {}
+    by_name = {name: (spec, X_WH) for name, spec, X_WH in held}
     free = np.array([
-        _collision_depth(scene, obj, path[0], X_WT_grasp[n], approach_m, opening, collision_margin_m, base_dir, cache) <= 0.0
-        for n in range(N)
+        _collision_depth(scene, *by_name[c.part or object_name], X_WT_grasp[n], approach_m, opening, collision_margin_m,
+                         base_dir, cache) <= 0.0
+        for n, c in enumerate(candidates)
     ])
     if not np.any(free):
         raise BadInputError(

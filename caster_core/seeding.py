@@ -14,7 +14,8 @@ The path, on the parameterization's clock (frame ``i`` at ``i / fps``):
    closing; hold while it closes (``gripper_ramp_s``) and settles (``settle_s``);
 3. carry: ``X_WT(t) = X_WO(t) * X_OT`` while the object moves in the video;
 4. hold for ``settle_s`` after the object stops, open (``open_s``), wait for the fingers
-   (``gripper_ramp_s``), retreat ``retreat_m`` straight up in ``retreat_s``, hold to the end.
+   (``gripper_ramp_s``), retreat ``retreat_m`` straight up in ``retreat_s``, hold to the end;
+   an object that stops in the air (a pour held still) or still moves at the end is never let go.
 
 Each move uses a cosine speed profile (zero speed at both ends); orientations turn about one
 axis (``R_a exp(s log(R_a^T R_b))``). When the video's object moves too early for steps 1-2, the
@@ -41,6 +42,7 @@ from caster_core.geometry import (
     invert_pose,
     matrix_to_pose,
     normalize_quat,
+    pose_to_matrix,
     quat_angle,
     quat_conjugate,
     quat_from_rotvec,
@@ -50,6 +52,7 @@ from caster_core.geometry import (
 from caster_core.grasps import GraspChoice, choose_grasp
 from caster_core.kinematics import RobotKinematics
 from caster_core.scene import SceneSpec, initial_poses
+from caster_core.shapes import object_aabb
 from caster_core.trajectory import GripperSchedule, JointPlan, TrajectoryParameterization, fit_spline
 from caster_core.types import ObjectTrack
 
@@ -85,8 +88,10 @@ SMOOTH_FRAMES = 5
 """Window (frames, odd) of the running median over positions that removes tracking spikes."""
 
 GRASP_WEIGHT = 30.0
-"""Weight of the samples around the grasp (from the descent's end to the carry's start) in the
-spline fit, relative to 1 elsewhere: the fingers must close where the object is."""
+"""Weight of the samples around the grasp (from 0.1 s before the gripper closes to the carry's
+start) and the release (from 0.1 s before the carry ends until the gripper is open) in the
+spline fit, relative to 1 elsewhere: the fingers must close where the object is and let go
+where it should rest."""
 
 
 # --- motion ---------------------------------------------------------------------------------
@@ -233,7 +238,10 @@ class SeedDiagnostics:
     vector (m, rad or s); ``time_shift_s`` how much later than in the video the carry starts,
     ``carry_scale`` its speed-up (1 = the video's timing, < 1 faster); ``anchor_offset_m``
     the distance between the track's resting position and the object's scene position;
-    ``grasp_reachable_along_path`` from :class:`~caster_core.grasps.GraspChoice`.
+    ``grasp_reachable_along_path`` from :class:`~caster_core.grasps.GraspChoice`;
+    ``release_gap_m`` the height of the object's lowest point at its final pose above the table
+    or the top of the objects under it (their initial poses), the gap that decides whether to
+    let go.
     """
 
     ik_success: bool
@@ -247,6 +255,7 @@ class SeedDiagnostics:
     carry_scale: float
     anchor_offset_m: float
     grasp_reachable_along_path: bool | None
+    release_gap_m: float
 
 
 @dataclass(frozen=True, eq=False)
@@ -308,6 +317,23 @@ def _at_times(positions: F, quats: F, frame_times: F) -> F:
     return np.concatenate([p, normalize_quat(q)], axis=1)
 
 
+def _gap_below(scene: SceneSpec, object_name: str, X_WO: F, base_dir: Path | None) -> float:
+    """Height (m) of the object's lowest point at ``X_WO`` above the highest of the table top
+    and the tops of the other objects (at their initial poses) whose footprints overlap its
+    own; negative when it sits inside something (a block in a basket)."""
+    obj = scene.object(object_name)
+    lower, upper = object_aabb(obj, pose_to_matrix(X_WO), base_dir)
+    support = float(scene.table.height)
+    poses = initial_poses(scene)
+    for other in scene.objects:
+        if other.name == object_name or (other.attached is not None and other.attached.parent == object_name):
+            continue
+        o_low, o_up = object_aabb(other, poses[other.name], base_dir)
+        if np.all(o_low[:2] < upper[:2]) and np.all(lower[:2] < o_up[:2]) and o_low[2] < lower[2]:
+            support = max(support, float(o_up[2]))
+    return float(lower[2]) - support
+
+
 def seed_from_track(
     track: ObjectTrack,
     scene: SceneSpec,
@@ -326,6 +352,7 @@ def seed_from_track(
     settle_s: float = 0.1,
     retreat_s: float = 0.6,
     min_carry_scale: float = 0.6,
+    release_gap_m: float = 0.03,
     threshold_m: float = MOVE_THRESHOLD_M,
     threshold_rad: float = MOVE_THRESHOLD_RAD,
     min_confidence: float = MIN_CONFIDENCE,
@@ -340,8 +367,10 @@ def seed_from_track(
     from the onset on, with the parameterization's bounds), the TCP path of the module
     docstring, :func:`~caster_core.trajectory.fit_spline` with ``P`` control points (the grasp's
     samples weighted :data:`GRASP_WEIGHT`), ``encode`` and clipping into the bounds. The
-    gripper closes at ``grasp_time_s`` and opens ``settle_s`` after the object stops (never
-    when it is still moving at the end). Deterministic. Raises :class:`BadInputError` when the
+    gripper closes at ``grasp_time_s`` and opens ``settle_s`` after the object stops, unless
+    it is still moving at the end or it stops in the air (its lowest point more than
+    ``release_gap_m`` above the table or the top of what lies under it: held still, as in a
+    pour), then it never opens. Deterministic. Raises :class:`BadInputError` when the
     track does not fit the clock, is never visible, never moves, or leaves no time to carry it.
     """
     param = parameterization
@@ -355,6 +384,8 @@ def seed_from_track(
                         ("descend_s", descend_s), ("settle_s", settle_s), ("retreat_s", retreat_s)):
         if not (math.isfinite(value) and value >= 0):
             raise BadInputError(f"seed_from_track: {name} must be finite and >= 0, got {value}", "see the defaults")
+    if not (math.isfinite(release_gap_m) and release_gap_m >= 0):
+        raise BadInputError(f"seed_from_track: release_gap_m must be >= 0, got {release_gap_m}", "e.g. 0.03 m")
     if not (math.isfinite(min_carry_scale) and 0 < min_carry_scale <= 1):
         raise BadInputError(f"seed_from_track: min_carry_scale must be in (0, 1], got {min_carry_scale}", "e.g. 0.6")
     if not (math.isfinite(max_tcp_speed_m_s) and max_tcp_speed_m_s > 0):
@@ -398,7 +429,9 @@ def seed_from_track(
     shift = max(0.0, approach_s + descend_s - close_s)
     close_s += shift
     carry_start = motion.onset_s + shift
-    releases = not motion.still_moving_at_end
+    final_pose = _at_times(track_poses[:, :3], track_poses[:, 3:], np.array([float(motion.stop)]))[0]
+    gap = _gap_below(scene, object_name, final_pose, base_dir)
+    releases = not motion.still_moving_at_end and gap <= release_gap_m
     tail = settle_s + ramp + retreat_s if releases else 0.0
     # Keep the video's end time when the carry can catch up (at most 1 / min_carry_scale faster).
     carry_end = min(max(motion.stop_s, carry_start + min_carry_scale * (motion.stop_s - motion.onset_s)), duration - tail)
@@ -421,13 +454,16 @@ def seed_from_track(
     X_WO_carry = _at_times(track_poses[:, :3], track_poses[:, 3:], np.minimum(video_frames, motion.stop))
     path[carrying] = compose_poses(X_WO_carry, X_OT[None])
     if releases:
-        X_WT_release = compose_poses(_at_times(track_poses[:, :3], track_poses[:, 3:], np.array([float(motion.stop)]))[0], X_OT)
+        X_WT_release = compose_poses(final_pose, X_OT)
         X_WT_retreat = np.concatenate([X_WT_release[:3] + np.array([0.0, 0.0, retreat_m]), X_WT_release[3:]])
         leaving = times >= open_s + ramp
         path[leaving] = _blend(X_WT_release, X_WT_retreat, _profile(times[leaving], open_s + ramp, open_s + ramp + retreat_s))
 
     # --- fit, encode, clip
-    weights = np.where((times >= close_s - 0.1) & (times <= carry_start), GRASP_WEIGHT, 1.0)
+    holding = (times >= close_s - 0.1) & (times <= carry_start)
+    if releases:
+        holding |= (times >= carry_end - 0.1) & (times <= open_s + ramp)
+    weights = np.where(holding, GRASP_WEIGHT, 1.0)
     spline = fit_spline(path, times, param.num_control_points, duration_s=duration, weights=weights)
     schedule = GripperSchedule(close_s=close_s, open_s=open_s, ramp_s=ramp)
     raw = param.encode(spline, schedule)
@@ -449,6 +485,7 @@ def seed_from_track(
         carry_scale=float(scale),
         anchor_offset_m=anchor_offset,
         grasp_reachable_along_path=grasp.reachable_along_path,
+        release_gap_m=float(gap),
     )
     return Seed(
         vector=vector, grasp=grasp, tcp_path=path, times_s=times, grasp_time_s=float(close_s),

@@ -18,7 +18,9 @@ from caster_core.scene import (
     BasketShape,
     BowlShape,
     BoxShape,
+    BucketShape,
     CylinderShape,
+    HingeSpec,
     MeshShape,
     ObjectSpec,
     PanShape,
@@ -190,3 +192,29 @@ def test_choose_grasp_reports_unreachable_objects(kin):
         choose_grasp(SceneSpec(objects=(far,)), "far", None, kin)
     with pytest.raises(BadInputError, match="no object named"):
         choose_grasp(tiny_scene(), "banana", None, kin)
+
+
+def test_a_cup_is_held_from_outside_because_its_rim_leaves_no_room_for_the_inner_finger(kin):
+    cup = obj("cup", BucketShape(type="bucket", radius_top=0.033, radius_bottom=0.029, height=0.09, thickness=0.003),
+              (0.5, -0.12, 0.045))
+    kinds = {c.kind for c in grasp_candidates(cup)}
+    assert kinds == {"rim", "top"}
+    choice = choose_grasp(SceneSpec(objects=(cup,)), "cup", None, kin)
+    assert choice.candidate.kind == "top"
+    assert choice.candidate.width_m == pytest.approx(0.066)  # the rim, the widest the fingers pass
+    np.testing.assert_allclose(choice.X_WT_grasp[:3], [0.5, -0.12, 0.09 - 0.025], atol=1e-9)
+
+
+def test_a_lid_too_wide_to_hold_is_picked_by_its_knob(kin):
+    lid = obj("lid", CylinderShape(type="cylinder", radius=0.08, height=0.01), (0.45, -0.13, 0.005))
+    knob = ObjectSpec(name="knob", shape=BoxShape(type="box", size=(0.04, 0.025, 0.035)),
+                      pose=(0.45, -0.13, 0.0275, 1.0, 0.0, 0.0, 0.0),
+                      attached=HingeSpec(parent="lid", axis=(1.0, 0.0, 0.0), anchor=(0.0, 0.0, 0.005), range_rad=(-0.01, 0.01)))
+    scene = SceneSpec(objects=(lid, knob))
+    assert grasp_candidates(lid) == ()
+    choice = choose_grasp(scene, "lid", None, kin)
+    assert choice.candidate.part == "knob"
+    assert choice.candidate.width_m == pytest.approx(0.025)
+    # At the knob's centre (half its height, 1.75 cm below its top); X_OT is in the lid's frame.
+    np.testing.assert_allclose(choice.X_WT_grasp[:3], [0.45, -0.13, 0.045 - 0.0175], atol=1e-9)
+    np.testing.assert_allclose(choice.X_OT[:3], [0.0, 0.0, 0.045 - 0.0175 - 0.005], atol=1e-9)

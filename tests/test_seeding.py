@@ -36,12 +36,12 @@ def track_of(positions, visibility=None, confidence=None):
                        np.ones(n) if confidence is None else confidence)
 
 
-def block_track(t0=1.5, t1=3.5, noise=0.0, seed=0, lift_m=0.12):
-    """The block lifted from the table onto the bowl between t0 and t1 (smoothstep)."""
+def block_track(t0=1.5, t1=3.5, noise=0.0, seed=0, lift_m=0.12, end=END):
+    """The block lifted from the table to ``end`` (on the bowl) between t0 and t1 (smoothstep)."""
     t = np.arange(T) / FPS
     s = np.clip((t - t0) / (t1 - t0), 0.0, 1.0)
     s = s * s * (3 - 2 * s)
-    p = START + s[:, None] * (END - START)
+    p = START + s[:, None] * (np.asarray(end) - START)
     p[:, 2] += 4 * lift_m * s * (1 - s)
     p += np.random.default_rng(seed).normal(0.0, noise, p.shape)
     return track_of(p)
@@ -139,6 +139,16 @@ def test_a_track_still_moving_at_the_end_keeps_the_gripper_closed(kin, param):
     assert seed.motion.still_moving_at_end
     assert math.isinf(seed.release_time_s)
     assert seed.vector[-1] == pytest.approx(param.open_bounds_s[1])  # "never" encodes as the upper bound
+
+
+def test_an_object_held_still_in_the_air_is_not_let_go(kin, param):
+    task = tiny_task()
+    placed = seed_from_track(block_track(), task.scene, "block", param, kin)
+    assert abs(placed.diagnostics.release_gap_m) < 0.002  # resting on the bowl's top
+    held = seed_from_track(block_track(end=(0.30, 0.05, 0.2), lift_m=0.0), task.scene, "block", param, kin)
+    assert not held.motion.still_moving_at_end
+    assert held.diagnostics.release_gap_m == pytest.approx(0.175, abs=0.005)  # its bottom above the table, at the stop
+    assert math.isinf(held.release_time_s)
 
 
 def test_seed_inputs_are_checked(kin, param):
