@@ -12,13 +12,16 @@ the gripper's opening (boxes, ellipsoids and meshes across their bounding box ax
 cylinders, capsules and spheres in 12 directions around the axis; lying cylinders and
 capsules across and along the axis), with the TCP :data:`GRASP_DEPTH_M` below the top (never
 so deep that the palm reaches the top, nor so low that the pads reach the table); open
-containers (pan, bowl, bucket, basket, tray) by their rim, and a pan by its handle. Each
-candidate has a width and a score in [0, 1] (see :func:`grasp_candidates`).
+containers (pan, bowl, bucket, basket, tray) by their rim, from outside when they are narrow
+enough (a cup), and a pan by its handle. Each candidate has a width and a score in [0, 1]
+(see :func:`grasp_candidates`).
 
 :func:`choose_grasp` keeps the candidates whose approach from above is collision-plausible
 (the open fingers swept down from the pre-grasp, and the palm at the grasp, clear of the
 table and the other objects) and which inverse kinematics reaches at the start pose, preferring
 those reachable all along the object's path and inside a parameterization's rotation bounds.
+It also tries the objects hinged to the one it grasps (a knob on a lid), whose grasps carry
+the object along.
 """
 
 from __future__ import annotations
@@ -380,7 +383,10 @@ def grasp_candidates(
     :data:`PALM_OFFSET_M` minus :data:`FINGER_CLEARANCE_M` so the palm stays clear, and so
     that the pad tips stay :data:`TABLE_CLEARANCE_M` above the support at ``support_height_m``
     in W, by default the object's own lowest point at ``X_WO``: whatever it stands on);
-    containers are held :data:`RIM_DEPTH_M` below the rim across the wall. A candidate fits
+    upright open containers are held :data:`RIM_DEPTH_M` below the rim across the wall (8
+    points around a round rim, the middle of each wall of a basket or tray; a pan also by its
+    handle) and, like a body, across their whole width (its widest from the grasp height up to
+    the rim) when that fits. A candidate fits
     when its width is at most ``max_opening_m - 2 * FINGER_CLEARANCE_M``; the others are left
     out. ``score = 0.4 (1 - width / usable) + 0.4 max(0, -approach_W . z_W) + 0.2 (1 -
     min(offset / half_extent, 1))``: narrow, top-down, near the object's centre (``offset``
