@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from caster_core.errors import BadInputError
-from caster_core.geometry import compose_poses
+from caster_core.geometry import compose_poses, quat_angle, quat_from_rotvec
 from caster_core.kinematics import RobotKinematics
 from caster_core.seeding import MOVE_THRESHOLD_M, detect_motion, seed_from_track
 from caster_core.testing.fixtures import tiny_task
@@ -139,6 +139,23 @@ def test_a_track_still_moving_at_the_end_keeps_the_gripper_closed(kin, param):
     assert seed.motion.still_moving_at_end
     assert math.isinf(seed.release_time_s)
     assert seed.vector[-1] == pytest.approx(param.open_bounds_s[1])  # "never" encodes as the upper bound
+
+
+def test_a_turning_object_turns_the_tcp_with_it(kin, param):
+    base = block_track()
+    t = np.arange(T) / FPS
+    s = np.clip((t - 1.5) / 2.0, 0.0, 1.0)
+    s = s * s * (3 - 2 * s)
+    quats = quat_from_rotvec(np.stack([np.zeros(T), np.zeros(T), 1.0 * s], axis=1))  # a 1 rad turn about z
+    track = ObjectTrack(np.concatenate([base.poses_W[:, :3], quats], axis=1), base.visibility, base.confidence)
+    seed = seed_from_track(track, tiny_task().scene, "block", param, kin)
+    assert seed.diagnostics.ik_success and seed.diagnostics.clip_change == 0.0
+    i_grasp = int(np.ceil(seed.grasp_time_s * FPS))
+    i_release = int(np.floor(seed.release_time_s * FPS))
+    turned = quat_angle(seed.tcp_path[i_grasp, 3:], seed.tcp_path[i_release, 3:])
+    assert turned == pytest.approx(1.0, abs=0.02)
+    fitted = param.tcp_paths(seed.vector[None])[0]
+    assert quat_angle(fitted[i_release, 3:], seed.tcp_path[i_release, 3:]) < 0.02
 
 
 def test_an_object_held_still_in_the_air_is_not_let_go(kin, param):
