@@ -365,8 +365,8 @@ def seed_from_track(
     motion (:func:`detect_motion` with ``threshold_m``, ``threshold_rad``, ``min_confidence``),
     the grasp (``grasp``, or :func:`~caster_core.grasps.choose_grasp` along the object's path
     from the onset on, with the parameterization's bounds), the TCP path of the module
-    docstring, :func:`~caster_core.trajectory.fit_spline` with ``P`` control points (the grasp's
-    samples weighted :data:`GRASP_WEIGHT`), ``encode`` and clipping into the bounds. The
+    docstring, :func:`~caster_core.trajectory.fit_spline` with ``P`` control points (the samples
+    of the grasp and the release weighted :data:`GRASP_WEIGHT`), ``encode`` and clipping into the bounds. The
     gripper closes at ``grasp_time_s`` and opens ``settle_s`` after the object stops, unless
     it is still moving at the end or it stops in the air (its lowest point more than
     ``release_gap_m`` above the table or the top of what lies under it: held still, as in a
@@ -396,7 +396,7 @@ def seed_from_track(
         raise BadInputError(f"seed_from_track: no object named '{object_name}' in the scene",
                             f"objects: {', '.join(scene.object_names())}") from None
     motion = detect_motion(track, fps, threshold_m=threshold_m, threshold_rad=threshold_rad, min_confidence=min_confidence)
-    positions, quats, usable = _fill(track, min_confidence)
+    positions, quats, _ = _fill(track, min_confidence)
     positions = _running_median(positions, SMOOTH_FRAMES)
     rest = np.concatenate([positions[motion.onset], quats[motion.onset]])
     anchor_offset = float(np.linalg.norm(rest[:3] - scene_pose[:3]))

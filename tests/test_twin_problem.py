@@ -203,6 +203,22 @@ def test_batches_are_split_when_asked():
     np.testing.assert_array_equal(split.violations, whole.violations)
 
 
+def test_fixed_irrelevant_objects_are_not_monitored():
+    task = tiny_task()
+    objects = tuple(o.model_copy(update={"fixed": True}) if o.name == "mug" else o for o in task.scene.objects)
+    task = task.model_copy(update={"scene": task.scene.model_copy(update={"objects": objects})})
+    config = FakeSimulatorConfig()
+    sim = FakeSimulator(config)
+    sim.load(task.scene)
+    assert "mug" not in sim.object_names
+    reference = FeatureReference(np.zeros((T_SMALL, 3)), np.ones(T_SMALL), (Relation("block", "bowl"),))
+    problem = TwinProblem(parameterization=parameterization(T_SMALL), kinematics=PointKinematics(config), simulator=sim,
+                          feature_extractor=FakeFeatureExtractor(FakeFeatureExtractorConfig()), reference=reference, task=task)
+    assert problem.monitored_objects == ()
+    centre = 0.5 * (problem.bounds.lower + problem.bounds.upper)
+    assert problem.evaluate(centre[None]).violations[0, 0] == 0.0
+
+
 def test_mismatched_parts_are_refused():
     task = tiny_task()
     config = FakeSimulatorConfig()
