@@ -468,7 +468,7 @@ def _gripper_boxes(X_WT_grasp: F, approach_m: float, opening_m: float, margin_m:
 
 def _collision_depth(
     scene: SceneSpec, held: ObjectSpec, X_WH: F, X_WT: F, approach_m: float, opening_m: float, margin_m: float,
-    base_dir: Path | None, cache: dict[str, Any],
+    base_dir: Path | None, cache: dict[Any, Any],
 ) -> float:
     """Deepest overlap (m) of the swept open fingers and the palm with the table and the
     objects other than ``held`` (at their initial poses), and of the fingers and palm at the
@@ -485,7 +485,10 @@ def _collision_depth(
             deepest = max(deepest, penetration_depth(placed, other))
     # The held object itself: only the gripper at the grasp (fingers from the TCP up), not the sweep.
     at_grasp, palm_at = _gripper_boxes(X_WT, 0.0, opening_m, margin_m)
-    own = place_parts(object_parts(held, base_dir), pose_to_matrix(X_WH))
+    key = ("held", held.name, tuple(np.round(X_WH, 12)))
+    if key not in cache:
+        cache[key] = place_parts(object_parts(held, base_dir), pose_to_matrix(X_WH))
+    own = cache[key]
     deepest = max(deepest, penetration_depth(place_parts(at_grasp + palm_at, np.eye(4)), own))
     return float(deepest)
 
@@ -658,7 +661,7 @@ def choose_grasp(
     approach_W = quat_to_matrix(X_WT_grasp[:, 3:])[:, :, 2]
     X_WT_pre = np.concatenate([X_WT_grasp[:, :3] - approach_m * approach_W, X_WT_grasp[:, 3:]], axis=1)
 
-    cache: dict[str, Any] = {}
+    cache: dict[Any, Any] = {}
     by_name = {name: (spec, X_WH) for name, spec, X_WH in held}
     free = np.array([
         _collision_depth(scene, *by_name[c.part or object_name], X_WT_grasp[n], approach_m, opening, collision_margin_m,
