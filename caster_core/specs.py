@@ -14,6 +14,7 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import Field, model_validator
 
+from caster_core.evaluation import EvaluationWorldSettings
 from caster_core.predicates import Predicate, predicate_problems
 from caster_core.scene import (  # noqa: F401  (the scene format, re-exported for `from caster_core.specs import ...`)
     CONTAINER_TYPES,
@@ -144,6 +145,21 @@ def _field_error(loc: tuple[str | int, ...], reason: str) -> FieldError:
 # --- pipelines --------------------------------------------------------------------------------
 
 
+class TransferSpec(StrictModel):
+    """How the optimizer stage turns retained videos into executed robot trajectories: the
+    evaluation protocol of docs/evaluation.md (video-seeded runs, selection, evaluation world)."""
+
+    runs: int = Field(default=7, ge=1, description="Optimization runs; run r is seeded by the r-th retained video (fewer videos: the rest fail).")
+    control_points: int = Field(default=12, ge=2, description="Spline control points P of the end-effector path (D = 6 P + 2).")
+    executions: int = Field(default=3, ge=1, description="Trajectories per run drawn from the feasible lowest-cost quantile and executed once each.")
+    quantile: float = Field(default=0.25, gt=0, le=1, description="Share of the feasible final population, cheapest first, that executions are drawn from.")
+    evaluation_world: EvaluationWorldSettings = Field(
+        default_factory=EvaluationWorldSettings,
+        description="How each execution's world differs from the optimization twin (object poses, masses, frictions).",
+    )
+    render: bool = Field(default=True, description="Render the best executed trajectory in its evaluation world to an mp4.")
+
+
 class PipelineSpec(StrictModel):
     """A pipeline run: the task, the clock, the seeds, and one plugin block per stage."""
 
@@ -158,6 +174,9 @@ class PipelineSpec(StrictModel):
     )
     num_videos: int = Field(default=20, ge=1, description="Videos to generate; their seeds are 0..N-1.")
     clock: ClockSpec | None = Field(default=None, description="The video clock; null = the task's clock.")
+    transfer: TransferSpec = Field(
+        default_factory=TransferSpec, description="Runs, selection and evaluation world of the optimizer stage."
+    )
     stages: dict[str, Any] = Field(
         description="One block per stage: {plugin: NAME, ...that plugin's config}."
     )

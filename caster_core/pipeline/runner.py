@@ -64,6 +64,7 @@ class RunResult:
     kept: list[int] = field(default_factory=list)
     tracks: dict[int, dict[str, ObjectTrack]] = field(default_factory=dict)
     reference: FeatureReference | None = None
+    runs: dict[int, dict[str, Any]] = field(default_factory=dict)
     summary: dict[str, Any] = field(default_factory=dict)
 
 
@@ -320,11 +321,91 @@ class _Run:
                         artifacts.load_reference,
                     )["reference"]
 
+                    if (plan := self.resolved.stage("optimizer")) is not None:
+                        videos = tuple(seed_of[i] for i in kept)
+                        run_tracks = {seed_of[i]: tracks[i] for i in kept}
+                        reference_hash = self._item_hashes("feature_extractor", "reference")
+                        on_clock = task.model_copy(update={"clock": clock_spec, "horizon_s": min(task.horizon_s, clock_spec.duration_s)})
+                        result.runs = self._transfer(plan, on_clock, videos, run_tracks, result.reference,
+                                                     {seed_of[i]: self._item_hashes("tracker", i) for i in kept},
+                                                     (reference_hash, task_hash))
+
         result.summary = self._summary(result, time.perf_counter() - started)
         write_json(self.run_dir / "summary.json", result.summary)
         self._write_manifest("finished")
         self.hooks.hook.caster_run_finished(run_dir=self.run_dir, summary=result.summary)
         return result
+
+    def _transfer(self, plan: StagePlan, task: TaskSpec, videos: tuple[int, ...], tracks: dict[int, dict[str, ObjectTrack]],
+                  reference: FeatureReference, track_hashes: dict[int, Any], shared_hash: Any) -> dict[int, dict[str, Any]]:
+        """The optimizer stage (:mod:`.transfer`): one item per run."""
+        from caster_core.pipeline import transfer as tr
+
+        sim_plan = self.resolved.stage("simulator")
+        extractor_plan = self.resolved.stage("feature_extractor")
+        assert sim_plan is not None and extractor_plan is not None  # required by the stage table
+        twin = self._plugin(sim_plan)
+        twin.load(task.scene)
+        extractor = self._plugin(extractor_plan)
+        single = "single_video" in extractor_plan.spec.capabilities
+        ctx = tr.TransferContext(
+            task=task, transfer=self.spec.transfer, seed=self.spec.seed, videos=videos, tracks=tracks,
+            reference=reference, twin=twin, feature_extractor=extractor,
+            new_simulator=lambda: sim_plan.spec.create(sim_plan.config),
+            fit_one=(lambda video_tracks: extractor.fit([video_tracks], task)) if single else None,
+            searches="search" in plan.spec.capabilities,
+        )
+        settings = (self.spec.transfer.model_dump(mode="json"), self.spec.seed, self._fingerprint(sim_plan),
+                    self._fingerprint(extractor_plan), shared_hash)
+        items = [tr.run_item(r) for r in range(self.spec.transfer.runs)]
+        video_of = {tr.run_item(r): (videos[r] if r < len(videos) else None) for r in range(len(items))}
+        runs = self._stage(
+            plan, items, lambda item: (settings, track_hashes.get(video_of[item])),
+            lambda optimizer, item: tr.run_transfer(ctx, optimizer, items.index(item), self.run_dir / plan.key),
+            lambda folder, item: read_json(folder / f"{item}.json"),
+        )
+        records = {int(item.split("_")[1]): record for item, record in runs.items()}
+        self._transfer_pictures(task, records, ctx, plan.key)
+        return records
+
+    def _transfer_pictures(self, task: TaskSpec, records: dict[int, dict[str, Any]], ctx: Any, stage: str) -> None:
+        """``plots/reference.png``, ``plots/cost.png`` and, when the twin renders, the best
+        execution re-run in its evaluation world as ``<stage>/best_rollout.mp4``."""
+        from caster_core import plots
+        from caster_core.evaluation import perturb_scene
+        from caster_core.pipeline import transfer as tr
+        from caster_core.trajectoryfile import read_trajectory
+        from caster_core.types import OptHistory
+
+        folder = self.run_dir / "plots"
+        plots.save_png(folder / "reference.png", plots.reference_plot(ctx.reference, task.clock.times_s()))
+        histories, labels = [], []
+        for r, record in sorted(records.items()):
+            path = self.run_dir / stage / f"run_{r:03d}.npz"
+            if path.is_file():
+                with np.load(path) as data:
+                    histories.append(OptHistory(*(data[f"history_{n}"] for n in
+                                                  ("best_cost", "best_violation", "mean_cost", "feasible_fraction", "evaluations"))))
+                labels.append(f"run {r} (video {record['video_seed']})")
+        if histories:
+            plots.save_png(folder / "cost.png", plots.cost_plot(histories, labels))
+        executed = [(r, x) for r, record in records.items() if record["status"] == "executed" for x in record["executions"]]
+        sim_plan = self.resolved.stage("simulator")
+        if not (executed and self.spec.transfer.render and sim_plan is not None and "render" in sim_plan.spec.capabilities
+                and task.scene.cameras):
+            return
+        r, best = min(executed, key=lambda rx: (not rx[1]["success"], rx[1]["cost"]))
+        trajectory = read_trajectory(self.run_dir / stage / f"run_{r:03d}_exec_{best['execution']}")
+        world = perturb_scene(task.scene, tr.evaluation_world_seed(self.spec.seed, r, best["execution"]),
+                              self.spec.transfer.evaluation_world)
+        simulator = ctx.new_simulator()
+        render = getattr(simulator, "render_rollout", None)
+        if callable(render):
+            simulator.load(world)
+            frames = render(trajectory.joint_positions, trajectory.gripper_commands, task.clock.fps, task.scene.cameras[0].name)
+            provenance = {"run": r, "execution": best["execution"], "success": best["success"], "cost": best["cost"],
+                          "world": "evaluation world of that execution"}
+            artifacts.save_video(self.run_dir / stage, "best_rollout", Video(frames=frames, fps=task.clock.fps, provenance=provenance))
 
     def _summary(self, result: RunResult, duration_s: float) -> dict[str, Any]:
         return {
@@ -335,9 +416,25 @@ class _Run:
             "kept": result.kept,
             "tracked": sorted(result.tracks),
             "reference_shape": list(result.reference.reference.shape) if result.reference is not None else None,
+            **({"transfer": transfer_summary(result.task, result.runs)} if result.runs else {}),
             "stages": {k: {"cached": v.get("cached"), "computed": v.get("computed"), "duration_s": v.get("duration_s")} for k, v in self.stage_stats.items()},
             "duration_s": round(duration_s, 3),
         }
+
+
+def transfer_summary(task: TaskSpec, runs: dict[int, dict[str, Any]]) -> dict[str, Any]:
+    """Success of the optimizer stage's runs: mean and standard error over runs (each run's
+    score the share of its executions that succeeded; a run without trajectory scores 0)."""
+    from caster_core.evaluation import RunOutcome, summarize
+
+    outcomes = [
+        [RunOutcome(success=bool(x["success"]), reason=x["reason"]) for x in record["executions"]]
+        if record["status"] == "executed" else RunOutcome(success=None, reason=record["reason"])
+        for _, record in sorted(runs.items())
+    ]
+    summary = summarize(outcomes, task.name).to_dict()
+    summary["failed_runs"] = {f"run_{r:03d}": rec["reason"] for r, rec in sorted(runs.items()) if rec["status"] != "executed"}
+    return summary
 
 
 def _files_named(path: Path) -> list[Path]:

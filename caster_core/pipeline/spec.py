@@ -44,6 +44,8 @@ STAGES: tuple[StageInfo, ...] = (
     StageInfo("depth_estimator", ("video_generator",), "per-frame depth for videos without it"),
     StageInfo("tracker", ("video_generator",), "6-DoF object tracks of each kept video"),
     StageInfo("feature_extractor", ("tracker",), "the feature reference and weights across videos"),
+    StageInfo("optimizer", ("simulator", "feature_extractor"),
+              "video-seeded optimization in the twin; the chosen trajectories executed in evaluation worlds"),
 )
 STAGE_KEYS = tuple(s.key for s in STAGES)
 

@@ -1,0 +1,16 @@
+# CASTER: task features across all retained videos, weighted by how much the videos agree,
+# matched by video-seeded CEM in the MuJoCo twin under force and joint-limit constraints.
+# pipelines/retarget.yaml, mimic.yaml and caster.yaml differ only in plugin choices (docs/baselines.md).
+format: 1
+name: caster
+seed: 0
+task: banana_in_pan
+num_videos: 20
+transfer: {runs: 7, executions: 3, control_points: 12}
+stages:
+  simulator: {plugin: mujoco}
+  video_generator: {plugin: scripted, profile: typical}
+  validator: {plugin: predicate}
+  tracker: {plugin: rigid_flow}
+  feature_extractor: {plugin: caster}
+  optimizer: {plugin: cem, population: 32, iterations: 8}

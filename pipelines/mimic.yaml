@@ -1,0 +1,16 @@
+# Mimic (PhysWorld-like): one video per run, that video's target-object trajectory at every waypoint,
+# uniform weights, matched by CEM in the MuJoCo twin under the same constraints and budget as CASTER.
+# pipelines/retarget.yaml, mimic.yaml and caster.yaml differ only in plugin choices (docs/baselines.md).
+format: 1
+name: mimic
+seed: 0
+task: banana_in_pan
+num_videos: 20
+transfer: {runs: 7, executions: 3, control_points: 12}
+stages:
+  simulator: {plugin: mujoco}
+  video_generator: {plugin: scripted, profile: typical}
+  validator: {plugin: predicate}
+  tracker: {plugin: rigid_flow}
+  feature_extractor: {plugin: mimic}
+  optimizer: {plugin: cem, population: 32, iterations: 8}

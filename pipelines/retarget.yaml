@@ -1,0 +1,16 @@
+# Retarget (RIGVid-like): one video per run, its target-object trajectory replayed through a grasp;
+# no optimization and no physics check (the replay optimizer evaluates but never filters).
+# pipelines/retarget.yaml, mimic.yaml and caster.yaml differ only in plugin choices (docs/baselines.md).
+format: 1
+name: retarget
+seed: 0
+task: banana_in_pan
+num_videos: 20
+transfer: {runs: 7, executions: 3, control_points: 12}
+stages:
+  simulator: {plugin: mujoco}
+  video_generator: {plugin: scripted, profile: typical}
+  validator: {plugin: predicate}
+  tracker: {plugin: rigid_flow}
+  feature_extractor: {plugin: mimic}
+  optimizer: {plugin: replay}

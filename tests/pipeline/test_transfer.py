@@ -1,0 +1,140 @@
+"""The optimizer stage end to end: runs seeded by videos, selection, evaluation worlds, files.
+
+The twin is the real ``mujoco`` plugin and the optimizers the real ``cem`` / ``replay`` (built
+through the registry: the core never imports them); videos, tracks and features come from the
+fakes of caster_core.testing, on the tiny task with a 3 s clock so each test stays short.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import yaml
+
+from caster_core.pipeline.rundir import read_json
+from caster_core.pipeline.runner import RunResult, run_pipeline
+from caster_core.pipeline.spec import load_pipeline
+from caster_core.registry import Registry
+from caster_core.testing.fakes import fake_specs
+from caster_core.trajectoryfile import read_trajectory
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture(scope="module")
+def registry() -> Registry:
+    registry = Registry.discover().merged(Registry.from_specs(fake_specs()))
+    for kind, name in (("simulator", "mujoco"), ("optimizer", "cem"), ("optimizer", "replay")):
+        if name not in registry.names(kind):
+            pytest.skip(f"needs the {kind} plugin '{name}' (pip install -r requirements-dev.txt)")
+    return registry
+
+
+def spec(folder: Path, optimizer: dict[str, Any], runs: int = 3, num_videos: int = 2) -> Path:
+    data = {
+        "format": 1, "name": "transfer", "seed": 0, "task": "tiny_block_in_bowl", "num_videos": num_videos,
+        "clock": {"num_frames": 72, "fps": 24},
+        "transfer": {"runs": runs, "executions": 2, "control_points": 6},
+        "stages": {
+            "simulator": {"plugin": "mujoco"},
+            "video_generator": {"plugin": "fake_video"},
+            "tracker": {"plugin": "fake_tracker"},
+            "feature_extractor": {"plugin": "fake_features"},
+            "optimizer": optimizer,
+        },
+    }
+    path = folder / "spec.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def run(folder: Path, registry: Registry, optimizer: dict[str, Any], resume: bool = False, **kwargs: Any) -> RunResult:
+    resolved = load_pipeline(spec(folder, optimizer, **kwargs), registry)
+    return run_pipeline(resolved, registry, folder / "run", resume=resume)
+
+
+CEM = {"plugin": "cem", "population": 4, "iterations": 1}
+
+
+@pytest.fixture(scope="module")
+def cem_run(tmp_path_factory: pytest.TempPathFactory, registry: Registry) -> tuple[Path, RunResult]:
+    folder = tmp_path_factory.mktemp("cem")
+    return folder, run(folder, registry, CEM)
+
+
+def test_each_run_is_seeded_by_its_own_video_and_a_missing_video_is_a_failed_run(cem_run) -> None:
+    _, result = cem_run
+    assert [result.runs[r]["video_seed"] for r in (0, 1, 2)] == [0, 1, None]
+    assert result.runs[2] == {**result.runs[2], "status": "failed", "reason": "no retained video for run 2 (2 retained)"}
+    summary = result.summary["transfer"]
+    assert summary["num_runs"] == 3 and summary["num_without_trajectory"] == 1 and summary["num_executions"] == 4
+    assert summary["failed_runs"] == {"run_002": "no retained video for run 2 (2 retained)"}
+    scores = [result.runs[r]["success_rate"] for r in (0, 1, 2)]
+    assert summary["run_scores"] == scores and summary["mean"] == pytest.approx(np.mean(scores))
+
+
+def test_searching_optimizers_execute_feasible_rows_of_the_final_population(cem_run) -> None:
+    folder, result = cem_run
+    for r in (0, 1):
+        with np.load(folder / "run" / "optimizer" / f"run_{r:03d}.npz") as saved:
+            population, costs, violations, chosen = saved["population"], saved["costs"], saved["violations"], saved["chosen"]
+            assert population.shape == (4, 6 * 6 + 2) and saved["seed"].shape == (38,)
+        executions = result.runs[r]["executions"]
+        assert [x["population_row"] for x in executions] == chosen.tolist()
+        for x in executions:
+            assert violations[x["population_row"]] == 0.0 and x["cost"] == costs[x["population_row"]]
+            assert isinstance(x["success"], bool) and x["reason"]
+
+
+def test_every_execution_writes_a_controller_trajectory_on_the_clock(cem_run) -> None:
+    folder, result = cem_run
+    trajectory = read_trajectory(folder / "run" / "optimizer" / "run_000_exec_1")
+    assert trajectory.joint_positions.shape == (72, 7) and trajectory.tcp_poses_W.shape == (72, 7)
+    assert trajectory.fps == 24.0 and trajectory.provenance["run"] == 0 and trajectory.provenance["execution"] == 1
+    assert np.all((trajectory.gripper_commands >= 0) & (trajectory.gripper_commands <= 1))
+
+
+def test_evaluation_worlds_depend_on_seed_run_and_execution_only(cem_run, tmp_path: Path, registry: Registry) -> None:
+    _, result = cem_run
+    worlds = [x["world"] for r in (0, 1) for x in result.runs[r]["executions"]]
+    assert len({repr(w) for w in worlds}) == 4  # each execution its own world
+    replayed = run(tmp_path, registry, {"plugin": "replay"}, runs=1, num_videos=1)
+    assert [x["world"] for x in replayed.runs[0]["executions"]] == [x["world"] for x in result.runs[0]["executions"]]
+
+
+def test_replay_executes_its_one_trajectory_without_a_physics_check(tmp_path: Path, registry: Registry) -> None:
+    result = run(tmp_path, registry, {"plugin": "replay"}, runs=1, num_videos=1)
+    executions = result.runs[0]["executions"]
+    assert [x["population_row"] for x in executions] == [0, 0] and result.runs[0]["evaluations"] == 1
+
+
+def test_pictures_and_the_best_rollout_video_are_written(cem_run) -> None:
+    folder, _ = cem_run
+    run_dir = folder / "run"
+    assert (run_dir / "plots" / "reference.png").stat().st_size > 0 and (run_dir / "plots" / "cost.png").stat().st_size > 0
+    meta = read_json(run_dir / "optimizer" / "best_rollout.json")
+    assert meta["num_frames"] == 72 and {"run", "execution", "success", "cost"} <= set(meta["provenance"])
+
+
+def test_resume_recomputes_no_run(cem_run, registry: Registry) -> None:
+    folder, first = cem_run
+    again = run(folder, registry, CEM, resume=True)
+    stages = again.summary["stages"]["optimizer"]
+    assert stages["computed"] == 0 and stages["cached"] == 3
+    assert again.summary["transfer"] == first.summary["transfer"]
+
+
+def test_the_three_method_pipelines_differ_only_in_plugin_choices() -> None:
+    files = {name: yaml.safe_load((ROOT / "pipelines" / f"{name}.yaml").read_text()) for name in ("retarget", "mimic", "caster")}
+    assert {name: data["name"] for name, data in files.items()} == {n: n for n in files}
+    rest = [{k: v for k, v in data.items() if k not in ("name", "stages")} for data in files.values()]
+    assert rest[0] == rest[1] == rest[2]
+    stages = [data["stages"] for data in files.values()]
+    assert set(stages[0]) == set(stages[1]) == set(stages[2])
+    differing = {key for key in stages[0] if not stages[0][key] == stages[1][key] == stages[2][key]}
+    assert differing == {"feature_extractor", "optimizer"}
+    assert files["mimic"]["stages"]["optimizer"] == files["caster"]["stages"]["optimizer"]  # the same budget
+    assert files["retarget"]["stages"]["optimizer"] == {"plugin": "replay"}
