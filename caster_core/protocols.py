@@ -112,7 +112,13 @@ class Tracker(Protocol):
 
 @runtime_checkable
 class FeatureExtractor(Protocol):
-    """Turns object motion into the features the optimizer matches."""
+    """Turns object motion into the features the optimizer matches.
+
+    The optimizer stage compares a rollout's features with the reference by the weighted
+    per-frame Euclidean distance ``sum_t w_t ||f_t - ref_t||_2 / sum_t w_t``: lay features out
+    in units where that distance means something. Optional capability ``single_video``: the
+    extractor follows one video, so the optimizer stage fits it once per run on that run's
+    video alone."""
 
     def fit(self, tracks: Sequence[Mapping[str, ObjectTrack]], task: TaskSpec) -> FeatureReference:
         """The reference ``(T, k)`` and weights ``(T,)`` from the tracks of ``K`` videos."""
