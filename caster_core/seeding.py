@@ -15,7 +15,8 @@ The path, on the parameterization's clock (frame ``i`` at ``i / fps``):
 3. carry: ``X_WT(t) = X_WO(t) * X_OT`` while the object moves in the video;
 4. hold for ``settle_s`` after the object stops, open (``open_s``), wait for the fingers
    (``gripper_ramp_s``), retreat ``retreat_m`` straight up in ``retreat_s``, hold to the end;
-   an object that stops in the air (a pour held still) or still moves at the end is never let go.
+   an object that stops in the air (a pour held still) or still moves at the end is never let
+   go, one the tracker lost before the end is let go where it was last seen.
 
 Each move uses a cosine speed profile (zero speed at both ends); orientations turn about one
 axis (``R_a exp(s log(R_a^T R_b))``). When the video's object moves too early for steps 1-2, the
@@ -69,12 +70,14 @@ __all__ = [
 
 F = NDArray[np.float64]
 
-MOVE_THRESHOLD_M = 0.01
-"""The object counts as moved when its (median-filtered) position is more than this far from
-its resting position (m)."""
+MOVE_THRESHOLD_M = 0.02
+"""The object counts as moved when its (median-filtered) position stays more than this far
+from its resting position (m) for :data:`SUSTAIN_FRAMES` frames; the onset is then the last
+frame before within half of it. Monocular trackers err by 1-3 cm at rest, hence 2 cm."""
 
-MOVE_THRESHOLD_RAD = 0.15
-"""... or its orientation is turned more than this from its resting orientation (rad)."""
+MOVE_THRESHOLD_RAD = 0.35
+"""... or its (median-filtered) orientation stays turned more than this from its resting
+orientation (rad); trackers' rotation noise at rest reaches 0.3 rad."""
 
 MIN_CONFIDENCE = 0.3
 """Frames that are invisible or tracked with a lower confidence are ignored (filled from
@@ -85,7 +88,8 @@ SUSTAIN_FRAMES = 3
 the tracker does not)."""
 
 SMOOTH_FRAMES = 5
-"""Window (frames, odd) of the running median over positions that removes tracking spikes."""
+"""Window (frames, odd) of the running median over positions and rotations that removes
+tracking spikes."""
 
 GRASP_WEIGHT = 30.0
 """Weight of the samples around the grasp (from 0.1 s before the gripper closes to the carry's
@@ -101,9 +105,11 @@ where it should rest."""
 class MotionSegment:
     """When the object moves in its track (frame indices on the track's clock, and seconds at
     ``fps``): ``onset`` the last frame at rest before the motion, ``stop`` the first frame at
-    rest after it (the last frame when ``still_moving_at_end``); ``travel_m`` the distance
-    from the resting position at the start to the one at the end (m); ``visible_fraction`` of
-    the frames the track is usable in."""
+    rest after it (the last frame when ``still_moving_at_end``; the last usable frame when
+    ``lost_at_end``); ``travel_m`` the distance from the resting position at the start to the
+    one at the end (m; the last usable position when ``lost_at_end``); ``lost_at_end`` the track's last usable frame lies more than
+    ``sustain_frames`` before its end (the tracker lost the object, so where it comes to rest is
+    unknown); ``visible_fraction`` of the frames the track is usable in."""
 
     onset: int
     stop: int
@@ -111,12 +117,30 @@ class MotionSegment:
     stop_s: float
     travel_m: float
     still_moving_at_end: bool
+    lost_at_end: bool
     visible_fraction: float
 
 
-def _fill(track: ObjectTrack, min_confidence: float) -> tuple[F, F, NDArray[np.bool_]]:
-    """Positions ``(T, 3)`` (linearly interpolated over unusable frames, ends held) and
-    quaternions ``(T, 4)`` (those of the nearest usable frame), and the usable mask ``(T,)``."""
+def _unwrap(rotvecs: F) -> F:
+    """Rotation vectors ``(T, 3)`` made continuous along T: each replaced by the equivalent
+    (same axis, angle + 2 pi m) nearest its predecessor."""
+    out = rotvecs.copy()
+    for n in range(1, out.shape[0]):
+        v = out[n]
+        angle = float(np.linalg.norm(v))
+        if angle < 1e-12:
+            continue
+        axis = v / angle
+        turns = round((float(np.dot(out[n - 1], axis)) - angle) / (2.0 * math.pi))
+        out[n] = axis * (angle + 2.0 * math.pi * turns)
+    return out
+
+
+def _smoothed(track: ObjectTrack, min_confidence: float, window: int) -> tuple[F, F, NDArray[np.bool_]]:
+    """Positions ``(T, 3)`` and quaternions ``(T, 4)`` of the track with unusable frames filled
+    (positions linearly, rotations from the nearest usable frame) and both passed through a
+    running median of ``window`` frames (rotations as rotation vectors relative to the first
+    usable frame's), and the usable mask ``(T,)``."""
     usable = track.visibility & (track.confidence >= min_confidence)
     if not np.any(usable):
         raise BadInputError(
@@ -126,11 +150,15 @@ def _fill(track: ObjectTrack, min_confidence: float) -> tuple[F, F, NDArray[np.b
     index = np.arange(track.num_frames)
     good = np.flatnonzero(usable)
     positions = np.stack([np.interp(index, good, track.poses_W[good, k]) for k in range(3)], axis=1)
-    nearest = good[np.clip(np.searchsorted(good, index), 0, good.size - 1)]
+    after = good[np.clip(np.searchsorted(good, index), 0, good.size - 1)]
     before = good[np.clip(np.searchsorted(good, index) - 1, 0, good.size - 1)]
-    nearest = np.where(np.abs(before - index) <= np.abs(nearest - index), before, nearest)
+    nearest = np.where(np.abs(before - index) <= np.abs(after - index), before, after)
     quats = normalize_quat(track.poses_W[nearest, 3:])
-    return positions, quats, usable
+    base = quats[good[0]]
+    relative = _unwrap(rotvec_from_quat(quat_multiply(quat_conjugate(base)[None], quats)))
+    relative = _running_median(relative, window)
+    quats = normalize_quat(quat_multiply(base[None], quat_from_rotvec(relative)))
+    return _running_median(positions, window), quats, usable
 
 
 def _running_median(values: F, window: int) -> F:
@@ -153,6 +181,31 @@ def _first_sustained(moving: NDArray[np.bool_], sustain: int) -> int | None:
     return None
 
 
+REST_BAND_MIN_M = 0.002
+"""Smallest deviation from the resting pose that still counts as rest when finding the onset
+and the stop (m); with :data:`REST_BAND_MIN_RAD` (rad)."""
+
+REST_BAND_MIN_RAD = 0.02
+
+
+def _departure(distance: F, angle: F, threshold_m: float, threshold_rad: float, sustain: int) -> tuple[int, F] | None:
+    """Where the pose first leaves its rest for good: the first index of ``sustain`` frames in
+    a row beyond a threshold, and the mask ``(T,)`` of frames at rest by the measure whose
+    threshold was crossed (the position's when it was). At rest means within a band of 3 times
+    the median deviation before the departure (the tracker's noise), clipped to
+    [:data:`REST_BAND_MIN_M`, half the threshold] (rotations: [:data:`REST_BAND_MIN_RAD`, half])."""
+    by_position = distance > threshold_m
+    first = _first_sustained(by_position | (angle > threshold_rad), sustain)
+    if first is None:
+        return None
+    if np.any(by_position[first:first + sustain]):
+        values, low, high = distance, REST_BAND_MIN_M, 0.5 * threshold_m
+    else:
+        values, low, high = angle, REST_BAND_MIN_RAD, 0.5 * threshold_rad
+    band = float(np.clip(3.0 * np.median(values[:first]), low, high)) if first > 0 else high
+    return first, values <= band
+
+
 def detect_motion(
     track: ObjectTrack,
     fps: float,
@@ -166,60 +219,71 @@ def detect_motion(
     """When the tracked object starts and stops moving.
 
     Unusable frames (invisible, or ``confidence < min_confidence``) are filled from their
-    neighbours and positions are median-filtered over ``smooth_frames``. The resting pose at
-    the start is the median position of the first ``smooth_frames`` usable frames (orientation:
-    the first usable frame); the object *moves* once its position leaves it by more than
-    ``threshold_m`` (m) or its orientation by more than ``threshold_rad`` (rad) for
-    ``sustain_frames`` frames in a row; the onset is the last frame before that within half the
-    thresholds. The stop is found the same way backwards from the resting pose at the end (the
-    median of the last ``2 * smooth_frames`` usable frames); when the medians of the two halves
-    of those frames lie more than ``threshold_m`` apart the object is still moving at the end
-    and the stop is the last frame. Raises :class:`BadInputError` when the track is never usable or never moves.
+    neighbours and positions and rotations are median-filtered over ``smooth_frames``. The
+    resting pose at the start is the median position of the first ``smooth_frames`` usable
+    frames with the first usable orientation; the object *moves* once its position leaves it by
+    more than ``threshold_m`` (m) or its orientation by more than ``threshold_rad`` (rad) for
+    ``sustain_frames`` frames in a row; the onset is the last frame before that still at rest by
+    the measure that crossed its threshold (the position's when it did): within 3 times the
+    median deviation of the frames before (the tracker's noise), at least 2 mm (0.02 rad) and at
+    most half the threshold. The stop is found the same
+    way backwards from the resting pose at the end (the median of the last ``2 *
+    smooth_frames`` usable frames); when the medians of the two halves of those frames lie more
+    than ``threshold_m`` apart the object is still moving at the end and the stop is the last
+    frame. A track lost before the end (see :class:`MotionSegment`) stops at its last usable
+    frame. Raises :class:`BadInputError` when the track is never usable or never moves.
     """
     if not (math.isfinite(fps) and fps > 0):
         raise BadInputError(f"detect_motion: fps must be > 0, got {fps}", "the video clock, e.g. 24 fps")
     if not (threshold_m > 0 and threshold_rad > 0 and sustain_frames >= 1 and smooth_frames >= 1):
         raise BadInputError("detect_motion: thresholds must be > 0 and frame counts >= 1",
                             f"defaults: {MOVE_THRESHOLD_M} m, {MOVE_THRESHOLD_RAD} rad, {SUSTAIN_FRAMES} and {SMOOTH_FRAMES} frames")
-    positions, quats, usable = _fill(track, min_confidence)
-    smooth = _running_median(positions, smooth_frames)
+    positions, quats, usable = _smoothed(track, min_confidence, smooth_frames)
     good = np.flatnonzero(usable)
     T = track.num_frames
+    lost = int(good[-1]) < T - 1 - sustain_frames
+    end = int(good[-1]) + 1 if lost else T  # frames after a lost track's last usable one carry no information
 
     def deviation(rest_p: F, rest_q: F) -> tuple[F, F]:
-        return np.linalg.norm(smooth - rest_p, axis=1), quat_angle(quats, rest_q[None])
+        return np.linalg.norm(positions[:end] - rest_p, axis=1), quat_angle(quats[:end], rest_q[None])
 
-    start_p = np.median(smooth[good[:smooth_frames]], axis=0)
+    start_p = np.median(positions[good[:smooth_frames]], axis=0)
     d0, r0 = deviation(start_p, quats[good[0]])
-    first = _first_sustained((d0 > threshold_m) | (r0 > threshold_rad), sustain_frames)
-    if first is None:
+    found = _departure(d0, r0, threshold_m, threshold_rad, sustain_frames)
+    if found is None:
         raise BadInputError(
             f"the object never moves: it stays within {threshold_m} m and {threshold_rad} rad of where it starts "
             f"(largest displacement {float(d0.max()):.4f} m)",
             "this video shows no motion of the target to imitate: drop it or check the tracker",
         )
-    rest0 = np.flatnonzero((d0[:first + 1] <= 0.5 * threshold_m) & (r0[:first + 1] <= 0.5 * threshold_rad))
+    first, at_rest = found
+    rest0 = np.flatnonzero(at_rest[:first + 1])
     onset = int(rest0[-1]) if rest0.size else 0
 
     tail = good[-2 * smooth_frames:]
-    end_p = np.median(smooth[tail], axis=0)
+    end_p = np.median(positions[tail], axis=0)
     half = tail.size // 2
-    drift = float(np.linalg.norm(np.median(smooth[tail[:half]], axis=0) - np.median(smooth[tail[half:]], axis=0))) if half else 0.0
-    still_moving = drift > threshold_m
-    if still_moving:
+    drift = float(np.linalg.norm(np.median(positions[tail[:half]], axis=0) - np.median(positions[tail[half:]], axis=0))) if half else 0.0
+    still_moving = not lost and drift > threshold_m
+    if lost:
+        stop = end - 1
+    elif still_moving:
         stop = T - 1
     else:
         d1, r1 = deviation(end_p, quats[good[-1]])
-        moving1 = (d1 > threshold_m) | (r1 > threshold_rad)
-        last_run = _first_sustained(moving1[::-1], sustain_frames)
-        last = T - 1 - int(last_run) if last_run is not None else onset
-        after = np.flatnonzero((d1 <= 0.5 * threshold_m) & (r1 <= 0.5 * threshold_rad) & (np.arange(T) >= last))
-        stop = int(after[0]) if after.size else T - 1
+        back = _departure(d1[::-1], r1[::-1], threshold_m, threshold_rad, sustain_frames)
+        if back is None:
+            stop = T - 1
+        else:
+            last_run, at_rest_back = back
+            last = T - 1 - last_run
+            after = np.flatnonzero(at_rest_back[::-1] & (np.arange(T) >= last))
+            stop = int(after[0]) if after.size else T - 1
     stop = max(stop, onset + 1)
     return MotionSegment(
         onset=onset, stop=stop, onset_s=onset / fps, stop_s=stop / fps,
-        travel_m=float(np.linalg.norm(end_p - start_p)), still_moving_at_end=bool(still_moving),
-        visible_fraction=float(usable.mean()),
+        travel_m=float(np.linalg.norm((positions[stop] if lost else end_p) - start_p)), still_moving_at_end=bool(still_moving),
+        lost_at_end=bool(lost), visible_fraction=float(usable.mean()),
     )
 
 
@@ -370,7 +434,7 @@ def seed_from_track(
     gripper closes at ``grasp_time_s`` and opens ``settle_s`` after the object stops, unless
     it is still moving at the end or it stops in the air (its lowest point more than
     ``release_gap_m`` above the table or the top of what lies under it: held still, as in a
-    pour), then it never opens. Deterministic. Raises :class:`BadInputError` when the
+    pour), then it never opens; a track lost before the end is let go at its last usable pose. Deterministic. Raises :class:`BadInputError` when the
     track does not fit the clock, is never visible, never moves, or leaves no time to carry it.
     """
     param = parameterization
@@ -396,17 +460,28 @@ def seed_from_track(
         raise BadInputError(f"seed_from_track: no object named '{object_name}' in the scene",
                             f"objects: {', '.join(scene.object_names())}") from None
     motion = detect_motion(track, fps, threshold_m=threshold_m, threshold_rad=threshold_rad, min_confidence=min_confidence)
-    positions, quats, _ = _fill(track, min_confidence)
-    positions = _running_median(positions, SMOOTH_FRAMES)
-    rest = np.concatenate([positions[motion.onset], quats[motion.onset]])
+    positions, quats, usable = _smoothed(track, min_confidence, SMOOTH_FRAMES)
+    # The resting pose: the median position over the usable frames up to the onset.
+    before = np.flatnonzero(usable[:motion.onset + 1])
+    rest_p = np.median(positions[before], axis=0) if before.size else positions[motion.onset]
+    rest = np.concatenate([rest_p, quats[motion.onset]])
     anchor_offset = float(np.linalg.norm(rest[:3] - scene_pose[:3]))
+    # X'(t) = X(t) * inv(X_rest) * X_scene: the track's motion relative to its rest, applied to the scene pose.
+    delta = compose_poses(invert_pose(rest), scene_pose)
     if anchor_to_scene:
-        # X'(t) = X(t) * inv(X_rest) * X_scene: the track's motion relative to its rest, applied to the scene pose.
-        delta = compose_poses(invert_pose(rest), scene_pose)
         track_poses = compose_poses(np.concatenate([positions, quats], axis=1), delta[None])
     else:
         track_poses = np.concatenate([positions, quats], axis=1)
-    X_WO_path = track_poses[motion.onset:motion.stop + 1]
+    # Before the onset the object rests at its resting pose, after the stop at its final one
+    # (the median of the usable frames from the stop on), so the fingers close and open where
+    # it rests, not where the rest band ends.
+    after = np.flatnonzero(usable[motion.stop:]) + motion.stop
+    if not (motion.still_moving_at_end or motion.lost_at_end) and after.size:
+        final = np.concatenate([np.median(positions[after], axis=0), quats[after[-1]]])
+        track_poses[motion.stop:] = compose_poses(final, delta)[None] if anchor_to_scene else final[None]
+    X_WO_rest = scene_pose if anchor_to_scene else rest
+    track_poses[:motion.onset + 1] = X_WO_rest[None]
+    X_WO_path = np.concatenate([X_WO_rest[None], track_poses[motion.onset:motion.stop + 1]])
 
     X_WB = np.asarray(scene.robot.base_pose, dtype=np.float64)
     q0 = kinematics.home if q_start is None else np.asarray(q_start, dtype=np.float64)
@@ -414,7 +489,7 @@ def seed_from_track(
         grasp = choose_grasp(scene, object_name, X_WO_path, kinematics, parameterization=param, q_start=q0,
                              approach_m=approach_m, base_dir=base_dir)
     X_OT = grasp.X_OT
-    X_WT_grasp = compose_poses(X_WO_path[0], X_OT)
+    X_WT_grasp = compose_poses(X_WO_rest, X_OT)
     approach_W = X_WT_grasp[:3] - grasp.X_WT_pregrasp[:3]
     norm = float(np.linalg.norm(approach_W))
     approach_dir = approach_W / norm if norm > 1e-9 else np.array([0.0, 0.0, -1.0])
@@ -431,7 +506,7 @@ def seed_from_track(
     carry_start = motion.onset_s + shift
     final_pose = _at_times(track_poses[:, :3], track_poses[:, 3:], np.array([float(motion.stop)]))[0]
     gap = _gap_below(scene, object_name, final_pose, base_dir)
-    releases = not motion.still_moving_at_end and gap <= release_gap_m
+    releases = not motion.still_moving_at_end and (gap <= release_gap_m or motion.lost_at_end)
     tail = settle_s + ramp + retreat_s if releases else 0.0
     # Keep the video's end time when the carry can catch up (at most 1 / min_carry_scale faster).
     carry_end = min(max(motion.stop_s, carry_start + min_carry_scale * (motion.stop_s - motion.onset_s)), duration - tail)

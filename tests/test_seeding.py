@@ -85,7 +85,7 @@ def test_a_track_that_never_moves_or_is_never_seen_is_refused():
         detect_motion(track_of(moving, visibility=np.zeros(50, bool)), fps=24.0)
     with pytest.raises(BadInputError, match="never visible"):
         detect_motion(track_of(moving, confidence=np.full(50, 0.1)), fps=24.0)
-    assert MOVE_THRESHOLD_M == 0.01
+    assert MOVE_THRESHOLD_M == 0.02
 
 
 def test_seed_from_the_block_track_grasps_then_carries(kin, param):
