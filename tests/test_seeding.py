@@ -75,6 +75,34 @@ def test_motion_still_going_at_the_end_is_flagged():
     assert 18 <= motion.onset <= 20
 
 
+def test_rotation_noise_at_rest_does_not_start_the_motion():
+    n = 80
+    rng = np.random.default_rng(3)
+    p = np.zeros((n, 3))
+    p[40:60, 0] = np.linspace(0.0, 0.2, 20)
+    p[60:, 0] = 0.2
+    p += rng.normal(0.0, 0.004, p.shape)  # a monocular tracker's noise: 4 mm and 0.2 rad
+    q = quat_from_rotvec(rng.normal(0.0, 0.2 / math.sqrt(3), (n, 3)))
+    track = ObjectTrack(np.concatenate([p, q], axis=1), np.ones(n, bool), np.ones(n))
+    motion = detect_motion(track, fps=24.0)
+    assert 36 <= motion.onset <= 41
+    assert 58 <= motion.stop <= 63
+
+
+def test_a_track_lost_in_the_air_stops_where_it_was_last_seen(kin, param):
+    track = block_track()
+    confidence = np.ones(T)
+    confidence[70:] = 0.0  # lost at 2.9 s, while the block is carried above the bowl
+    lost = ObjectTrack(track.poses_W, track.visibility, confidence)
+    motion = detect_motion(lost, FPS)
+    assert motion.lost_at_end and not motion.still_moving_at_end
+    assert motion.stop == 69
+    seed = seed_from_track(lost, tiny_task().scene, "block", param, kin)
+    assert seed.diagnostics.release_gap_m > 0.03
+    assert math.isfinite(seed.release_time_s)  # let go where it was last seen
+    assert seed.release_time_s == pytest.approx(69 / FPS + 0.1)
+
+
 def test_a_track_that_never_moves_or_is_never_seen_is_refused():
     still = np.zeros((50, 3)) + np.random.default_rng(0).normal(0.0, 0.001, (50, 3))
     still[25] += 0.03  # one spike is not a motion
