@@ -37,7 +37,7 @@ def state(ctx: typer.Context) -> CliState:
 
 
 def build_app() -> typer.Typer:
-    from caster_core.cli import pipeline, plugins, tasks, videos
+    from caster_core.cli import bench, pipeline, plugins, tasks, videos
     from caster_core.hooks import plugin_manager
 
     app = typer.Typer(
@@ -65,6 +65,7 @@ def build_app() -> typer.Typer:
     app.add_typer(plugins.app, name="plugins")
     app.add_typer(videos.app, name="videos")
     app.add_typer(tasks.app, name="tasks")
+    app.command("bench")(bench.bench)
     plugin_manager().hook.caster_cli_commands(app=app)
     return app
 

@@ -1,0 +1,56 @@
+"""``caster bench``: every method on every task, the results table (docs/bench.md)."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import typer
+
+from caster_core.cli.main import state
+from caster_core.errors import BadInputError
+
+
+def _names(value: str, option: str) -> list[str]:
+    names = [v.strip() for v in value.split(",") if v.strip()]
+    if not names:
+        raise BadInputError(f"{option} names nothing", f"give comma-separated names, e.g. {option} a,b")
+    return names
+
+
+def bench(
+    ctx: typer.Context,
+    tasks: str | None = typer.Option(None, "--tasks", help="Comma-separated tasks (default: every task of the paper suite)."),
+    methods: str = typer.Option("retarget,mimic,caster", "--methods", help="Comma-separated methods: pipeline files <method>.yaml."),
+    profile: str | None = typer.Option(None, "--profile", help="Video-generator profile for every method (default: the pipelines' own)."),
+    profiles: str | None = typer.Option(None, "--profiles", help="Comma-separated profiles: run the bench once per profile (Table II)."),
+    quick: bool = typer.Option(False, "--quick", help="Small budget: 8 videos, 3 runs, 1 execution each, 3 optimizer iterations."),
+    resume: bool = typer.Option(False, "--resume", help="Read back finished runs and continue interrupted ones."),
+    out: Path = typer.Option(Path("bench"), "--out", help="Bench folder: <task>/<method>/ run directories and results.*."),
+    pipelines: Path | None = typer.Option(None, "--pipelines", help="Folder of the method files (default: ./pipelines)."),
+) -> None:
+    """Run every method on every task with the same videos; write the results table (Table I)."""
+    from caster_core.bench import run_bench, run_profiles
+    from caster_core.pipeline.progress import NoProgress, RichProgress
+
+    if pipelines is None:
+        pipelines = Path.cwd() / "pipelines"
+        if not pipelines.is_dir():
+            raise BadInputError(f"no pipelines folder in {Path.cwd()}",
+                                "run from the caster repository root (it has pipelines/), or pass --pipelines DIR")
+    if profile is not None and profiles is not None:
+        raise BadInputError("--profile and --profiles exclude each other", "--profiles runs the bench once per profile it names")
+    registry = state(ctx).registry
+    chosen_tasks = _names(tasks, "--tasks") if tasks is not None else []
+    chosen_methods = _names(methods, "--methods")
+    progress = RichProgress() if sys.stderr.isatty() else NoProgress()
+    if profiles is not None:
+        study = run_profiles(_names(profiles, "--profiles"), chosen_methods, chosen_tasks, out, quick=quick, resume=resume,
+                             registry=registry, progress=progress, pipelines_dir=pipelines)
+        typer.echo((out / "profiles.md").read_text(encoding="utf-8"), nl=False)
+        typer.echo(f"results: {', '.join(str(f) for f in study.files)}")
+        return
+    result = run_bench(chosen_methods, chosen_tasks, out, profile=profile, quick=quick, resume=resume,
+                       registry=registry, progress=progress, pipelines_dir=pipelines)
+    typer.echo((out / "results.md").read_text(encoding="utf-8"), nl=False)
+    typer.echo(f"results: {', '.join(str(f) for f in result.files)}")
