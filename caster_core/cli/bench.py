@@ -22,7 +22,7 @@ def bench(
     ctx: typer.Context,
     tasks: str | None = typer.Option(None, "--tasks", help="Comma-separated tasks (default: every task of the paper suite)."),
     methods: str = typer.Option("retarget,mimic,caster", "--methods", help="Comma-separated methods: pipeline files <method>.yaml."),
-    profile: str | None = typer.Option(None, "--profile", help="Video-generator profile for every method (default: the pipelines' own)."),
+    profile: str | None = typer.Option(None, "--profile", help="Video-generator profile of every method (default: the pipelines')."),
     profiles: str | None = typer.Option(None, "--profiles", help="Comma-separated profiles: run the bench once per profile (Table II)."),
     quick: bool = typer.Option(False, "--quick", help="Small budget: 8 videos, 3 runs, 1 execution each, 3 optimizer iterations."),
     resume: bool = typer.Option(False, "--resume", help="Read back finished runs and continue interrupted ones."),
