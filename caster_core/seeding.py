@@ -136,9 +136,53 @@ def _unwrap(rotvecs: F) -> F:
     return out
 
 
+GAP_SPEED_FRAMES = 3
+"""Frames next to a gap in a track over which the object's speed is measured (see
+:func:`_fill_gaps`)."""
+
+
+def _fill_gaps(points: F, good: NDArray[np.int64]) -> F:
+    """Positions ``(T, 3)`` with the frames between usable ones (indices ``good``) filled, the
+    ends held. A gap from usable frame ``a`` to ``b`` is crossed at the speed the object has on
+    the faster side of it (measured over :data:`GAP_SPEED_FRAMES` usable frames): when it moves
+    faster after the gap, it rests at ``p_a`` and then accelerates evenly towards ``p_b``,
+    reaching ``b`` at that speed (the motion began inside the gap, as when a hand covers the
+    object at the grasp); when faster before, it brakes evenly from that speed at ``a`` to rest
+    at ``p_b``; a gap too short for that is filled linearly."""
+    T = points.shape[0]
+    index = np.arange(T)
+    out = np.stack([np.interp(index, good, points[good, k]) for k in range(3)], axis=1)
+    k = GAP_SPEED_FRAMES
+    for i in range(good.size - 1):
+        a, b = int(good[i]), int(good[i + 1])
+        if b - a < 2:
+            continue
+        length = float(np.linalg.norm(points[b] - points[a]))
+        ahead = good[i + 1:i + 1 + k + 1]
+        behind = good[max(i - k, 0):i + 1]
+        v_after = float(np.linalg.norm(points[ahead[-1]] - points[b])) / max(int(ahead[-1]) - b, 1) if ahead.size > 1 else 0.0
+        v_before = float(np.linalg.norm(points[a] - points[behind[0]])) / max(a - int(behind[0]), 1) if behind.size > 1 else 0.0
+        speed = max(v_after, v_before)
+        if length < 1e-9 or speed <= 0.0:
+            continue
+        # Accelerating evenly from rest to that speed (or braking from it) takes twice as long
+        # as crossing at the speed: s(u) = u^2 on the way in, 1 - (1 - u)^2 on the way out.
+        frames = 2.0 * length / speed
+        if frames >= b - a:
+            continue
+        if v_after >= v_before:
+            u = np.clip((index[a:b + 1] - (b - frames)) / frames, 0.0, 1.0)
+            s = u * u
+        else:
+            u = np.clip((index[a:b + 1] - a) / frames, 0.0, 1.0)
+            s = 1.0 - (1.0 - u) ** 2
+        out[a:b + 1] = points[a] + s[:, None] * (points[b] - points[a])
+    return out
+
+
 def _smoothed(track: ObjectTrack, min_confidence: float, window: int) -> tuple[F, F, NDArray[np.bool_]]:
     """Positions ``(T, 3)`` and quaternions ``(T, 4)`` of the track with unusable frames filled
-    (positions linearly, rotations from the nearest usable frame) and both passed through a
+    (positions by :func:`_fill_gaps`, rotations from the nearest usable frame) and both passed through a
     running median of ``window`` frames (rotations as rotation vectors relative to the first
     usable frame's), and the usable mask ``(T,)``."""
     usable = track.visibility & (track.confidence >= min_confidence)
@@ -149,7 +193,7 @@ def _smoothed(track: ObjectTrack, min_confidence: float, window: int) -> tuple[F
         )
     index = np.arange(track.num_frames)
     good = np.flatnonzero(usable)
-    positions = np.stack([np.interp(index, good, track.poses_W[good, k]) for k in range(3)], axis=1)
+    positions = _fill_gaps(track.poses_W[:, :3], good)
     after = good[np.clip(np.searchsorted(good, index), 0, good.size - 1)]
     before = good[np.clip(np.searchsorted(good, index) - 1, 0, good.size - 1)]
     nearest = np.where(np.abs(before - index) <= np.abs(after - index), before, after)

@@ -75,6 +75,18 @@ def test_motion_still_going_at_the_end_is_flagged():
     assert 18 <= motion.onset <= 20
 
 
+def test_a_motion_that_starts_while_the_object_is_hidden_is_dated_from_the_speed_after():
+    n = 100
+    t = np.arange(n, dtype=float)
+    p = np.zeros((n, 3))
+    p[:, 2] = np.where(t >= 40, 0.5 * 0.0005 * (t - 40) ** 2, 0.0)  # even acceleration from rest at frame 40
+    p[80:, 2] = p[79, 2]
+    visibility = np.ones(n, bool)
+    visibility[20:56] = False  # a hand covers the object from frame 20 to 55
+    motion = detect_motion(track_of(p, visibility), fps=24.0)
+    assert 38 <= motion.onset <= 44  # filled linearly, the gap would start the motion at frame 20
+
+
 def test_rotation_noise_at_rest_does_not_start_the_motion():
     n = 80
     rng = np.random.default_rng(3)
