@@ -7,6 +7,7 @@ One item per run (``run_000`` ...). Run ``r`` takes the ``r``-th retained video:
    ``single_video`` (Mimic, Retarget), one fitted on this video alone;
 2. its seed: :func:`caster_core.seeding.seed_from_track` on the video's track of the task's
    first target (the initial decision vector of :class:`~caster_core.trajectory.TrajectoryParameterization`);
+   the run's search box allows the seed's rotations plus a margin (:func:`fitted_to_seed`);
 3. the optimizer minimizes the :class:`~caster_core.twin_problem.TwinProblem` from that seed;
 4. ``executions`` candidates are drawn (:func:`caster_core.evaluation.select_for_execution`)
    from the feasible lowest-cost ``quantile`` of the final population. An optimizer without
@@ -49,7 +50,7 @@ from caster_core.trajectoryfile import RobotTrajectory, write_trajectory
 from caster_core.twin_problem import TwinProblem
 from caster_core.types import FeatureReference, ObjectTrack, OptResult
 
-__all__ = ["TransferContext", "evaluation_world_seed", "parameterization_for", "run_item", "run_transfer"]
+__all__ = ["TransferContext", "evaluation_world_seed", "parameterization_for", "fitted_to_seed", "run_item", "run_transfer"]
 
 
 def run_item(index: int) -> str:
@@ -62,14 +63,31 @@ def evaluation_world_seed(seed: int, run: int, execution: int) -> np.random.Gene
     return np.random.default_rng([seed, run, execution])
 
 
-def parameterization_for(task: TaskSpec, transfer: TransferSpec) -> TrajectoryParameterization:
+MIN_TILT_RAD = 0.5
+MIN_YAW_RAD = math.pi / 2
+ROTATION_MARGIN_RAD = 0.3
+
+
+def parameterization_for(task: TaskSpec, transfer: TransferSpec, tilt_rad: float = math.pi,
+                         yaw_rad: float = math.pi) -> TrajectoryParameterization:
     """The decision vector of the task's trajectories: ``transfer.control_points`` over the
-    table top (:meth:`TrajectoryParameterization.over_table`) on the task's clock."""
+    table top (:meth:`TrajectoryParameterization.over_table`) on the task's clock, the TCP
+    within ``tilt_rad`` of pointing down and ``yaw_rad`` of turning about the vertical."""
     table = task.scene.table
     return TrajectoryParameterization.over_table(
         transfer.control_points, table_center_xy=table.center, table_size_xy=table.size, table_height_m=table.height,
-        num_frames=task.clock.num_frames, fps=task.clock.fps,
+        num_frames=task.clock.num_frames, fps=task.clock.fps, tilt_rad=tilt_rad, yaw_rad=yaw_rad,
     )
+
+
+def fitted_to_seed(task: TaskSpec, transfer: TransferSpec, seed_vector: np.ndarray) -> TrajectoryParameterization:
+    """The search box of a run: rotations within ``ROTATION_MARGIN_RAD`` more than the seed
+    uses (at least ``MIN_TILT_RAD`` of tilt and ``MIN_YAW_RAD`` of yaw, at most pi), so a pour
+    that tips the vessel 2 rad can be searched and a top-down pick is not given room to flip."""
+    rho = seed_vector[: 6 * transfer.control_points].reshape(transfer.control_points, 6)[:, 3:]
+    tilt = min(math.pi, max(MIN_TILT_RAD, float(np.abs(rho[:, :2]).max()) + ROTATION_MARGIN_RAD))
+    yaw = min(math.pi, max(MIN_YAW_RAD, float(np.abs(rho[:, 2]).max()) + ROTATION_MARGIN_RAD))
+    return parameterization_for(task, transfer, tilt, yaw)
 
 
 @dataclass(frozen=True, eq=False)
@@ -124,18 +142,19 @@ def run_transfer(ctx: TransferContext, optimizer: Any, index: int, folder: Path)
         from caster_core.pipeline.artifacts import save_reference
 
         files += save_reference(folder, f"{item}.reference", reference)
-    parameterization = parameterization_for(task, transfer)
     kinematics = RobotKinematics.load(task.scene.robot.name)
     try:
-        seed = seed_from_track(tracks[target], task.scene, target, parameterization, kinematics)
+        seed = seed_from_track(tracks[target], task.scene, target, parameterization_for(task, transfer), kinematics)
     except CasterError as exc:
         return files + _failed(folder, item, record, f"no seed trajectory: {exc.message}")
-    record["seed"] = {"grasp_time_s": seed.grasp_time_s, "release_time_s": seed.release_time_s
+    parameterization = fitted_to_seed(task, transfer, seed.vector)
+    record["seed"] = {"tilt_bound_rad": parameterization.rotation_upper[0], "yaw_bound_rad": parameterization.rotation_upper[2],
+                      "grasp_time_s": seed.grasp_time_s, "release_time_s": seed.release_time_s
                       if math.isfinite(seed.release_time_s) else None, "ik_success": seed.diagnostics.ik_success,
                       "fit_error_m": seed.diagnostics.fit_error_m, "time_shift_s": seed.diagnostics.time_shift_s}
     problem = TwinProblem(parameterization=parameterization, kinematics=kinematics, simulator=ctx.twin,
                           feature_extractor=ctx.feature_extractor, reference=reference, task=task)
-    result = optimizer.minimize(problem, seed.vector, ctx.seed + index)
+    result = optimizer.minimize(problem, parameterization.bounds.clip(seed.vector), ctx.seed + index)
     record.update(constraints=list(problem.constraint_names), best_cost=result.best_cost,
                   best_violation=result.best_violation, evaluations=int(result.history.evaluations[-1]))
     if ctx.searches:
