@@ -66,6 +66,10 @@ def evaluation_world_seed(seed: int, run: int, execution: int) -> np.random.Gene
 MIN_TILT_RAD = 0.5
 MIN_YAW_RAD = math.pi / 2
 ROTATION_MARGIN_RAD = 0.3
+JOINT_LIMIT_TOLERANCE_RAD = 0.005
+"""How far (rad) the twin's joints may pass a limit before a rollout counts as violating it:
+the arm's position servo overshoots targets that IK clamped to a limit by about 0.1 mrad, which
+is no violation a real controller would notice."""
 
 
 def parameterization_for(task: TaskSpec, transfer: TransferSpec, tilt_rad: float = math.pi,
@@ -153,7 +157,8 @@ def run_transfer(ctx: TransferContext, optimizer: Any, index: int, folder: Path)
                       if math.isfinite(seed.release_time_s) else None, "ik_success": seed.diagnostics.ik_success,
                       "fit_error_m": seed.diagnostics.fit_error_m, "time_shift_s": seed.diagnostics.time_shift_s}
     problem = TwinProblem(parameterization=parameterization, kinematics=kinematics, simulator=ctx.twin,
-                          feature_extractor=ctx.feature_extractor, reference=reference, task=task)
+                          feature_extractor=ctx.feature_extractor, reference=reference, task=task,
+                          joint_limit_tolerance_rad=JOINT_LIMIT_TOLERANCE_RAD)
     result = optimizer.minimize(problem, parameterization.bounds.clip(seed.vector), ctx.seed + index)
     record.update(constraints=list(problem.constraint_names), best_cost=result.best_cost,
                   best_violation=result.best_violation, evaluations=int(result.history.evaluations[-1]))
