@@ -50,6 +50,10 @@ class RigidFlowConfig(PluginConfig):
     depth_patch_px: int = Field(
         default=3, ge=0, description="A point's depth is the median of the known depths within this radius (px): suppresses per-pixel noise."
     )
+    reference_depth_tolerance_m: float = Field(
+        default=0.05, gt=0,
+        description="Frame-0 reference points take the observation's metric depth where it agrees with the aligned video depth within this (m), else the video depth.",
+    )
     inlier_threshold_m: float = Field(default=0.02, gt=0, description="3-D residual (m) under which a point is a rigid-fit inlier.")
     pnp_threshold_px: float = Field(default=3.0, gt=0, description="Reprojection error (px) of a PnP inlier, used when the video has no depth.")
     seed: int = Field(default=0, description="Seed of the RANSAC sampling (same seed + same video = same track).")

@@ -39,12 +39,12 @@ from caster_core.errors import BadInputError
 from caster_core.geometry import (
     matrix_to_pose,
     normalize_quat,
-    pose_to_matrix,
     quat_conjugate,
     quat_from_rotvec,
     quat_multiply,
     rotvec_from_quat,
 )
+from caster_core.scene import initial_poses
 from caster_core.specs import TaskSpec
 from caster_core.types import CameraIntrinsics, ObjectTrack, Observation, Video
 from caster_vision.specs import RigidFlowConfig
@@ -56,6 +56,7 @@ __all__ = [
     "first_frame_masks",
     "kabsch",
     "project",
+    "reference_depth",
     "ransac_rigid",
     "smooth_poses",
 ]
@@ -236,6 +237,22 @@ def align_depth(depth: NDArray[np.float32], reference: NDArray[np.float32], back
     return float(a), float(b)
 
 
+def reference_depth(observed: NDArray[np.float32], video0: NDArray[np.float32] | None,
+                    tolerance_m: float) -> NDArray[np.float32]:
+    """Frame-0 depth ``(H, W)`` (m) that lifts the reference points: the observation's metric
+    depth where it agrees with the aligned video depth of frame 0 ``video0`` within
+    ``tolerance_m`` (the same view, so the exact depth replaces the noisy estimate), the video
+    depth where they disagree (the video's first frame differs there), and the observation's
+    depth alone without video depth. The comparison uses the 5x5 median of the video depth
+    (per-pixel estimator noise would reject good pixels)."""
+    observed = np.asarray(observed, np.float32)
+    if video0 is None:
+        return observed
+    video0 = np.asarray(video0, np.float32)
+    agree = (observed > 0) & (np.abs(observed - cv2.medianBlur(video0, 5)) <= tolerance_m)
+    return np.where(agree, observed, video0).astype(np.float32)
+
+
 def _translation_only(X: F, P0: F, pts: NDArray[np.float32], depth_t: NDArray[np.float32], obs: Observation,
                       radius: int) -> F:
     """``X`` with its rotation kept and its translation refitted (mean residual) to the points
@@ -314,7 +331,7 @@ class RigidFlowTracker:
             raw = np.asarray(video.depth, np.float32)
             depth = np.where(raw > 0, a * raw + b, 0.0).astype(np.float32)
         gray = np.stack([cv2.cvtColor(f, cv2.COLOR_RGB2GRAY) for f in video.frames])
-        initial = {obj.name: pose_to_matrix(obj.pose) for obj in task.scene.objects}
+        initial = initial_poses(task.scene)
         tracks: dict[str, ObjectTrack] = {}
         for index, name in enumerate(names):
             rng = np.random.default_rng([cfg.seed, index])
@@ -355,7 +372,7 @@ class RigidFlowTracker:
         cfg = self.config
         K, X_WC = obs.intrinsics, obs.X_WC
         T = gray.shape[0]
-        d0 = depth[0] if depth is not None else obs.depth
+        d0 = reference_depth(obs.depth, depth[0] if depth is not None else None, cfg.reference_depth_tolerance_m)
         if not np.any(mask0 & (d0 > 0)):
             raise BadInputError("rigid_flow: no depth inside an object's first-frame mask",
                                 "the observation (and video) depth must cover the object")
