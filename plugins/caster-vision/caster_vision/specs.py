@@ -46,6 +46,15 @@ class RigidFlowConfig(PluginConfig):
         default=20, ge=3,
         description="With fewer rigid-fit inliers than this, only the translation is updated (rotation held): few points give a biased rotation.",
     )
+    pixel_sigma_px: float = Field(
+        default=0.5, gt=0, description="Std (px) of a tracked point's position in the joint pixel-and-depth refinement of each frame's fit.",
+    )
+    rotation_prior_rad: float = Field(
+        default=0.05, gt=0, description="Std (rad per axis) of the frame-to-frame rotation prior of the refinement: few points turn the object less.",
+    )
+    reprojection_threshold_px: float = Field(
+        default=3.0, gt=0, description="Largest reprojection error (px) of a rigid-fit inlier (with depth, besides the 3-D threshold).",
+    )
     ransac_iterations: int = Field(default=64, ge=1, description="RANSAC hypotheses (3-point Kabsch) per frame.")
     depth_patch_px: int = Field(
         default=3, ge=0, description="A point's depth is the median of the known depths within this radius (px): suppresses per-pixel noise."

@@ -57,6 +57,8 @@ __all__ = [
     "kabsch",
     "project",
     "reference_depth",
+    "refine_rgbd",
+    "depth_noise",
     "ransac_rigid",
     "smooth_poses",
 ]
@@ -163,6 +165,61 @@ def ransac_rigid(P: F, Q: F, iterations: int, threshold_m: float, rng: np.random
     return X, inliers, float(np.sqrt(np.mean(res[inliers] ** 2)))
 
 
+def _skew(a: F) -> F:
+    """``(N, 3, 3)`` cross-product matrices of vectors ``(N, 3)``."""
+    out = np.zeros((len(a), 3, 3))
+    out[:, 0, 1], out[:, 0, 2], out[:, 1, 2] = -a[:, 2], a[:, 1], -a[:, 0]
+    out[:, 1, 0], out[:, 2, 0], out[:, 2, 1] = a[:, 2], -a[:, 1], a[:, 0]
+    return out
+
+
+def refine_rgbd(X: F, P: F, uv: F, z: F, sigma_z: F, intrinsics: CameraIntrinsics, X_WC: F, sigma_px: float,
+                R_prior: F | None = None, sigma_rad: float = np.inf, iterations: int = 5, huber: float = 2.0) -> F:
+    """Refine ``X`` (4x4, ``Q ~ X P``) by Gauss-Newton on the reprojection error of the moved
+    points ``X P`` ``(n, 3)`` (W) against pixels ``uv`` ``(n, 2)`` (std ``sigma_px``) and on
+    their camera depth against measured depths ``z`` ``(n,)`` (std ``sigma_z`` ``(n,)`` m),
+    Huber-weighted (``huber`` std), plus a prior that keeps the rotation near ``R_prior``
+    (3x3, std ``sigma_rad`` per axis). Sharp pixels constrain the rotation that depth noise
+    alone leaves loose; the prior keeps a few points from turning the object at random."""
+    K = intrinsics
+    R_CW = X_WC[:3, :3].T
+    t_CW = -R_CW @ X_WC[:3, 3]
+    X = X.copy()
+    prior = R_prior is not None and np.isfinite(sigma_rad)
+    for _ in range(iterations):
+        p = P @ X[:3, :3].T + X[:3, 3]
+        c = p.mean(axis=0)
+        pc = p @ R_CW.T + t_CW
+        depth = np.maximum(pc[:, 2], 1e-6)
+        e = np.stack([(K.fx * pc[:, 0] / depth + K.cx - uv[:, 0]) / sigma_px,
+                      (K.fy * pc[:, 1] / depth + K.cy - uv[:, 1]) / sigma_px,
+                      (pc[:, 2] - z) / sigma_z], axis=1)
+        w = np.minimum(1.0, huber / np.maximum(np.abs(e), 1e-12))
+        D = np.zeros((len(p), 3, 3))  # d(u, v, z) / d p_C, each row over its std
+        D[:, 0, 0] = K.fx / depth / sigma_px
+        D[:, 0, 2] = -K.fx * pc[:, 0] / depth**2 / sigma_px
+        D[:, 1, 1] = K.fy / depth / sigma_px
+        D[:, 1, 2] = -K.fy * pc[:, 1] / depth**2 / sigma_px
+        D[:, 2, 2] = 1.0 / sigma_z
+        G = np.concatenate([-_skew(p - c), np.broadcast_to(np.eye(3), (len(p), 3, 3))], axis=2)  # d p / d (w, tau)
+        J = D @ R_CW @ G  # (n, 3, 6)
+        Jw = J * w[:, :, None]
+        H = np.einsum("nki,nkj->ij", Jw, J)
+        g = np.einsum("nki,nk->i", Jw, e)
+        if prior:
+            r_prior = cv2.Rodrigues(X[:3, :3] @ R_prior.T)[0].ravel()
+            H[:3, :3] += np.eye(3) / sigma_rad**2
+            g[:3] += r_prior / sigma_rad**2
+        H += np.eye(6) * 1e-9 * (np.trace(H) + 1.0)
+        step = -np.linalg.solve(H, g)
+        dR = cv2.Rodrigues(step[:3].reshape(3, 1))[0]
+        X[:3, :3] = dR @ X[:3, :3]
+        X[:3, 3] = dR @ (X[:3, 3] - c) + c + step[3:]
+        if np.linalg.norm(step[:3]) < 1e-6 and np.linalg.norm(step[3:]) < 1e-6:
+            break
+    return X
+
+
 # --- inputs ---------------------------------------------------------------------------------
 
 
@@ -235,6 +292,17 @@ def align_depth(depth: NDArray[np.float32], reference: NDArray[np.float32], back
         raise BadInputError(f"rigid_flow: the video depth fits the observed depth with scale {a:.3g} <= 0",
                             "depth estimators must return depth (growing with distance), not disparity")
     return float(a), float(b)
+
+
+def depth_noise(depth: NDArray[np.float32], reference: NDArray[np.float32], background: NDArray[np.bool_]) -> float:
+    """Relative per-pixel noise (std / depth) of the aligned video depth ``depth`` ``(H, W)``
+    against the metric ``reference`` over ``background`` pixels (1.4826 x the median absolute
+    relative residual); 0.02 when too few pixels overlap."""
+    valid = background & (depth > 0) & (reference > 0)
+    if valid.sum() < 10:
+        return 0.02
+    r = np.abs(depth[valid] - reference[valid]) / reference[valid]
+    return float(max(1.4826 * np.median(r), 1e-4))
 
 
 def reference_depth(observed: NDArray[np.float32], video0: NDArray[np.float32] | None,
@@ -330,6 +398,7 @@ class RigidFlowTracker:
             a, b = align_depth(video.depth[0], observation.depth, background, cfg.align_samples, cfg.align_iterations)
             raw = np.asarray(video.depth, np.float32)
             depth = np.where(raw > 0, a * raw + b, 0.0).astype(np.float32)
+            self._noise = depth_noise(depth[0], observation.depth, background)
         gray = np.stack([cv2.cvtColor(f, cv2.COLOR_RGB2GRAY) for f in video.frames])
         initial = initial_poses(task.scene)
         tracks: dict[str, ObjectTrack] = {}
@@ -403,13 +472,11 @@ class RigidFlowTracker:
                 pts, ok = self._lk(gray[t - 1], gray[t], pts)
                 pts, P0 = pts[ok], P0[ok]
             if len(pts) >= 3:
-                fitted = self._fit(P0, pts, depth[t] if depth is not None else None, obs, rng)
+                fitted = self._fit(P0, pts, depth[t] if depth is not None else None, obs, rng, X)
             if fitted is not None:
                 X_new, keep, rms = fitted
                 threshold = cfg.inlier_threshold_m if depth is not None else cfg.pnp_threshold_px
                 if keep.sum() >= cfg.min_inliers:
-                    if keep.sum() < cfg.min_rotation_points and depth is not None:
-                        X_new = _translation_only(X, P0[keep], pts[keep], depth[t], obs, cfg.depth_patch_px)
                     X = X_new
                     visible[t] = True
                     confidence[t] = factor * min(1.0, keep.sum() / n0) * max(0.0, 1.0 - rms / threshold)
@@ -420,9 +487,10 @@ class RigidFlowTracker:
         return motions, visible, confidence
 
     def _fit(self, P0: F, pts: NDArray[np.float32], depth_t: NDArray[np.float32] | None, obs: Observation,
-             rng: np.random.Generator) -> tuple[F, NDArray[np.bool_], float] | None:
+             rng: np.random.Generator, X_prev: F) -> tuple[F, NDArray[np.bool_], float] | None:
         """Motion ``X`` (4x4, frame-0 world points -> frame-t world points), inlier mask over
-        all points, and rms residual (m with depth, px with PnP)."""
+        all points, and rms residual (m with depth, px with PnP). ``X_prev`` is the last
+        frame's motion (the rotation prior)."""
         cfg = self.config
         if depth_t is not None:
             z = _sample_patch(depth_t, pts, cfg.depth_patch_px)
@@ -434,9 +502,28 @@ class RigidFlowTracker:
             if fit is None:
                 return None
             X, inl, rms = fit
+            idx = np.flatnonzero(valid)
+            sigma_z = np.maximum(1.25 * getattr(self, "_noise", 0.02) * z / (2 * cfg.depth_patch_px + 1), 1e-3)
+            hold = inl.sum() < cfg.min_rotation_points
+            if hold:
+                X = X.copy()
+                X[:3, :3] = X_prev[:3, :3]
+            sigma_rad = 1e-4 if hold else cfg.rotation_prior_rad
+            for _ in range(2):
+                sel = idx[inl]
+                X = refine_rgbd(X, P0[sel], pts[sel].astype(float), z[sel], sigma_z[sel], obs.intrinsics, obs.X_WC,
+                                cfg.pixel_sigma_px, X_prev[:3, :3], sigma_rad)
+                res = np.linalg.norm(P0[valid] @ X[:3, :3].T + X[:3, 3] - Q, axis=1)
+                uv, _ = project(P0[valid] @ X[:3, :3].T + X[:3, 3], obs.intrinsics, obs.X_WC)
+                reproj = np.linalg.norm(uv - pts[valid], axis=1)
+                new = (res < cfg.inlier_threshold_m) & (reproj < cfg.reprojection_threshold_px)
+                if new.sum() < 3:
+                    break
+                inl = new
             keep = np.zeros(len(pts), bool)
-            keep[np.flatnonzero(valid)[inl]] = True
-            return X, keep, rms
+            keep[idx[inl]] = True
+            res = np.linalg.norm(P0[keep] @ X[:3, :3].T + X[:3, 3] - back_project(pts[keep], z[keep], obs.intrinsics, obs.X_WC), axis=1)
+            return X, keep, float(np.sqrt(np.mean(res**2)))
         if len(pts) < 6:
             return None
         X_CW = np.linalg.inv(obs.X_WC)
