@@ -57,6 +57,8 @@ __all__ = [
     "method_overrides",
     "run_bench",
     "run_profiles",
+    "write_profiles",
+    "write_results",
 ]
 
 DEFAULT_METHODS: tuple[str, ...] = ("retarget", "mimic", "caster")

@@ -15,7 +15,7 @@ import pytest
 import yaml
 from structlog.testing import capture_logs
 
-from caster_core.bench import BenchResult, method_overrides, run_bench
+from caster_core.bench import BenchResult, ProfileStudy, method_overrides, run_bench, write_profiles
 from caster_core.cli.main import main
 from caster_core.errors import BadInputError, CasterError
 from caster_core.pipeline.rundir import file_hash, read_json
@@ -209,3 +209,26 @@ def test_a_copied_stage_that_is_recomputed_is_an_error(tmp_path: Path, registry:
     record.write_text(record.read_text().replace('"key": "', '"key": "0'))  # a stale cache key
     with pytest.raises(CasterError, match="instead of reusing"):
         run_bench(["retarget", "mimic"], [TASK], out, resume=True, registry=registry, pipelines_dir=pipelines)
+
+
+def test_profile_override_needs_a_generator_with_profiles(tmp_path: Path, registry: Registry) -> None:
+    if "scripted" not in registry.names("video_generator"):
+        pytest.skip("needs the video generator 'scripted'")
+    path = tmp_path / "scripted.yaml"
+    data = method_spec("caster")
+    data["stages"]["video_generator"] = {"plugin": "scripted", "profile": "typical"}
+    path.write_text(yaml.safe_dump(data))
+    assert method_overrides(path, TASK, registry, profile="poor") == [f"task={TASK}", "stages.video_generator.profile=poor"]
+
+
+def test_the_profile_table_counts_valid_videos_and_method_success(bench: BenchResult, tmp_path: Path) -> None:
+    study = ProfileStudy(tmp_path, ("a", "b"), {"a": bench, "b": bench})
+    files = write_profiles(study)
+    assert [f.name for f in files] == ["profiles.json", "profiles.csv", "profiles.md"]
+    data = read_json(tmp_path / "profiles.json")
+    valid = bench.cell(TASK, "retarget").valid_videos
+    assert data["table"]["a"]["valid_videos"] == valid and data["table"]["a"]["total_videos"] == 2
+    assert data["table"]["b"]["methods"]["caster"]["mean"] == bench.overall["caster"].mean
+    rows = list(csv.DictReader((tmp_path / "profiles.csv").open()))
+    assert [r["profile"] for r in rows] == ["a", "b"] and float(rows[0]["mimic_mean"]) == pytest.approx(bench.overall["mimic"].mean)
+    assert f"| a | {valid}/2 |" in (tmp_path / "profiles.md").read_text()
