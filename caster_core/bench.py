@@ -513,7 +513,8 @@ def run_profiles(
     if not profiles:
         raise BadInputError("--profiles names no profile", "for example --profiles ideal,typical,poor")
     methods, tasks, pipelines_dir = _inputs(methods, tasks, pipelines_dir, registry)
-    for p in profiles:  # every profile's specs validate before anything runs
+    for p in profiles:  # every profile's specs and folders are checked before anything runs
+        _check_out(Path(out) / "profiles" / p, tasks, methods, resume)
         for m in methods:
             _load(pipelines_dir, m, tasks[0], registry, p, quick)
     benches = {p: run_bench(methods, tasks, Path(out) / "profiles" / p, profile=p, quick=quick, resume=resume,
