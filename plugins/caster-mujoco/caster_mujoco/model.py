@@ -264,6 +264,8 @@ def build_model(scene: SceneSpec, config: MujocoConfig) -> BuiltModel:
     }[config.integrator]
     option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
     option.impratio = config.impratio
+    if config.sleep:
+        option.enableflags |= int(mujoco.mjtEnableBit.mjENBL_SLEEP)
 
     # --- robot ---------------------------------------------------------------------------
     base = spec.body(robot.base_link)

@@ -37,6 +37,14 @@ class MujocoConfig(PluginConfig):
             "its rows, so this bounds memory (about rows x steps x (state + sensors) x 8 bytes)."
         ),
     )
+    sleep: bool = Field(
+        default=False,
+        description=(
+            "Let bodies at rest sleep (MuJoCo's mjENBL_SLEEP): their contacts are skipped until something touches "
+            "them. Scenes whose containers rest on the table run about 10x faster; chaotic pours come out differently "
+            "(docs/simulators/mujoco.md)."
+        ),
+    )
     impratio: float = Field(
         default=10.0, ge=1,
         description="Ratio of frictional to normal constraint impedance (elliptic cones); high values stop grasped objects slipping.",
