@@ -18,7 +18,7 @@ from caster_core.specs import TaskSpec
 from caster_core.tasks import resolve_task
 from caster_core.types import GroundTruth, ObjectTrack, Observation, Video
 
-__all__ = ["ScriptedCase", "scripted_case", "track_errors"]
+__all__ = ["ScriptedCase", "scripted_case", "sized_task", "track_errors"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -31,7 +31,8 @@ class ScriptedCase:
     truth: GroundTruth
 
 
-def _sized(task: TaskSpec, width: int, height: int) -> TaskSpec:
+def sized_task(task: TaskSpec, width: int, height: int) -> TaskSpec:
+    """``task`` with its first camera at ``width`` x ``height`` (pinhole intrinsics scaled)."""
     camera = task.scene.cameras[0]
     update: dict[str, Any] = {"width": width, "height": height}
     if camera.pinhole is not None:
@@ -49,7 +50,7 @@ def scripted_case(task: str | TaskSpec, seed: int, width: int, height: int, num_
     ``simulator`` and a ``scripted`` video from that camera with its truth."""
     registry = registry or Registry.discover()
     spec = resolve_task(task, registry) if isinstance(task, str) else task
-    spec = _sized(spec, width, height)
+    spec = sized_task(spec, width, height)
     twin = registry.create(Kind.SIMULATOR, simulator)
     twin.load(spec.scene)
     observation = twin.render(spec.scene.cameras[0].name)

@@ -55,6 +55,14 @@ class RigidFlowConfig(PluginConfig):
     reprojection_threshold_px: float = Field(
         default=3.0, gt=0, description="Largest reprojection error (px) of a rigid-fit inlier (with depth, besides the 3-D threshold).",
     )
+    relocalize: bool = Field(
+        default=True, description="Re-detect a lost object anywhere in the frame (ORB matches of its frame-0 keypoints + 3-D RANSAC), with video depth.",
+    )
+    relocalize_features: int = Field(default=300, ge=8, description="Most ORB keypoints on the object in frame 0 (4x this many per frame searched).")
+    relocalize_min_inliers: int = Field(default=8, ge=4, description="Fewest 3-D RANSAC inliers of a re-detection.")
+    fill_gaps: bool = Field(
+        default=True, description="Interpolate the pose over lost frames between two tracked frames (instead of holding it); still not visible.",
+    )
     ransac_iterations: int = Field(default=64, ge=1, description="RANSAC hypotheses (3-point Kabsch) per frame.")
     depth_patch_px: int = Field(
         default=3, ge=0, description="A point's depth is the median of the known depths within this radius (px): suppresses per-pixel noise."

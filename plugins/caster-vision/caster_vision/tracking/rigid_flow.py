@@ -39,6 +39,7 @@ from caster_core.errors import BadInputError
 from caster_core.geometry import (
     matrix_to_pose,
     normalize_quat,
+    pose_to_matrix,
     quat_conjugate,
     quat_from_rotvec,
     quat_multiply,
@@ -53,6 +54,7 @@ __all__ = [
     "RigidFlowTracker",
     "align_depth",
     "back_project",
+    "fill_gaps",
     "first_frame_masks",
     "kabsch",
     "project",
@@ -345,6 +347,32 @@ def _parabola(values: NDArray[np.floating]) -> float:
     return float(np.clip(0.5 * (a - c) / curvature, -0.5, 0.5)) if curvature > 1e-12 else 0.0
 
 
+def fill_gaps(motions: Sequence[F], visible: NDArray[np.bool_]) -> list[F]:
+    """Motions ``(4, 4)`` per frame with every run of lost frames that has a tracked frame on
+    both sides interpolated between them (linear in position, geodesic in rotation) instead of
+    held: an object that was hidden and is found elsewhere moved meanwhile. Runs at the end
+    stay held."""
+    out = [np.array(X, float) for X in motions]
+    T = len(out)
+    t = 1
+    while t < T:
+        if visible[t]:
+            t += 1
+            continue
+        end = t
+        while end < T and not visible[end]:
+            end += 1
+        if end < T:
+            a, b = matrix_to_pose(out[t - 1]), matrix_to_pose(out[end])
+            delta = rotvec_from_quat(quat_multiply(quat_conjugate(a[3:]), b[3:]))
+            for k in range(t, end):
+                s = (k - t + 1) / (end - t + 1)
+                q = normalize_quat(quat_multiply(a[3:], quat_from_rotvec(s * delta)))
+                out[k] = pose_to_matrix(np.concatenate([a[:3] + s * (b[:3] - a[:3]), q]))
+        t = end
+    return out
+
+
 # --- smoothing ------------------------------------------------------------------------------
 
 
@@ -465,6 +493,7 @@ class RigidFlowTracker:
         step = max(1, len(ii) // 4000)
         cloud_W = back_project(np.stack([jj, ii], 1)[::step].astype(float), d0[ii, jj][::step], K, X_WC)
         factor = 1.0 if depth is not None else cfg.no_depth_confidence
+        reference = self._orb_reference(gray[0], mask0, d0, obs) if depth is not None and cfg.relocalize else None
         X = np.eye(4)
         for t in range(1, T):
             fitted = None
@@ -481,10 +510,73 @@ class RigidFlowTracker:
                     visible[t] = True
                     confidence[t] = factor * min(1.0, keep.sum() / n0) * max(0.0, 1.0 - rms / threshold)
                     pts, P0 = pts[keep], P0[keep]
+            if not visible[t] and reference is not None and depth is not None:
+                found = self._relocalize(gray[t], depth[t], obs, reference, rng)
+                if found is not None:
+                    X, pts, P0, score = found
+                    visible[t], confidence[t] = True, factor * score
             motions.append(X.copy())
             if len(pts) < cfg.reseed_ratio * n0:
                 pts, P0 = self._reseed(gray[t], depth[t] if depth is not None else None, obs, cloud_W, X, pts, P0)
+        if cfg.fill_gaps:
+            motions = fill_gaps(motions, visible)
         return motions, visible, confidence
+
+    def _orb_reference(self, image: NDArray[np.uint8], mask: NDArray[np.bool_], d0: NDArray[np.float32],
+                       obs: Observation) -> tuple[NDArray[np.float32], NDArray[np.uint8], F] | None:
+        """ORB keypoints ``(n, 2)``, descriptors and frame-0 world points ``(n, 3)`` of the
+        object (for re-detection after it is lost); None with too few."""
+        cfg = self.config
+        orb = cv2.ORB_create(nfeatures=cfg.relocalize_features, fastThreshold=5, edgeThreshold=15, patchSize=15)
+        dilated = cv2.dilate(mask.astype(np.uint8), np.ones((3, 3), np.uint8))
+        keypoints, descriptors = orb.detectAndCompute(image, dilated * 255)
+        if descriptors is None or len(keypoints) < cfg.relocalize_min_inliers:
+            return None
+        uv = np.array([k.pt for k in keypoints], np.float32)
+        z = _sample_patch(d0, uv, cfg.depth_patch_px)
+        ok = z > 0
+        if ok.sum() < cfg.relocalize_min_inliers:
+            return None
+        return uv[ok], descriptors[ok], back_project(uv[ok], z[ok], obs.intrinsics, obs.X_WC)
+
+    def _relocalize(self, image: NDArray[np.uint8], depth_t: NDArray[np.float32], obs: Observation,
+                    reference: tuple[NDArray[np.float32], NDArray[np.uint8], F],
+                    rng: np.random.Generator) -> tuple[F, NDArray[np.float32], F, float] | None:
+        """Find the lost object anywhere in the frame: ORB matches (ratio test) of its frame-0
+        keypoints, lifted with this frame's depth, and a 3-D RANSAC rigid fit refined on pixels
+        and depth. Returns ``(X, pixels, reference points, score)`` with at least
+        ``relocalize_min_inliers`` inliers, else None."""
+        cfg = self.config
+        _, ref_desc, ref_P = reference
+        orb = cv2.ORB_create(nfeatures=4 * cfg.relocalize_features, fastThreshold=5, edgeThreshold=15, patchSize=15)
+        keypoints, descriptors = orb.detectAndCompute(image, None)
+        if descriptors is None or len(keypoints) < cfg.relocalize_min_inliers:
+            return None
+        pairs = cv2.BFMatcher(cv2.NORM_HAMMING).knnMatch(ref_desc, descriptors, k=2)
+        good = [m[0] for m in pairs if len(m) == 2 and m[0].distance < 0.8 * m[1].distance]
+        if len(good) < cfg.relocalize_min_inliers:
+            return None
+        uv = np.array([keypoints[m.trainIdx].pt for m in good], np.float32)
+        P = ref_P[[m.queryIdx for m in good]]
+        z = _sample_patch(depth_t, uv, cfg.depth_patch_px)
+        ok = z > 0
+        uv, P, z = uv[ok], P[ok], z[ok]
+        if len(uv) < cfg.relocalize_min_inliers:
+            return None
+        Q = back_project(uv, z, obs.intrinsics, obs.X_WC)
+        fit = ransac_rigid(P, Q, 4 * cfg.ransac_iterations, cfg.inlier_threshold_m, rng)
+        if fit is None or fit[1].sum() < cfg.relocalize_min_inliers:
+            return None
+        X, inl, rms = fit
+        sigma_z = np.maximum(1.25 * getattr(self, "_noise", 0.02) * z / (2 * cfg.depth_patch_px + 1), 1e-3)
+        X = refine_rgbd(X, P[inl], uv[inl].astype(float), z[inl], sigma_z[inl], obs.intrinsics, obs.X_WC, cfg.pixel_sigma_px)
+        moved = P @ X[:3, :3].T + X[:3, 3]
+        proj, _ = project(moved, obs.intrinsics, obs.X_WC)
+        inl = (np.linalg.norm(moved - Q, axis=1) < cfg.inlier_threshold_m) & (np.linalg.norm(proj - uv, axis=1) < cfg.reprojection_threshold_px)
+        if inl.sum() < cfg.relocalize_min_inliers:
+            return None
+        score = min(1.0, inl.sum() / len(ref_P)) * max(0.0, 1.0 - rms / cfg.inlier_threshold_m)
+        return X, uv[inl], P[inl], score
 
     def _fit(self, P0: F, pts: NDArray[np.float32], depth_t: NDArray[np.float32] | None, obs: Observation,
              rng: np.random.Generator, X_prev: F) -> tuple[F, NDArray[np.bool_], float] | None:
