@@ -50,7 +50,7 @@ class RigidFlowConfig(PluginConfig):
         default=0.5, gt=0, description="Std (px) of a tracked point's position in the joint pixel-and-depth refinement of each frame's fit.",
     )
     rotation_prior_rad: float = Field(
-        default=0.05, gt=0, description="Std (rad per axis) of the frame-to-frame rotation prior of the refinement: few points turn the object less.",
+        default=0.02, gt=0, description="Std (rad per axis) of the frame-to-frame rotation prior of the refinement: few points turn the object less.",
     )
     reprojection_threshold_px: float = Field(
         default=3.0, gt=0, description="Largest reprojection error (px) of a rigid-fit inlier (with depth, besides the 3-D threshold).",

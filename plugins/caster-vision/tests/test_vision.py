@@ -19,7 +19,16 @@ from caster_core.videofile import read_video
 from caster_vision.depth.video_depth import VideoDepthEstimator
 from caster_vision.evaluation import ScriptedCase, scripted_case, track_errors
 from caster_vision.specs import RIGID_FLOW, VIDEO_DEPTH, RigidFlowConfig, VideoDepthConfig
-from caster_vision.tracking.rigid_flow import RigidFlowTracker, align_depth, ransac_rigid, smooth_poses
+from caster_vision.tracking.rigid_flow import (
+    RigidFlowTracker,
+    align_depth,
+    fill_gaps,
+    project,
+    ransac_rigid,
+    reference_depth,
+    refine_rgbd,
+    smooth_poses,
+)
 
 TASK, SEED, SIZE, FRAMES = "block_in_basket", 0, (640, 480), 121
 POSITION_TOLERANCE_M = 0.02
@@ -182,10 +191,8 @@ def test_real_video_files_route(case: ScriptedCase, tmp_path) -> None:
 
 
 def test_few_points_update_translation_only() -> None:
-    """Below min_rotation_points inliers the rotation of the last motion is kept and only the
-    translation is refitted to the lifted points."""
-    from caster_vision.tracking.rigid_flow import _translation_only, project
-
+    """Below min_rotation_points inliers the fit keeps the last rotation (a tight rotation
+    prior) and refits the translation to the points' pixels and depths."""
     square = square_scene(seed=1)
     obs = square.observation
     X = pose_to_matrix([0.0, 0.0, 0.0, np.cos(0.1), 0.0, 0.0, np.sin(0.1)])
@@ -193,8 +200,96 @@ def test_few_points_update_translation_only() -> None:
     shift = np.array([0.02, -0.01, 0.0])
     Q = P0 @ X[:3, :3].T + shift
     uv, z = project(Q, obs.intrinsics, obs.X_WC)
-    depth = np.zeros(obs.depth.shape, np.float32)
-    depth[np.rint(uv[:, 1]).astype(int), np.rint(uv[:, 0]).astype(int)] = z
-    moved = _translation_only(X, P0, uv.astype(np.float32), depth, obs, 0)
-    np.testing.assert_array_equal(moved[:3, :3], X[:3, :3])
-    np.testing.assert_allclose(moved[:3, 3], shift, atol=0.01)
+    start = X.copy()
+    start[:3, :3] = np.eye(3)  # a wrong rotation from a 3-point fit ...
+    start[:3, 3] = 0.0
+    held = refine_rgbd(start, P0, uv, z, np.full(3, 0.005), obs.intrinsics, obs.X_WC, 0.5, X[:3, :3], 1e-4)
+    np.testing.assert_allclose(held[:3, :3], X[:3, :3], atol=1e-3)  # ... is replaced by the held one
+    np.testing.assert_allclose(held[:3, 3], shift, atol=0.002)
+
+
+def _camera() -> tuple[CameraIntrinsics, np.ndarray]:
+    K = CameraIntrinsics(580.0, 580.0, 320.0, 240.0, 640, 480)
+    X_WC = np.eye(4)
+    X_WC[:3, :3] = [[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]]  # looking along +x of W
+    X_WC[:3, 3] = [-0.8, 0.0, 0.1]
+    return K, X_WC
+
+
+def test_refine_rgbd_beats_kabsch_on_noisy_depth() -> None:
+    """Sharp pixels fix the rotation that 2 % depth noise leaves loose in a 3-D fit."""
+    K, X_WC = _camera()
+    rng = np.random.default_rng(4)
+    P = rng.uniform(-0.04, 0.04, size=(40, 3))
+    q = np.array([np.cos(0.2), 0.1, np.sin(0.2), 0.0])
+    X = pose_to_matrix([0.01, 0.02, -0.01, *(q / np.linalg.norm(q))])
+    moved = P @ X[:3, :3].T + X[:3, 3]
+    uv, z = project(moved, K, X_WC)
+    uv = uv + rng.normal(0.0, 0.3, uv.shape)
+    z_noisy = z * (1.0 + rng.normal(0.0, 0.01, z.shape))
+    from caster_vision.tracking.rigid_flow import back_project, kabsch
+
+    R_k, t_k = kabsch(P, back_project(uv, z_noisy, K, X_WC))
+    X_k = np.eye(4)
+    X_k[:3, :3], X_k[:3, 3] = R_k, t_k
+    refined = refine_rgbd(X_k, P, uv, z_noisy, 0.01 * z, K, X_WC, 0.3)
+
+    def angle(A: np.ndarray) -> float:
+        return float(np.degrees(np.arccos(np.clip((np.trace(A[:3, :3].T @ X[:3, :3]) - 1) / 2, -1, 1))))
+
+    assert angle(refined) < 0.5 * angle(X_k) and angle(refined) < 1.0
+    assert np.linalg.norm(refined[:3, 3] - X[:3, 3]) < 0.003
+
+
+def test_fill_gaps_interpolates_between_tracked_frames_and_holds_at_the_end() -> None:
+    motions = [np.eye(4) for _ in range(7)]
+    for t, x in ((0, 0.0), (1, 0.0), (5, 0.4)):
+        motions[t][0, 3] = x
+    visible = np.array([True, True, False, False, False, True, False])
+    motions[6] = motions[5].copy()
+    filled = fill_gaps(motions, visible)
+    np.testing.assert_allclose([m[0, 3] for m in filled], [0.0, 0.0, 0.1, 0.2, 0.3, 0.4, 0.4])
+
+
+def test_reference_depth_takes_the_observed_depth_where_it_agrees() -> None:
+    rng = np.random.default_rng(5)
+    observed = np.full((40, 50), 0.8, np.float32)
+    video = (observed * (1.0 + rng.normal(0.0, 0.02, observed.shape))).astype(np.float32)
+    video[10:20, 10:20] = 0.6  # the video's first frame shows something else there
+    out = reference_depth(observed, video, 0.05)
+    np.testing.assert_array_equal(out[25:], observed[25:])
+    np.testing.assert_array_equal(out[12:18, 12:18], video[12:18, 12:18])
+    np.testing.assert_array_equal(reference_depth(observed, None, 0.05), observed)
+
+
+def test_a_hinged_target_starts_at_its_initial_angle() -> None:
+    """close_lid: the lid starts open (its hinge's initial angle), not at the pose written in
+    the scene (angle 0)."""
+    small = scripted_case("close_lid", 1, 320, 240, 12, generator_config={"profile": "typical", "depth": "monocular"})
+    track = RigidFlowTracker().track(small.video, small.observation, small.task)["lid"]
+    position, rotation = track_errors(track, small.truth, "lid")
+    assert position[0] < 0.005 and np.degrees(rotation[0]) < 2.0
+    assert np.median(position) < 0.02
+
+
+def test_a_lost_object_is_found_again(case: ScriptedCase) -> None:
+    """The object jumps 40 px to the right during two blank frames: flow loses it and the
+    propagated mask misses it; the re-detection finds it at the new place."""
+    frames0, depth0 = case.video.frames[0], case.video.depth[0]
+    blank = np.zeros_like(frames0)
+    frames = np.stack([frames0] * 8 + [blank] * 2 + [np.roll(frames0, 40, axis=1)] * 8)
+    depth = np.stack([depth0] * 10 + [np.roll(depth0, 40, axis=1)] * 8)
+    video = Video(frames=frames, fps=case.video.fps, depth=depth)
+    target = case.task.targets[0]
+    obs = case.observation
+
+    def shift(config: RigidFlowConfig) -> tuple[np.ndarray, np.ndarray]:
+        track = RigidFlowTracker(config).track(video, obs, case.task)[target]
+        uv, _ = project(track.poses_W[[0, -1], :3], obs.intrinsics, obs.X_WC)
+        return uv[1] - uv[0], track.visibility
+
+    moved, visible = shift(RigidFlowConfig())
+    assert not visible[8:10].any() and visible[-4:].all()
+    assert abs(moved[0] - 40.0) < 3.0 and abs(moved[1]) < 3.0, moved
+    held, _ = shift(RigidFlowConfig(relocalize=False))
+    assert np.linalg.norm(held) < 5.0, held

@@ -323,20 +323,6 @@ def reference_depth(observed: NDArray[np.float32], video0: NDArray[np.float32] |
     return np.where(agree, observed, video0).astype(np.float32)
 
 
-def _translation_only(X: F, P0: F, pts: NDArray[np.float32], depth_t: NDArray[np.float32], obs: Observation,
-                      radius: int) -> F:
-    """``X`` with its rotation kept and its translation refitted (mean residual) to the points
-    ``pts`` lifted with ``depth_t``: used when too few points remain to trust a rotation."""
-    z = _sample_patch(depth_t, pts, radius)
-    known = z > 0
-    if not known.any():
-        return X
-    Q = back_project(pts[known], z[known], obs.intrinsics, obs.X_WC)
-    out = X.copy()
-    out[:3, 3] = np.mean(Q - P0[known] @ X[:3, :3].T, axis=0)
-    return out
-
-
 def _parabola(values: NDArray[np.floating]) -> float:
     """Sub-pixel offset in [-0.5, 0.5] of the minimum of three samples around the middle one
     (0 when not three or not a strict minimum)."""
@@ -501,7 +487,10 @@ class RigidFlowTracker:
                 pts, ok = self._lk(gray[t - 1], gray[t], pts)
                 pts, P0 = pts[ok], P0[ok]
             if len(pts) >= 3:
-                fitted = self._fit(P0, pts, depth[t] if depth is not None else None, obs, rng, X)
+                R_pred = X[:3, :3]
+                if t >= 3 and visible[t - 1] and visible[t - 2]:  # constant angular velocity
+                    R_pred = X[:3, :3] @ motions[-2][:3, :3].T @ X[:3, :3]
+                fitted = self._fit(P0, pts, depth[t] if depth is not None else None, obs, rng, X, R_pred)
             if fitted is not None:
                 X_new, keep, rms = fitted
                 threshold = cfg.inlier_threshold_m if depth is not None else cfg.pnp_threshold_px
@@ -579,10 +568,11 @@ class RigidFlowTracker:
         return X, uv[inl], P[inl], score
 
     def _fit(self, P0: F, pts: NDArray[np.float32], depth_t: NDArray[np.float32] | None, obs: Observation,
-             rng: np.random.Generator, X_prev: F) -> tuple[F, NDArray[np.bool_], float] | None:
+             rng: np.random.Generator, X_prev: F, R_pred: F) -> tuple[F, NDArray[np.bool_], float] | None:
         """Motion ``X`` (4x4, frame-0 world points -> frame-t world points), inlier mask over
         all points, and rms residual (m with depth, px with PnP). ``X_prev`` is the last
-        frame's motion (the rotation prior)."""
+        frame's motion (its rotation is held with few inliers), ``R_pred`` (3x3) the predicted
+        rotation the prior pulls toward."""
         cfg = self.config
         if depth_t is not None:
             z = _sample_patch(depth_t, pts, cfg.depth_patch_px)
@@ -604,7 +594,7 @@ class RigidFlowTracker:
             for _ in range(2):
                 sel = idx[inl]
                 X = refine_rgbd(X, P0[sel], pts[sel].astype(float), z[sel], sigma_z[sel], obs.intrinsics, obs.X_WC,
-                                cfg.pixel_sigma_px, X_prev[:3, :3], sigma_rad)
+                                cfg.pixel_sigma_px, X_prev[:3, :3] if hold else R_pred, sigma_rad)
                 res = np.linalg.norm(P0[valid] @ X[:3, :3].T + X[:3, 3] - Q, axis=1)
                 uv, _ = project(P0[valid] @ X[:3, :3].T + X[:3, 3], obs.intrinsics, obs.X_WC)
                 reproj = np.linalg.norm(uv - pts[valid], axis=1)
