@@ -8,7 +8,7 @@ task: banana_in_pan
 num_videos: 20
 transfer: {runs: 7, executions: 3, control_points: 12}
 stages:
-  simulator: {plugin: mujoco}
+  simulator: {plugin: mujoco, sleep: true}   # resting bodies sleep: 3-6x faster rollouts (docs/simulators/mujoco.md)
   video_generator: {plugin: scripted, profile: typical}
   validator: {plugin: predicate}
   tracker: {plugin: rigid_flow}
