@@ -84,6 +84,9 @@ class RigidFlowConfig(PluginConfig):
         default=0.25, gt=0, le=1,
         description="Fallback for featureless objects: largest normalised squared difference of a template match that counts as found.",
     )
+    template_search_px: int = Field(
+        default=24, ge=1, description="Fallback for featureless objects: search this many px around the last match (a tiny template matches clutter far away).",
+    )
     smoothing: float = Field(
         default=0.8, gt=0, le=1,
         description="Forward-backward exponential smoothing factor on position; 1 = off, smaller = smoother.",

@@ -4,24 +4,32 @@ Per object (frames: ``W`` world, ``C`` the static camera with OpenCV axes, pixel
 = (column, row)):
 
 1. First-frame mask from ``observation.segmentation`` + ``labels``; the object's first-frame
-   pose ``X_WO(0)`` is the task scene's initial pose (the observation shows the scene at rest).
+   pose ``X_WO(0)`` is its pose in the scene's initial state (``initial_poses``: hinged parts
+   at their initial angle), which the observation shows.
 2. Depth per frame: ``video.depth`` aligned to the observation's metric depth by one
    scale-and-shift ``a * d + b`` fitted over the static background of frame 0 (pixels outside
-   every object mask) with Huber-weighted iteratively reweighted least squares.
+   every object mask) with Huber-weighted iteratively reweighted least squares; the same
+   pixels give the estimator's relative noise.
 3. Corner features (``cv2.goodFeaturesToTrack``) inside the eroded mask of frame 0, lifted to
-   reference points ``P0`` in ``W`` with the frame-0 depth, ``intrinsics`` and ``X_WC``.
+   reference points ``P0`` in ``W`` with the observation's metric depth where it agrees with
+   the aligned video depth (else the video depth), ``intrinsics`` and ``X_WC``.
 4. Each frame: pyramidal LK forward and backward; points failing the forward-backward check
    are dropped. Points are lifted with that frame's depth to ``Q``; a 3-point Kabsch RANSAC
-   + inlier refit gives ``X_t`` with ``Q ~ X_t P0`` (translation only, rotation held, with
-   fewer than ``min_rotation_points`` inliers); outliers are dropped. Without video depth
-   the fit is PnP RANSAC on ``(P0, pixels)`` and confidence is scaled down.
+   gives ``X_t`` with ``Q ~ X_t P0``, refined by Gauss-Newton on the inliers' pixels and
+   depths (noise-weighted) with a rotation prior around the constant-angular-velocity
+   prediction (rotation held with fewer than ``min_rotation_points`` inliers); outliers are
+   dropped. Without video depth the fit is PnP RANSAC on ``(P0, pixels)`` and confidence is
+   scaled down.
 5. When fewer than ``reseed_ratio`` of the points remain, new corners are seeded inside the
    propagated mask (the frame-0 object cloud moved by the current ``X_t`` and projected),
    keeping only those whose depth agrees with the propagated depth (an occluding hand is
    nearer the camera and is rejected).
-6. ``X_WO(t) = X_t X_WO(0)``; a lost frame holds the last pose with confidence 0.
-   Confidence = inlier fraction x (1 - rms residual / threshold). Poses are smoothed by a
-   forward-backward exponential filter (SLERP on rotation).
+6. A frame without a fit searches the whole frame for the object (ORB matches of its frame-0
+   keypoints, 3-D RANSAC, the same refinement); lost runs between two tracked frames are
+   interpolated.
+7. ``X_WO(t) = X_t X_WO(0)``; a lost frame has confidence 0. Confidence = inlier fraction x
+   (1 - rms residual / threshold). Poses are smoothed by a forward-backward exponential
+   filter (SLERP on rotation).
 
 Objects with too few corners (tiny or featureless) fall back to a template match of the
 mask's bounding box (translation only, rotation held at the first-frame pose).
@@ -685,13 +693,21 @@ class RigidFlowTracker:
         visible[0], confidence[0] = True, 1.0
         X = np.eye(4)
         factor = 1.0 if depth is not None else cfg.no_depth_confidence
+        offset = np.zeros(2, int)  # (rows, columns) of the last match from the frame-0 box
+        h, w = bottom - top, right - left
         for t in range(1, T):
-            score = cv2.matchTemplate(np.ascontiguousarray(video.frames[t]), template, cv2.TM_SQDIFF_NORMED)
+            # search a window around the last match: a tiny template matches far-away clutter
+            r0 = int(np.clip(top + offset[0] - cfg.template_search_px, 0, H - h))
+            c0 = int(np.clip(left + offset[1] - cfg.template_search_px, 0, W - w))
+            r1 = int(min(H, top + offset[0] + h + cfg.template_search_px))
+            c1 = int(min(W, left + offset[1] + w + cfg.template_search_px))
+            score = cv2.matchTemplate(np.ascontiguousarray(video.frames[t, r0:r1, c0:c1]), template, cv2.TM_SQDIFF_NORMED)
             best = float(score.min())
             v, u = np.unravel_index(int(np.argmin(score)), score.shape)
             if best <= cfg.template_threshold:
-                di = v - top + _parabola(score[max(v - 1, 0):v + 2, u])
-                dj = u - left + _parabola(score[v, max(u - 1, 0):u + 2])
+                offset = np.array([r0 + v - top, c0 + u - left])
+                di = offset[0] + _parabola(score[max(v - 1, 0):v + 2, u])
+                dj = offset[1] + _parabola(score[v, max(u - 1, 0):u + 2])
                 i1 = np.clip(np.rint(ii + di).astype(int), 0, H - 1)
                 j1 = np.clip(np.rint(jj + dj).astype(int), 0, W - 1)
                 zs = depth[t][i1, j1] if depth is not None else d0[ii, jj]
