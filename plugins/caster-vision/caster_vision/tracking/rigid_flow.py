@@ -595,25 +595,37 @@ class RigidFlowTracker:
             idx = np.flatnonzero(valid)
             sigma_z = np.maximum(1.25 * getattr(self, "_noise", 0.02) * z / (2 * cfg.depth_patch_px + 1), 1e-3)
             hold = inl.sum() < cfg.min_rotation_points
-            if hold:
-                X = X.copy()
-                X[:3, :3] = X_prev[:3, :3]
+            if hold:  # the last rotation, and the translation that fits it best
+                X = X_prev.copy()
+                X[:3, 3] = np.mean(Q[inl] - P0[valid][inl] @ X[:3, :3].T, axis=0)
             sigma_rad = 1e-4 if hold else cfg.rotation_prior_rad
+
+            def residuals(M: F) -> tuple[F, F]:
+                moved = P0[valid] @ M[:3, :3].T + M[:3, 3]
+                uv, _ = project(moved, obs.intrinsics, obs.X_WC)
+                return np.linalg.norm(moved - Q, axis=1), np.linalg.norm(uv - pts[valid], axis=1)
+
+            start = X
+            start_rms = float(np.sqrt(np.mean(residuals(start)[0][inl] ** 2)))
             for _ in range(2):
                 sel = idx[inl]
                 X = refine_rgbd(X, P0[sel], pts[sel].astype(float), z[sel], sigma_z[sel], obs.intrinsics, obs.X_WC,
                                 cfg.pixel_sigma_px, X_prev[:3, :3] if hold else R_pred, sigma_rad)
-                res = np.linalg.norm(P0[valid] @ X[:3, :3].T + X[:3, 3] - Q, axis=1)
-                uv, _ = project(P0[valid] @ X[:3, :3].T + X[:3, 3], obs.intrinsics, obs.X_WC)
-                reproj = np.linalg.norm(uv - pts[valid], axis=1)
+                res, reproj = residuals(X)
+                if not np.all(np.isfinite(X)) or np.sqrt(np.mean(res[inl] ** 2)) > max(2.0 * start_rms, cfg.inlier_threshold_m):
+                    X = start  # the refinement ran away (few points, a bad start): keep the 3-D fit
+                    break
                 new = (res < cfg.inlier_threshold_m) & (reproj < cfg.reprojection_threshold_px)
                 if new.sum() < 3:
                     break
                 inl = new
+            res, _ = residuals(X)
+            inl = inl & (res < cfg.inlier_threshold_m)
+            if inl.sum() < 3:
+                return None
             keep = np.zeros(len(pts), bool)
             keep[idx[inl]] = True
-            res = np.linalg.norm(P0[keep] @ X[:3, :3].T + X[:3, 3] - back_project(pts[keep], z[keep], obs.intrinsics, obs.X_WC), axis=1)
-            return X, keep, float(np.sqrt(np.mean(res**2)))
+            return X, keep, float(np.sqrt(np.mean(res[inl] ** 2)))
         if len(pts) < 6:
             return None
         X_CW = np.linalg.inv(obs.X_WC)
