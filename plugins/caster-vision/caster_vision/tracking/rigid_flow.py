@@ -397,6 +397,7 @@ class RigidFlowTracker:
 
     def __init__(self, config: RigidFlowConfig | None = None) -> None:
         self.config = config or RigidFlowConfig()
+        self._noise = 0.02  # relative per-pixel noise of the aligned video depth (set per video)
 
     def _names(self, task: TaskSpec) -> list[str]:
         scene = list(task.scene.object_names())
@@ -565,7 +566,7 @@ class RigidFlowTracker:
         if fit is None or fit[1].sum() < cfg.relocalize_min_inliers:
             return None
         X, inl, rms = fit
-        sigma_z = np.maximum(1.25 * getattr(self, "_noise", 0.02) * z / (2 * cfg.depth_patch_px + 1), 1e-3)
+        sigma_z = np.maximum(1.25 * self._noise * z / (2 * cfg.depth_patch_px + 1), 1e-3)
         X = refine_rgbd(X, P[inl], uv[inl].astype(float), z[inl], sigma_z[inl], obs.intrinsics, obs.X_WC, cfg.pixel_sigma_px)
         moved = P @ X[:3, :3].T + X[:3, 3]
         proj, _ = project(moved, obs.intrinsics, obs.X_WC)
@@ -593,7 +594,7 @@ class RigidFlowTracker:
                 return None
             X, inl, rms = fit
             idx = np.flatnonzero(valid)
-            sigma_z = np.maximum(1.25 * getattr(self, "_noise", 0.02) * z / (2 * cfg.depth_patch_px + 1), 1e-3)
+            sigma_z = np.maximum(1.25 * self._noise * z / (2 * cfg.depth_patch_px + 1), 1e-3)
             hold = inl.sum() < cfg.min_rotation_points
             if hold:  # the last rotation, and the translation that fits it best
                 X = X_prev.copy()
