@@ -43,7 +43,7 @@ class RigidFlowConfig(PluginConfig):
     )
     min_inliers: int = Field(default=4, ge=3, description="Fewest rigid-fit inliers for a frame to count as tracked (visible).")
     min_rotation_points: int = Field(
-        default=20, ge=3,
+        default=30, ge=3,
         description="With fewer rigid-fit inliers than this, only the translation is updated (rotation held): few points give a biased rotation.",
     )
     pixel_sigma_px: float = Field(
