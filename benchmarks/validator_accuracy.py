@@ -30,12 +30,9 @@ from typing import Any
 import numpy as np
 
 from caster_core.plugin import Kind
-from caster_core.predicates import evaluate
 from caster_core.registry import Registry
 from caster_core.tasks import resolve_task, task_names
 from caster_core.types import ObjectTrack
-from caster_validators.predicate import held_from
-from caster_validators.slack import loosen
 
 WIDTH, HEIGHT = 640, 480
 GENERATOR = {"profile": "typical", "depth": "monocular"}
@@ -44,15 +41,6 @@ GENERATOR = {"profile": "typical", "depth": "monocular"}
 def _sized(task: Any) -> Any:
     cameras = [c.model_copy(update={"width": WIDTH, "height": HEIGHT}) for c in task.scene.cameras]
     return task.model_copy(update={"scene": task.scene.model_copy(update={"cameras": tuple(cameras)})})
-
-
-def _judge(task: Any, names: tuple[str, ...], poses: np.ndarray, window: int, config: Any) -> bool:
-    """The validator's rule (slack, window, threshold) on poses ``(T, M, 7)`` of every object."""
-    T = poses.shape[0]
-    rows = held_from(poses, list(range(T - window, T)))
-    predicate = loosen(task.success, config.slack_m, config.slack_deg)
-    report = evaluate(predicate, task, names, rows, np.zeros((window, len(names))))
-    return float(report.passed.mean()) >= config.threshold
 
 
 def run_task(name: str, seeds: int) -> dict[str, Any]:
@@ -74,7 +62,6 @@ def run_task(name: str, seeds: int) -> dict[str, Any]:
         started = time.perf_counter()
         verdict = validator.validate(video, task, observation)
         seconds["validate"] += time.perf_counter() - started
-        window = max(1, min(video.num_frames, round(config.window_s * video.fps) + 1))
         T = truth.num_frames
         true_tracks = {  # the objects rigid_flow follows by default: the targets
             n: ObjectTrack(poses_W=truth.object_poses[:, truth.object_names.index(n)], visibility=np.ones(T, bool),
@@ -87,7 +74,7 @@ def run_task(name: str, seeds: int) -> dict[str, Any]:
         rows.append({
             "seed": seed, "positive": not truth.wrong_goal, "kept": verdict.passed, "score": verdict.score,
             "oracle": oracle.passed,
-            "truth": _judge(task, names, truth.object_poses[:, order], window, config),
+            "truth": validator.score_motion(task, names, truth.object_poses[:, order], video.fps)[0] >= config.threshold,
             "reason": verdict.reasons[1] if not verdict.passed and len(verdict.reasons) > 1 else "",
         })
     return {"task": name, "rows": rows, "seconds": seconds}

@@ -66,7 +66,7 @@ from caster_core.scene import (
     initial_poses,
 )
 from caster_core.shapes import GeomPart, object_parts, part_aabb, penetration_depth, place_parts, table_part
-from caster_core.trajectory import TrajectoryParameterization
+from caster_core.trajectory import TrajectoryParameterization, as_pose
 
 __all__ = [
     "FINGER_CLEARANCE_M",
@@ -356,16 +356,6 @@ def _bounding_box(parts: Sequence[GeomPart]) -> tuple[F, F]:
     return 0.5 * (lower + upper), 0.5 * (upper - lower)
 
 
-def _as_pose7(X: ArrayLike, name: str) -> F:
-    X = np.asarray(X, dtype=np.float64)
-    if X.shape == (4, 4):
-        X = matrix_to_pose(X)
-    if X.shape != (7,) or not np.all(np.isfinite(X)) or np.linalg.norm(X[3:]) < 1e-9:
-        raise BadInputError(f"{name} must be one finite pose (7,) or 4x4 matrix, got shape {X.shape}",
-                            "[x, y, z, qw, qx, qy, qz] with a non-zero quaternion")
-    return np.concatenate([X[:3], X[3:] / np.linalg.norm(X[3:])])
-
-
 def grasp_candidates(
     obj: ObjectSpec,
     X_WO: ArrayLike | None = None,
@@ -395,7 +385,7 @@ def grasp_candidates(
     containers) use the bounding box of their convex parts. Ties keep a fixed order, so the
     result is deterministic.
     """
-    pose = _as_pose7(obj.pose if X_WO is None else X_WO, "X_WO")
+    pose = as_pose(obj.pose if X_WO is None else X_WO, "X_WO")
     R_WO = quat_to_matrix(pose[3:])
     up_O = R_WO.T @ np.array([0.0, 0.0, 1.0])
     usable = float(max_opening_m) - 2.0 * FINGER_CLEARANCE_M
@@ -685,7 +675,7 @@ def choose_grasp(
     err_rad = np.zeros(N)
     wrist = np.zeros(N)
     if kinematics is not None:
-        X_WB = _as_pose7(scene.robot.base_pose, "scene.robot.base_pose")
+        X_WB = as_pose(scene.robot.base_pose, "scene.robot.base_pose")
         q0 = kinematics.home if q_start is None else np.asarray(q_start, dtype=np.float64)
         X_BT = compose_poses(invert_pose(X_WB)[None, None], waypoints)
         ik = kinematics.solve_ik_batch(X_BT, q0, tolerance_m=ik_tolerance_m, tolerance_rad=ik_tolerance_rad)

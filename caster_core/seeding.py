@@ -54,7 +54,13 @@ from caster_core.grasps import GraspChoice, choose_grasp
 from caster_core.kinematics import RobotKinematics
 from caster_core.scene import SceneSpec, initial_poses
 from caster_core.shapes import object_aabb
-from caster_core.trajectory import GripperSchedule, JointPlan, TrajectoryParameterization, fit_spline
+from caster_core.trajectory import (
+    GripperSchedule,
+    JointPlan,
+    TrajectoryParameterization,
+    fit_spline,
+    nearest_equivalent,
+)
 from caster_core.types import ObjectTrack
 
 __all__ = [
@@ -126,13 +132,7 @@ def _unwrap(rotvecs: F) -> F:
     (same axis, angle + 2 pi m) nearest its predecessor."""
     out = rotvecs.copy()
     for n in range(1, out.shape[0]):
-        v = out[n]
-        angle = float(np.linalg.norm(v))
-        if angle < 1e-12:
-            continue
-        axis = v / angle
-        turns = round((float(np.dot(out[n - 1], axis)) - angle) / (2.0 * math.pi))
-        out[n] = axis * (angle + 2.0 * math.pi * turns)
+        out[n] = nearest_equivalent(out[n], out[n - 1])
     return out
 
 

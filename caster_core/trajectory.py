@@ -42,8 +42,10 @@ __all__ = [
     "GripperSchedule",
     "JointPlan",
     "TrajectoryParameterization",
+    "as_pose",
     "fit_spline",
     "grasp_transform",
+    "nearest_equivalent",
     "retarget",
     "spline_basis",
 ]
@@ -58,7 +60,7 @@ TOP_DOWN_ROTVEC: tuple[float, float, float] = (math.pi, 0.0, 0.0)
 # --- rotation vectors ----------------------------------------------------------------------
 
 
-def _nearest_equivalent(rotvec: F, reference: F) -> F:
+def nearest_equivalent(rotvec: F, reference: F) -> F:
     """Among the rotation vectors equal as rotations to ``rotvec`` ``(..., 3)`` (the same axis,
     angle plus a multiple of 2 pi), the one closest to ``reference`` ``(..., 3)``."""
     angle = np.linalg.norm(rotvec, axis=-1, keepdims=True)
@@ -79,7 +81,7 @@ def _relative_rotvecs(base_quat: F, quats: F) -> F:
     out = np.empty_like(rel)
     out[..., 0, :] = rel[..., 0, :]
     for n in range(1, rel.shape[-2]):
-        out[..., n, :] = _nearest_equivalent(rel[..., n, :], out[..., n - 1, :])
+        out[..., n, :] = nearest_equivalent(rel[..., n, :], out[..., n - 1, :])
     return out
 
 
@@ -183,7 +185,7 @@ class EESpline:
             raise BadInputError(f"X_WT must be (P, 7) poses, got shape {poses.shape}", "one [x, y, z, qw, qx, qy, qz] row per control point")
         rotvecs = rotvec_from_quat(poses[:, 3:])
         for k in range(1, rotvecs.shape[0]):
-            rotvecs[k] = _nearest_equivalent(rotvecs[k], rotvecs[k - 1])
+            rotvecs[k] = nearest_equivalent(rotvecs[k], rotvecs[k - 1])
         return cls(np.concatenate([poses[:, :3], rotvecs], axis=1), duration_s)
 
     @property
@@ -261,7 +263,7 @@ def fit_spline(
         base = normalize_quat(control_quats[0])
     rotvecs = rotvec_from_quat(control_quats)
     for k in range(1, rotvecs.shape[0]):
-        rotvecs[k] = _nearest_equivalent(rotvecs[k], rotvecs[k - 1])
+        rotvecs[k] = nearest_equivalent(rotvecs[k], rotvecs[k - 1])
     return EESpline(np.concatenate([positions, rotvecs], axis=1), duration)
 
 
@@ -313,14 +315,16 @@ def _gripper_command(times: F, close_s: F, open_s: F, ramp_s: float) -> F:
 # --- object tracks and grasps --------------------------------------------------------------
 
 
-def _as_pose(X: ArrayLike, name: str) -> F:
+def as_pose(X: ArrayLike, name: str) -> F:
+    """One pose ``(7,)`` with a unit quaternion from a ``(7,)`` pose or a 4x4 matrix; a
+    :class:`BadInputError` naming ``name`` otherwise."""
     X = np.asarray(X, dtype=np.float64)
     if X.shape == (4, 4):
         X = matrix_to_pose(X)
     if X.shape != (7,) or not np.all(np.isfinite(X)) or np.linalg.norm(X[3:]) < 1e-9:
         raise BadInputError(f"{name} must be one finite pose (7,) or 4x4 matrix, got shape {X.shape}",
                             "[x, y, z, qw, qx, qy, qz] with a non-zero quaternion")
-    return X
+    return np.concatenate([X[:3], X[3:] / np.linalg.norm(X[3:])])
 
 
 def retarget(X_WO: ArrayLike, X_OT: ArrayLike) -> F:
@@ -330,13 +334,13 @@ def retarget(X_WO: ArrayLike, X_OT: ArrayLike) -> F:
     track = np.asarray(X_WO, dtype=np.float64)
     if track.ndim != 2 or track.shape[1] != 7 or not np.all(np.isfinite(track)):
         raise BadInputError(f"X_WO must be a finite (T, 7) track, got shape {track.shape}", "one object pose per frame")
-    return compose_poses(track, _as_pose(X_OT, "X_OT")[None])
+    return compose_poses(track, as_pose(X_OT, "X_OT")[None])
 
 
 def grasp_transform(X_WO: ArrayLike, X_WT: ArrayLike) -> F:
     """The grasp ``X_OT = inv(X_WO) * X_WT`` ``(7,)``: where the TCP is in the object frame,
     from one object pose and one TCP pose (each ``(7,)`` or 4x4) at the same instant."""
-    return compose_poses(invert_pose(_as_pose(X_WO, "X_WO")), _as_pose(X_WT, "X_WT"))
+    return compose_poses(invert_pose(as_pose(X_WO, "X_WO")), as_pose(X_WT, "X_WT"))
 
 
 # --- the decision vector -------------------------------------------------------------------
@@ -555,7 +559,7 @@ class TrajectoryParameterization:
                                 f"{self.num_control_points}", "refit it with fit_spline(..., num_control_points=P)")
         quats = quat_multiply(quat_from_rotvec(spline.control_points[:, 3:]), quat_conjugate(self._reference_quat())[None])
         centre = 0.5 * (np.array(self.rotation_lower) + np.array(self.rotation_upper))
-        rho = _nearest_equivalent(rotvec_from_quat(quats), np.broadcast_to(centre, quats.shape[:-1] + (3,)))
+        rho = nearest_equivalent(rotvec_from_quat(quats), np.broadcast_to(centre, quats.shape[:-1] + (3,)))
         close = self.close_bounds_s[1] if math.isinf(schedule.close_s) else schedule.close_s
         open_ = self.open_bounds_s[1] if math.isinf(schedule.open_s) else schedule.open_s
         return np.concatenate([np.concatenate([spline.control_points[:, :3], rho], axis=1).ravel(), [close, open_]])
@@ -596,7 +600,7 @@ class TrajectoryParameterization:
         jump to another arm configuration mid-path)."""
         v = self._check_vectors(vectors)
         X_WT = self.tcp_paths(v)
-        X_BW = invert_pose(_as_pose(X_WB, "X_WB"))
+        X_BW = invert_pose(as_pose(X_WB, "X_WB"))
         X_BT = compose_poses(X_BW[None, None], X_WT)
         ik = kinematics.solve_ik_batch(X_BT, q_start, **ik_options)
         return JointPlan(

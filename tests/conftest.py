@@ -1,4 +1,5 @@
-"""Shared test helpers: an installed-looking distribution made on the fly."""
+"""Shared test helpers: an installed-looking distribution made on the fly, and the registry of
+the installed plugins plus the fakes that the optimizer-stage and bench tests run on."""
 
 from __future__ import annotations
 
@@ -47,3 +48,16 @@ def broken_distribution(tmp_path: Path) -> Path:
         {"caster.optimizers": {"exploding": "caster_broken_demo:SPEC"}},
         {"caster_broken_demo": 'raise RuntimeError("this plugin is broken on purpose")\n'},
     )
+
+
+@pytest.fixture(scope="session")
+def twin_registry():  # noqa: ANN201 - a caster_core.registry.Registry
+    """Installed plugins plus the fakes; skips when the real twin or optimizers are missing."""
+    from caster_core.registry import Registry
+    from caster_core.testing.fakes import fake_specs
+
+    registry = Registry.discover().merged(Registry.from_specs(fake_specs()))
+    for kind, name in (("simulator", "mujoco"), ("optimizer", "cem"), ("optimizer", "replay")):
+        if name not in registry.names(kind):
+            pytest.skip(f"needs the {kind} plugin '{name}' (pip install -r requirements-dev.txt)")
+    return registry

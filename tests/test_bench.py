@@ -28,12 +28,8 @@ COPIED = ("video_generator", "validator", "tracker")
 
 
 @pytest.fixture(scope="module")
-def registry() -> Registry:
-    registry = Registry.discover().merged(Registry.from_specs(fake_specs()))
-    for kind, name in (("simulator", "mujoco"), ("optimizer", "cem"), ("optimizer", "replay")):
-        if name not in registry.names(kind):
-            pytest.skip(f"needs the {kind} plugin '{name}' (pip install -r requirements-dev.txt)")
-    return registry
+def registry(twin_registry: Registry) -> Registry:
+    return twin_registry
 
 
 def method_spec(name: str) -> dict[str, Any]:

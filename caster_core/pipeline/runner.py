@@ -395,7 +395,14 @@ class _Run:
                 and task.scene.cameras):
             return
         r, best = min(executed, key=lambda rx: (not rx[1]["success"], rx[1]["cost"]))
-        trajectory = read_trajectory(self.run_dir / stage / f"run_{r:03d}_exec_{best['execution']}")
+        stem = self.run_dir / stage / f"run_{r:03d}_exec_{best['execution']}"
+        provenance = {"run": r, "execution": best["execution"], "success": best["success"], "cost": best["cost"],
+                      "world": "evaluation world of that execution", "trajectory_sha256": file_hash(stem.with_suffix(".npz"))}
+        done = self.run_dir / stage / "best_rollout.json"
+        if done.is_file() and (self.run_dir / stage / "best_rollout.mp4").is_file() and \
+                read_json(done).get("provenance") == provenance:
+            return  # a resumed run: this very trajectory is rendered already
+        trajectory = read_trajectory(stem)
         world = perturb_scene(task.scene, tr.evaluation_world_seed(self.spec.seed, r, best["execution"]),
                               self.spec.transfer.evaluation_world)
         simulator = ctx.new_simulator()
@@ -403,8 +410,6 @@ class _Run:
         if callable(render):
             simulator.load(world)
             frames = render(trajectory.joint_positions, trajectory.gripper_commands, task.clock.fps, task.scene.cameras[0].name)
-            provenance = {"run": r, "execution": best["execution"], "success": best["success"], "cost": best["cost"],
-                          "world": "evaluation world of that execution"}
             artifacts.save_video(self.run_dir / stage, "best_rollout", Video(frames=frames, fps=task.clock.fps, provenance=provenance))
 
     def _summary(self, result: RunResult, duration_s: float) -> dict[str, Any]:

@@ -18,19 +18,14 @@ from caster_core.pipeline.rundir import read_json
 from caster_core.pipeline.runner import RunResult, run_pipeline
 from caster_core.pipeline.spec import load_pipeline
 from caster_core.registry import Registry
-from caster_core.testing.fakes import fake_specs
 from caster_core.trajectoryfile import read_trajectory
 
 ROOT = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture(scope="module")
-def registry() -> Registry:
-    registry = Registry.discover().merged(Registry.from_specs(fake_specs()))
-    for kind, name in (("simulator", "mujoco"), ("optimizer", "cem"), ("optimizer", "replay")):
-        if name not in registry.names(kind):
-            pytest.skip(f"needs the {kind} plugin '{name}' (pip install -r requirements-dev.txt)")
-    return registry
+def registry(twin_registry: Registry) -> Registry:
+    return twin_registry
 
 
 def spec(folder: Path, optimizer: dict[str, Any], runs: int = 3, num_videos: int = 2) -> Path:

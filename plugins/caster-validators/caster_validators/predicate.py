@@ -97,22 +97,31 @@ class PredicateValidator:
         """The verdict on object tracks (name -> track of ``num_frames`` frames at ``fps``):
         steps 2 and 3 of the module docstring. :meth:`validate` calls it on the tracker's
         output; benchmarks call it on true tracks to separate tracking errors from the rule's."""
-        if task.success is None:
-            raise BadInputError(f"validator 'predicate': task '{task.name}' has no success predicate",
-                                "give the task a `success:` predicate (docs/tasks.md)")
-        T = num_frames
-        names, poses = replay_poses(task, tracks, T, self.config.min_confidence, math.radians(self.config.spill_tilt_deg))
-        window = max(1, min(T, round(self.config.window_s * fps) + 1))
-        predicate = loosen(task.success, self.config.slack_m, self.config.slack_deg)
-        report = evaluate(predicate, task, names, held_from(poses, range(T - window, T)), np.zeros((window, len(names))))
-        held = int(report.passed.sum())
-        score = held / window
+        names, poses = replay_poses(task, tracks, num_frames, self.config.min_confidence,
+                                    math.radians(self.config.spill_tilt_deg))
+        score, reasons = self.score_motion(task, names, poses, fps)
         passed = score >= self.config.threshold
-        reasons = [f"the success predicate holds at {held} of the last {window} frames"]
-        if not report.passed[-1]:
-            reasons.append(f"at the last frame: {report.explain(window - 1)}")
         for name, track in sorted(tracks.items()):
             reasons.append(f"'{name}' tracked in {float(np.mean(track.visibility)):.0%} of frames, "
                            f"mean confidence {float(np.mean(track.confidence)):.2f}")
         reasons.append(f"score {score:.3f} {'>=' if passed else '<'} threshold {self.config.threshold}")
         return Verdict(score=float(score), passed=bool(passed), reasons=tuple(reasons))
+
+    def score_motion(self, task: TaskSpec, object_names: Sequence[str], poses: NDArray[np.float64],
+                     fps: float) -> tuple[float, list[str]]:
+        """Step 3 of the module docstring on the motion of every object, poses ``(T, M, 7)``
+        in ``W`` of ``object_names``: the score and its reasons. Benchmarks call it on true
+        poses, particles included, to judge the rule without tracking or the pouring model."""
+        if task.success is None:
+            raise BadInputError(f"validator 'predicate': task '{task.name}' has no success predicate",
+                                "give the task a `success:` predicate (docs/tasks.md)")
+        T = poses.shape[0]
+        window = max(1, min(T, round(self.config.window_s * fps) + 1))
+        predicate = loosen(task.success, self.config.slack_m, self.config.slack_deg)
+        rows = held_from(poses, range(T - window, T))
+        report = evaluate(predicate, task, object_names, rows, np.zeros((window, len(object_names))))
+        held = int(report.passed.sum())
+        reasons = [f"the success predicate holds at {held} of the last {window} frames"]
+        if not report.passed[-1]:
+            reasons.append(f"at the last frame: {report.explain(window - 1)}")
+        return held / window, reasons
