@@ -1,0 +1,371 @@
+"""A Bullet physics world built from a :class:`~caster_pybullet.plan.ScenePlan` in one client.
+
+The robot is the robot description's URDF (the file the Pinocchio kinematics read) with its
+visual elements removed, loaded with the URDF's inertias (``URDF_USE_INERTIA_FROM_FILE``); its
+collision meshes become convex hulls. Bullet ignores URDF ``<mimic>`` tags, so a gear
+constraint (``JOINT_GEAR``, ratio -1) couples the two finger joints; both fingers are driven
+by position motors with half of ``gripper_force_n`` each. The arm joints are driven by
+Bullet's position motors (``position_gain``, ``velocity_gain``, force up to the URDF effort).
+The robot does not collide with itself. The table is a 4 cm static box whose top is the table
+rectangle, the floor a plane 0.75 m below it. Objects are the plan's multibodies; a hinge's
+damping is Bullet's joint damping, its dry friction a velocity motor holding speed 0 with at
+most that torque, its range Bullet's joint limits.
+
+Frames and quaternions: caster poses are ``[x, y, z, qw, qx, qy, qz]``; Bullet takes and
+gives ``[qx, qy, qz, qw]``. Bullet reports a base at its inertial frame, so an object's pose
+is ``X_WI * inv(X_LI) * X_LO``.
+
+State. :meth:`PhysicsWorld.state` is a flat float vector: the robot's arm and finger joint
+positions then velocities, then for each movable body its base inertial pose (position,
+Bullet quaternion) and twist, then every hinge's angle and rate. :meth:`set_state` puts one
+back; together with a fresh build (:meth:`build`) it fixes everything the next steps depend on.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import re
+import tempfile
+from functools import cache
+from pathlib import Path
+
+import numpy as np
+import pybullet as pb
+from numpy.typing import NDArray
+
+from caster_core.errors import BadInputError
+from caster_core.geometry import compose_poses, invert_pose, normalize_quat
+from caster_core.robots import RobotDescription
+from caster_pybullet.plan import BodyPlan, LinkPlan, PartPlan, ScenePlan
+from caster_pybullet.specs import PybulletConfig
+
+F = NDArray[np.float64]
+
+TABLE_THICKNESS_M = 0.04
+FLOOR_BELOW_TABLE_M = 0.75
+GEAR_MAX_FORCE_N = 200.0
+GRAVITY = (0.0, 0.0, -9.81)
+
+
+def to_bullet(q_wxyz: F) -> list[float]:
+    """A caster quaternion ``[qw, qx, qy, qz]`` as Bullet's ``[qx, qy, qz, qw]``."""
+    q = np.asarray(q_wxyz, float)
+    return [float(q[1]), float(q[2]), float(q[3]), float(q[0])]
+
+
+def from_bullet(q_xyzw: F) -> F:
+    """Bullet quaternions ``(..., 4)`` ``[qx, qy, qz, qw]`` as caster's ``[qw, qx, qy, qz]``."""
+    q = np.asarray(q_xyzw, float)
+    return np.concatenate([q[..., 3:4], q[..., :3]], axis=-1)
+
+
+def pose_from_bullet(position: object, orientation: object) -> F:
+    """A caster pose ``(7,)`` from Bullet's position and quaternion."""
+    return np.concatenate([np.asarray(position, float), from_bullet(np.asarray(orientation, float))])
+
+
+@cache
+def cache_dir() -> Path:
+    """This process's folder for generated URDF and OBJ files (removed at exit by the OS's tmp policy)."""
+    return Path(tempfile.mkdtemp(prefix=f"caster-pybullet-{os.getpid()}-"))
+
+
+@cache
+def robot_urdf(robot: RobotDescription) -> str:
+    """Path of the robot's URDF with absolute mesh paths and no visual elements."""
+    text = re.sub(r"<visual\b.*?</visual>", "", robot.urdf_text(), flags=re.S)
+    path = cache_dir() / f"{robot.name}.urdf"
+    path.write_text(text, encoding="utf-8")
+    return str(path)
+
+
+def hull_obj(vertices: F) -> str:
+    """Path of an OBJ file of the convex hull of ``vertices`` ``(N, 3)`` (faces included, so
+    renderers can draw it); one file per distinct hull."""
+    from caster_core.meshes import _coal_hull, _unique_rows
+
+    points = np.ascontiguousarray(vertices, dtype=np.float64)
+    path = cache_dir() / f"hull-{hashlib.sha1(points.tobytes()).hexdigest()[:20]}.obj"
+    if not path.exists():
+        hull = _coal_hull(_unique_rows(points))
+        hull_points = np.asarray(hull.points(), float)
+        centre = hull_points.mean(axis=0)
+        lines = [f"v {x:.9g} {y:.9g} {z:.9g}" for x, y, z in hull_points]
+        for i in range(hull.num_polygons):
+            tri = hull.polygons(i)
+            a, b, c = int(tri[0]), int(tri[1]), int(tri[2])
+            normal = np.cross(hull_points[b] - hull_points[a], hull_points[c] - hull_points[a])
+            if normal @ (hull_points[a] - centre) < 0:  # outward winding
+                b, c = c, b
+            lines.append(f"f {a + 1} {b + 1} {c + 1}")
+        tmp = path.with_suffix(f".{os.getpid()}.tmp")
+        tmp.write_text("\n".join(lines) + "\n", encoding="utf-8")
+        tmp.replace(path)
+    return str(path)
+
+
+def shape_arrays(parts: tuple[PartPlan, ...]) -> dict[str, list]:
+    """Keyword arrays of ``createCollisionShapeArray`` / ``createVisualShapeArray`` for parts."""
+    types, half, radii, lengths, files, frames_p, frames_q = [], [], [], [], [], [], []
+    for part in parts:
+        s = part.size
+        h, r, length, file = [0.0, 0.0, 0.0], 0.0, 0.0, ""
+        if part.kind == "box":
+            kind, h = pb.GEOM_BOX, [0.5 * v for v in s]
+        elif part.kind == "cylinder":
+            kind, r, length = pb.GEOM_CYLINDER, s[0], s[1]
+        elif part.kind == "capsule":
+            kind, r, length = pb.GEOM_CAPSULE, s[0], s[1]
+        elif part.kind == "sphere":
+            kind, r = pb.GEOM_SPHERE, s[0]
+        elif part.kind == "mesh":
+            kind, file = pb.GEOM_MESH, hull_obj(part.vertices)
+        else:
+            raise BadInputError(f"the pybullet twin has no geometry part of kind '{part.kind}'")
+        types.append(kind)
+        half.append(h)
+        radii.append(r)
+        lengths.append(length)
+        files.append(file)
+        frames_p.append([float(v) for v in part.X_LP[:3]])
+        frames_q.append(to_bullet(normalize_quat(part.X_LP[3:])))
+    return {"shapeTypes": types, "halfExtents": half, "radii": radii, "lengths": lengths, "fileNames": files,
+            "meshScales": [[1.0, 1.0, 1.0]] * len(parts)}, frames_p, frames_q
+
+
+def collision_shape(client: int, parts: tuple[PartPlan, ...]) -> int:
+    arrays, frames_p, frames_q = shape_arrays(parts)
+    shape = pb.createCollisionShapeArray(**arrays, collisionFramePositions=frames_p, collisionFrameOrientations=frames_q,
+                                         physicsClientId=client)
+    if shape < 0:
+        raise BadInputError("pybullet could not build an object's collision shape", "check the object's geometry")
+    return shape
+
+
+class PhysicsWorld:
+    """A Bullet world of one plan in one client (see the module docstring)."""
+
+    def __init__(self, client: int, plan: ScenePlan, config: PybulletConfig) -> None:
+        self.client = client
+        self.plan = plan
+        self.config = config
+        robot = plan.robot
+        self.num_joints = robot.num_joints
+        self.build()
+        self.lower = np.array([self._joint_info[n][8] for n in robot.arm_joints])
+        self.upper = np.array([self._joint_info[n][9] for n in robot.arm_joints])
+        self.effort = np.array([self._joint_info[n][10] for n in robot.arm_joints])
+
+    # --- building ----------------------------------------------------------------------------
+
+    def build(self) -> None:
+        """(Re)build the world from scratch: a fresh simulation, so nothing of an earlier
+        rollout (contact caches, pair order) survives."""
+        c, plan, config = self.client, self.plan, self.config
+        pb.resetSimulation(physicsClientId=c)
+        pb.setGravity(*GRAVITY, physicsClientId=c)
+        pb.setPhysicsEngineParameter(fixedTimeStep=config.timestep_s, numSolverIterations=config.solver_iterations,
+                                     numSubSteps=0, deterministicOverlappingPairs=1, physicsClientId=c)
+        robot = plan.robot
+        self.robot = pb.loadURDF(robot_urdf(robot), basePosition=list(plan.X_WB[:3]),
+                                 baseOrientation=to_bullet(normalize_quat(plan.X_WB[3:])), useFixedBase=True,
+                                 flags=pb.URDF_USE_INERTIA_FROM_FILE, physicsClientId=c)
+        self._joint_info = {}
+        links = {}
+        for j in range(pb.getNumJoints(self.robot, physicsClientId=c)):
+            info = pb.getJointInfo(self.robot, j, physicsClientId=c)
+            self._joint_info[info[1].decode()] = info
+            links[info[12].decode()] = j
+        missing = [n for n in (*robot.arm_joints, *robot.finger_joints) if n not in self._joint_info]
+        if missing or robot.tcp_frame not in links:
+            raise BadInputError(f"robot '{robot.name}': the URDF lacks {missing or [robot.tcp_frame]}")
+        self.arm = [int(self._joint_info[n][0]) for n in robot.arm_joints]
+        self.fingers = [int(self._joint_info[n][0]) for n in robot.finger_joints]
+        self.tcp_link = links[robot.tcp_frame]
+        self.robot_joints = self.arm + self.fingers
+        for j in range(pb.getNumJoints(self.robot, physicsClientId=c)):
+            pb.changeDynamics(self.robot, j, linearDamping=0.0, angularDamping=0.0, jointDamping=0.0, physicsClientId=c)
+        for finger in self.fingers:
+            pb.changeDynamics(self.robot, finger, lateralFriction=config.finger_friction, spinningFriction=0.001,
+                              frictionAnchor=1, physicsClientId=c)
+        gear = pb.createConstraint(self.robot, self.fingers[0], self.robot, self.fingers[1], pb.JOINT_GEAR, [1, 0, 0],
+                                   [0, 0, 0], [0, 0, 0], physicsClientId=c)
+        pb.changeConstraint(gear, gearRatio=-1, erp=0.1, maxForce=GEAR_MAX_FORCE_N, physicsClientId=c)
+
+        table_z = plan.table_height - 0.5 * TABLE_THICKNESS_M
+        table = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=[0.5 * plan.table_size[0], 0.5 * plan.table_size[1],
+                                                                  0.5 * TABLE_THICKNESS_M], physicsClientId=c)
+        self.table = pb.createMultiBody(0.0, table, -1, [plan.table_center[0], plan.table_center[1], table_z],
+                                        physicsClientId=c)
+        pb.changeDynamics(self.table, -1, lateralFriction=plan.table_friction, physicsClientId=c)
+        floor = pb.createCollisionShape(pb.GEOM_PLANE, physicsClientId=c)
+        self.floor = pb.createMultiBody(0.0, floor, -1, [0.0, 0.0, plan.table_height - FLOOR_BELOW_TABLE_M],
+                                        physicsClientId=c)
+        self.bodies = [self._add_body(body) for body in plan.bodies]
+        self._movable = [(self.bodies[b], link) for b, link in plan.movable]
+        self._link_plans = [plan.bodies[b].links[link] for b, link in plan.movable]
+        # every (body id, bullet link index) of an object -> its index in object_names
+        self.slot = {(self.bodies[b], link - 1): m for m, (b, link) in enumerate(plan.movable)}
+
+    def _add_body(self, body: BodyPlan) -> int:
+        c = self.client
+        base, links = body.links[0], body.links[1:]
+        shapes = [collision_shape(c, link.parts) for link in body.links]
+        kwargs = {}
+        if links:
+            kwargs = dict(
+                linkMasses=[link.mass_kg for link in links],
+                linkCollisionShapeIndices=shapes[1:],
+                linkVisualShapeIndices=[-1] * len(links),
+                linkPositions=[list(link.X_PL[:3]) for link in links],
+                linkOrientations=[to_bullet(link.X_PL[3:]) for link in links],
+                linkInertialFramePositions=[list(link.X_LI[:3]) for link in links],
+                linkInertialFrameOrientations=[to_bullet(link.X_LI[3:]) for link in links],
+                linkParentIndices=[int(link.parent) for link in links],
+                linkJointTypes=[pb.JOINT_REVOLUTE] * len(links),
+                linkJointAxis=[list(link.axis_L) for link in links],
+            )
+        uid = pb.createMultiBody(
+            baseMass=0.0 if body.fixed else base.mass_kg, baseCollisionShapeIndex=shapes[0], baseVisualShapeIndex=-1,
+            basePosition=list(body.X_WL[:3]), baseOrientation=to_bullet(normalize_quat(body.X_WL[3:])),
+            baseInertialFramePosition=list(base.X_LI[:3]), baseInertialFrameOrientation=to_bullet(base.X_LI[3:]),
+            physicsClientId=c, **kwargs,
+        )
+        for k, link in enumerate(body.links):
+            index = k - 1
+            dynamics = dict(lateralFriction=link.friction, spinningFriction=self.config.spinning_friction,
+                            rollingFriction=self.config.rolling_friction, linearDamping=0.0, angularDamping=0.0)
+            if not (body.fixed and index == -1):
+                dynamics["localInertiaDiagonal"] = [float(v) for v in link.inertia]
+            if index >= 0:
+                dynamics.update(jointDamping=link.damping, jointLowerLimit=link.range_rad[0],
+                                jointUpperLimit=link.range_rad[1])
+            pb.changeDynamics(uid, index, physicsClientId=c, **dynamics)
+            if index >= 0:
+                pb.setJointMotorControl2(uid, index, pb.VELOCITY_CONTROL, targetVelocity=0.0, force=link.hinge_friction,
+                                         physicsClientId=c)
+        return uid
+
+    # --- state -------------------------------------------------------------------------------
+
+    def initial_state(self) -> F:
+        """The scene's start: arm at home, fingers open, objects at rest at their poses, hinges
+        at their initial angles (the state right after :meth:`build`, with those set)."""
+        c, robot = self.client, self.plan.robot
+        for j, q in zip(self.arm, robot.home):
+            pb.resetJointState(self.robot, j, float(q), 0.0, physicsClientId=c)
+        for j in self.fingers:
+            pb.resetJointState(self.robot, j, float(robot.finger_open_m), 0.0, physicsClientId=c)
+        for uid, body in zip(self.bodies, self.plan.bodies):
+            for k, link in enumerate(body.links[1:]):
+                pb.resetJointState(uid, k, link.initial_rad, 0.0, physicsClientId=c)
+        return self.state()
+
+    def state(self) -> F:
+        c = self.client
+        joints = pb.getJointStates(self.robot, self.robot_joints, physicsClientId=c)
+        parts = [np.array([s[0] for s in joints]), np.array([s[1] for s in joints])]
+        for uid, body in zip(self.bodies, self.plan.bodies):
+            if not body.fixed:
+                position, orientation = pb.getBasePositionAndOrientation(uid, physicsClientId=c)
+                linear, angular = pb.getBaseVelocity(uid, physicsClientId=c)
+                parts.append(np.array([*position, *orientation, *linear, *angular], float))
+            if len(body.links) > 1:
+                hinge = pb.getJointStates(uid, list(range(len(body.links) - 1)), physicsClientId=c)
+                parts.append(np.array([v for s in hinge for v in s[:2]], float))
+        return np.concatenate(parts)
+
+    def state_size(self) -> int:
+        size = 2 * len(self.robot_joints)
+        for body in self.plan.bodies:
+            size += (0 if body.fixed else 13) + 2 * (len(body.links) - 1)
+        return size
+
+    def set_state(self, state: F) -> None:
+        c = self.client
+        state = np.asarray(state, float)
+        if state.shape != (self.state_size(),):
+            raise BadInputError(f"a pybullet state must have {self.state_size()} values for this scene, got {state.shape}")
+        n = len(self.robot_joints)
+        for k, j in enumerate(self.robot_joints):
+            pb.resetJointState(self.robot, j, float(state[k]), float(state[n + k]), physicsClientId=c)
+        i = 2 * n
+        for uid, body in zip(self.bodies, self.plan.bodies):
+            if not body.fixed:
+                v = state[i:i + 13]
+                pb.resetBasePositionAndOrientation(uid, list(v[:3]), list(v[3:7]), physicsClientId=c)
+                pb.resetBaseVelocity(uid, list(v[7:10]), list(v[10:13]), physicsClientId=c)
+                i += 13
+            for k in range(len(body.links) - 1):
+                pb.resetJointState(uid, k, float(state[i]), float(state[i + 1]), physicsClientId=c)
+                i += 2
+        # the motors start holding the state's joints
+        self.command(state[:self.num_joints], state[self.num_joints:n].mean())
+
+    # --- control and readout -----------------------------------------------------------------
+
+    def command(self, q: F, finger_opening_m: float) -> None:
+        """Hold the arm at ``q`` ``(J,)`` rad (clamped to the URDF limits) and each finger at
+        ``finger_opening_m``."""
+        c, config = self.client, self.config
+        target = np.clip(q, self.lower, self.upper)
+        pb.setJointMotorControlArray(
+            self.robot, self.arm, pb.POSITION_CONTROL, targetPositions=[float(v) for v in target],
+            targetVelocities=[0.0] * self.num_joints, forces=[float(v) for v in self.effort],
+            positionGains=[config.position_gain] * self.num_joints, velocityGains=[config.velocity_gain] * self.num_joints,
+            physicsClientId=c,
+        )
+        for finger in self.fingers:
+            pb.setJointMotorControl2(self.robot, finger, pb.POSITION_CONTROL, targetPosition=float(finger_opening_m),
+                                     force=0.5 * config.gripper_force_n, maxVelocity=config.gripper_speed_m_s,
+                                     physicsClientId=c)
+
+    def arm_positions(self) -> F:
+        return np.array([s[0] for s in pb.getJointStates(self.robot, self.arm, physicsClientId=self.client)])
+
+    def robot_velocities(self) -> F:
+        return np.array([s[1] for s in pb.getJointStates(self.robot, self.robot_joints, physicsClientId=self.client)])
+
+    def tcp_pose(self) -> F:
+        state = pb.getLinkState(self.robot, self.tcp_link, computeForwardKinematics=1, physicsClientId=self.client)
+        return pose_from_bullet(state[4], state[5])
+
+    def link_pose(self, uid: int, link: int, plan: LinkPlan) -> F:
+        """``X_WO`` ``(7,)`` of the object that is link ``link`` (0 = base) of body ``uid``."""
+        c = self.client
+        if link == 0:
+            position, orientation = pb.getBasePositionAndOrientation(uid, physicsClientId=c)
+            X_WL = compose_poses(pose_from_bullet(position, orientation), invert_pose(plan.X_LI))
+        else:
+            state = pb.getLinkState(uid, link - 1, computeForwardKinematics=1, physicsClientId=c)
+            X_WL = pose_from_bullet(state[4], state[5])
+        return compose_poses(X_WL, plan.X_LO)
+
+    def object_poses(self) -> F:
+        """``(M, 7)`` the movable objects' poses in ``W`` (``object_names`` order)."""
+        if not self._movable:
+            return np.zeros((0, 7))
+        return np.stack([self.link_pose(uid, link, p) for (uid, link), p in zip(self._movable, self._link_plans)])
+
+    def all_object_poses(self) -> F:
+        """``(N, 7)`` every scene object's pose in ``W``, in scene order (fixtures included)."""
+        out = {}
+        for uid, body in zip(self.bodies, self.plan.bodies):
+            for k, link in enumerate(body.links):
+                out[link.scene_index] = self.link_pose(uid, k, link)
+        return np.stack([out[i] for i in range(len(out))]) if out else np.zeros((0, 7))
+
+    def object_speeds(self) -> tuple[F, F]:
+        """Linear (m/s) and angular (rad/s) speeds ``(M,)`` of the movable objects."""
+        c = self.client
+        linear, angular = [], []
+        for uid, link in self._movable:
+            if link == 0:
+                v, w = pb.getBaseVelocity(uid, physicsClientId=c)
+            else:
+                state = pb.getLinkState(uid, link - 1, computeLinkVelocity=1, physicsClientId=c)
+                v, w = state[6], state[7]
+            linear.append(float(np.linalg.norm(v)))
+            angular.append(float(np.linalg.norm(w)))
+        return np.asarray(linear), np.asarray(angular)
