@@ -4,6 +4,12 @@ Loading an entry point imports only the plugin's spec module. A plugin whose mod
 import, or whose entry point does not name a valid :class:`PluginSpec`, is kept as a *broken*
 entry with its distribution and the error; it never breaks other plugins or commands.
 
+An entry point may name the extras of its distribution that the plugin needs
+(``wan22 = "caster_diffusers.specs:WAN22 [models]"``). While a requirement of those extras is
+not installed, the entry is listed as *not installed* with the pip command that installs it; its
+spec (a light config model) still loads, so configs validate and schemas list it. Only
+distribution metadata is read: nothing of the missing packages is imported.
+
 Plugins under development can be used without installing a distribution:
 ``CASTER_PLUGINS="my_module:SPEC,other_module:specs"`` adds each named :class:`PluginSpec`
 (or iterable of specs, or function returning them) to what the entry points provide.
@@ -13,7 +19,10 @@ from __future__ import annotations
 
 import difflib
 import importlib
+import json
 import os
+import re
+import urllib.parse
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from importlib import metadata
@@ -36,14 +45,77 @@ class PluginEntry:
     target: str
     spec: PluginSpec | None = None
     error: str | None = None
+    missing: tuple[str, ...] = ()
+    install: str = ""
 
     @property
     def ok(self) -> bool:
+        """The spec loaded (its config validates), whether or not its extras are installed."""
         return self.spec is not None
 
     @property
+    def installed(self) -> bool:
+        """Every requirement of the extras the entry point names is installed."""
+        return not self.missing
+
+    @property
     def status(self) -> str:
-        return "ok" if self.ok else "broken"
+        if not self.ok:
+            return "broken"
+        return "ok" if self.installed else "not installed"
+
+
+_REQUIREMENT_NAME = re.compile(r"^\s*([A-Za-z0-9][A-Za-z0-9._-]*)")
+_EXTRA_MARKER = re.compile(r"""extra\s*==\s*['"]([^'"]+)['"]""")
+
+
+def _normalize(name: str) -> str:
+    return re.sub(r"[-_.]+", "-", name).lower()
+
+
+def _is_installed(name: str) -> bool:
+    try:
+        metadata.distribution(name)
+    except metadata.PackageNotFoundError:
+        return False
+    return True
+
+
+def missing_requirements(dist: metadata.Distribution, extras: Iterable[str]) -> tuple[str, ...]:
+    """Names of the requirements of ``dist``'s ``extras`` that no installed distribution provides
+    (presence only; versions are not compared)."""
+    wanted = {_normalize(extra) for extra in extras}
+    missing = []
+    for requirement in dist.requires or []:
+        spec, _, marker = requirement.partition(";")
+        extra = _EXTRA_MARKER.search(marker)
+        name = _REQUIREMENT_NAME.match(spec)
+        if extra is None or name is None or _normalize(extra.group(1)) not in wanted:
+            continue
+        if not _is_installed(name.group(1)) and name.group(1) not in missing:
+            missing.append(name.group(1))
+    return tuple(missing)
+
+
+def install_command(dist: metadata.Distribution, extras: Iterable[str]) -> str:
+    """The pip command that installs ``dist`` with ``extras``: from the folder it was installed
+    from (``-e`` when editable, relative to the current directory when inside it), else by name."""
+    suffix = f"[{','.join(extras)}]"
+    try:
+        direct = json.loads(dist.read_text("direct_url.json") or "{}")
+    except ValueError:
+        direct = {}
+    url = str(direct.get("url", ""))
+    if url.startswith("file://"):
+        folder = urllib.parse.unquote(url.removeprefix("file://"))
+        try:
+            relative = os.path.relpath(folder)
+            folder = folder if relative.startswith("..") else relative
+        except ValueError:  # another drive on Windows
+            pass
+        editable = "-e " if direct.get("dir_info", {}).get("editable") else ""
+        return f"pip install {editable}'{folder}{suffix}'"
+    return f"pip install '{dist.metadata['Name']}{suffix}'"
 
 
 def _load_entry(kind: Kind, entry_point: metadata.EntryPoint) -> PluginEntry:
@@ -73,6 +145,11 @@ def _load_entry(kind: Kind, entry_point: metadata.EntryPoint) -> PluginEntry:
             **base,
             error=f"implements contract v{spec.contract_version}; this caster-core checks v{CONTRACT_VERSION}: upgrade caster-core",
         )
+    extras = tuple(getattr(entry_point, "extras", ()) or ())
+    if dist is not None and extras:
+        missing = missing_requirements(dist, extras)
+        if missing:
+            return PluginEntry(**base, spec=spec, missing=missing, install=install_command(dist, extras))
     return PluginEntry(**base, spec=spec)
 
 
@@ -164,6 +241,12 @@ class Registry:
 
     def create(self, kind: Kind | str, name: str, config: PluginConfig | Mapping[str, Any] | None = None) -> Any:
         """Build the plugin ``kind``/``name`` from ``config``."""
+        entry = self.find(name, Kind(kind))
+        if entry.spec is not None and not entry.installed:
+            raise PluginLoadError(
+                f"{entry.kind.value} '{name}' is not installed: {entry.distribution} needs {', '.join(entry.missing)}",
+                f"install them: {entry.install}",
+            )
         return self.get(kind, name).create(config)
 
     def _unknown(self, name: str, kind: Kind | str | None) -> UnknownPluginError:

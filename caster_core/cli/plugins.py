@@ -34,7 +34,21 @@ def _entry_data(entry: PluginEntry) -> dict[str, Any]:
         )
     else:
         data["error"] = entry.error
+    if not entry.installed:
+        data.update(missing=list(entry.missing), install=entry.install)
     return data
+
+
+_STATUS_STYLE = {"ok": "[green]ok[/]", "broken": "[red]broken[/]", "not installed": "[yellow]not installed[/]"}
+
+
+def _note(entry: PluginEntry) -> str:
+    """The list's last column: the summary, why it is broken, or what to install."""
+    if entry.spec is None:
+        return entry.error or ""
+    if not entry.installed:
+        return f"needs {', '.join(entry.missing)}: {entry.install}"
+    return entry.spec.summary
 
 
 def _console() -> Console:
@@ -77,8 +91,7 @@ def list_plugins(
         return
     table = Table("kind", "name", "status", "distribution", "version", "summary / error", box=None)
     for e in entries:
-        status = "[green]ok[/]" if e.ok else "[red]broken[/]"
-        table.add_row(e.kind.value, e.name, status, e.distribution, e.version, escape(e.spec.summary if e.spec else e.error or ""))
+        table.add_row(e.kind.value, e.name, _STATUS_STYLE[e.status], e.distribution, e.version, escape(_note(e)))
     _console().print(table)
 
 
@@ -92,7 +105,9 @@ def show(ctx: typer.Context, name: str = typer.Argument(..., help="Plugin name, 
         console.print(f"[bold]{key}[/]: " + escape(", ".join(value) if isinstance(value, list) else str(value)))
     if entry.spec is None:
         return
-    if entry.spec.install_hint:
+    if not entry.installed:
+        console.print("[bold]install[/]: " + escape(entry.install))
+    elif entry.spec.install_hint:
         console.print("[bold]install[/]: " + escape(entry.spec.install_hint))
     table = Table("field", "type", "default", "description", box=None, title="config")
     for field_name, info in entry.spec.config.model_fields.items():
@@ -110,7 +125,9 @@ def check(
     select: list[str] = typer.Option([], "--select", "-k", help="Only checks whose name contains this (repeatable)."),
     as_json: bool = typer.Option(False, "--json", help="One JSON object per plugin on stdout."),
 ) -> None:
-    """Run the contract suite against plugins; exit 1 when any check fails or a plugin is broken."""
+    """Run the contract suite against plugins; exit 1 when any check fails or a plugin is broken.
+
+    A plugin whose extras are not installed fails when named, and is skipped by --all."""
     from caster_core.testing import check_plugin
 
     registry = state(ctx).registry
@@ -127,6 +144,13 @@ def check(
                 typer.echo(json.dumps({"plugin": label, "passed": False, "error": entry.error}))
             else:
                 typer.echo(f"{label}: BROKEN ({origin}): {entry.error}")
+            continue
+        if not entry.installed:
+            failed += 0 if all_plugins else 1
+            if as_json:
+                typer.echo(json.dumps({"plugin": label, "passed": None if all_plugins else False, "not_installed": list(entry.missing), "install": entry.install}))
+            else:
+                typer.echo(f"{label}: {'SKIP' if all_plugins else 'NOT INSTALLED'} ({origin}): needs {', '.join(entry.missing)}: {entry.install}")
             continue
 
         def show_result(result: Any, label: str = label) -> None:
