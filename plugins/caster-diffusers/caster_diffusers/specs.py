@@ -270,9 +270,9 @@ class CogVideoXConfig(DiffusersVideoConfig):
 def tiny_check_config(name: str, folder: Path) -> dict[str, Any]:
     """Contract-check config of plugin ``name``: a tiny random pipeline written into ``folder``,
     run on the CPU for 2 steps at a small size."""
-    from caster_diffusers.tiny import TINY_SETTINGS, save_tiny_pipeline
+    from caster_diffusers.tiny import TINY_SETTINGS, copy_tiny_pipeline
 
-    save_tiny_pipeline(name, folder / name)
+    copy_tiny_pipeline(name, folder / name)
     return {"model_path": str(folder / name), "device": "cpu", "record_timings": False, **TINY_SETTINGS[name]}
 
 

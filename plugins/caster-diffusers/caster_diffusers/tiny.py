@@ -9,13 +9,16 @@ The videos they make are noise: they prove the code, not the model.
 
 from __future__ import annotations
 
+import atexit
+import shutil
+import tempfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import torch
 
-__all__ = ["TINY_BUILDERS", "TINY_SETTINGS", "build_tiny_pipeline", "save_tiny_pipeline", "tiny_tokenizer"]
+__all__ = ["TINY_BUILDERS", "TINY_SETTINGS", "build_tiny_pipeline", "copy_tiny_pipeline", "save_tiny_pipeline", "tiny_tokenizer"]
 
 _WORDS = (
     "a the hand robot pick place put push pull open close lift move cube block cup bowl pan mug banana "
@@ -292,3 +295,17 @@ TINY_SETTINGS: dict[str, dict[str, Any]] = {
     "ltx2": {"model_frames": 9, "target_area_px": 32 * 32, "image_crf": 0},
 }
 """Plugin name -> config fields that make its tiny pipeline fast on a CPU (few frames, 2 steps, small frames)."""
+
+
+_SAVED: dict[str, Path] = {}
+
+
+def copy_tiny_pipeline(name: str, folder: Path) -> Path:
+    """Copy the tiny pipeline of ``name`` into ``folder``: saved once per process (into a temporary
+    folder removed at exit), then copied, so many checks do not rebuild it."""
+    if name not in _SAVED:
+        cache = Path(tempfile.mkdtemp(prefix=f"caster-tiny-{name}-"))
+        atexit.register(shutil.rmtree, cache, True)
+        _SAVED[name] = save_tiny_pipeline(name, cache / name)
+    shutil.copytree(_SAVED[name], folder)
+    return Path(folder)

@@ -1,0 +1,98 @@
+"""Without the ``models`` extra the generators are listed as not installed with the pip command,
+their configs still validate, and nothing else is affected. Runs with or without the extra: a
+subprocess hides torch and diffusers (their distribution metadata and their imports)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+PLUGIN = Path(__file__).resolve().parents[1]
+REPO = PLUGIN.parents[1]
+NAMES = {"hunyuanvideo15", "wan22", "ltx2", "ltx", "cogvideox"}
+
+_HIDE = textwrap.dedent(
+    """
+    import importlib.abc, importlib.metadata as md, sys
+    HIDDEN = {"torch", "diffusers"}
+    real = md.distribution
+
+    def distribution(name):
+        if name.lower().replace("_", "-") in HIDDEN:
+            raise md.PackageNotFoundError(name)
+        return real(name)
+
+    class Block(importlib.abc.MetaPathFinder):
+        def find_spec(self, name, path=None, target=None):
+            if name.split(".")[0] in HIDDEN:
+                raise ModuleNotFoundError(f"No module named {name!r}", name=name)
+            return None
+
+    md.distribution = distribution
+    sys.meta_path.insert(0, Block())
+    from caster_core.cli.main import main
+    code = main(sys.argv[1:])
+    print("HEAVY", [m for m in ("torch", "diffusers", "transformers") if m in sys.modules])
+    sys.exit(code)
+    """
+)
+
+
+def _caster_without_extra(*args: str, cwd: Path = REPO) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-c", _HIDE, *args], capture_output=True, text=True, cwd=cwd, timeout=120)
+
+
+def _installed() -> bool:
+    from importlib import metadata
+
+    try:
+        metadata.distribution("caster-diffusers")
+    except metadata.PackageNotFoundError:
+        return False
+    return True
+
+
+pytestmark = pytest.mark.skipif(not _installed(), reason="caster-diffusers is not installed")
+
+
+def test_listed_as_not_installed_with_the_pip_command():
+    listed = _caster_without_extra("plugins", "list", "--json")
+    assert listed.returncode == 0, listed.stdout + listed.stderr
+    data, _, tail = listed.stdout.rpartition("\nHEAVY")
+    entries = {(e["kind"], e["name"]): e for e in json.loads(data)}
+    assert tail.strip() == "[]"  # nothing heavy was imported
+    for name in NAMES:
+        entry = entries[("video_generator", name)]
+        assert entry["status"] == "not installed", entry
+        assert {"torch", "diffusers"} <= set(entry["missing"])
+        assert entry["install"] == "pip install -e 'plugins/caster-diffusers[models]'"
+    others = [e for (kind, name), e in entries.items() if name not in NAMES]
+    assert others and all(e["status"] in ("ok", "broken") for e in others)
+    assert entries[("video_generator", "files")]["status"] == "ok"
+
+
+def test_configs_validate_and_building_names_the_pip_command(tmp_path):
+    spec = tmp_path / "wan.yaml"
+    spec.write_text(
+        "format: 1\nname: wan\nseed: 0\ntask: banana_in_pan\nnum_videos: 1\n"
+        "stages:\n  simulator: {plugin: mujoco}\n  video_generator: {plugin: wan22, model_path: models/wan, cpu_offload: model}\n"
+    )
+    validated = _caster_without_extra("pipeline", "validate", str(spec))
+    if "banana_in_pan" in validated.stdout + validated.stderr and validated.returncode != 0:
+        pytest.skip("the paper task suite is not installed")
+    assert validated.returncode == 0, validated.stdout + validated.stderr
+    assert "video_generator=wan22" in validated.stdout
+
+    bad = spec.with_name("bad.yaml")
+    bad.write_text(spec.read_text().replace("cpu_offload: model", "cpu_offload: always"))
+    rejected = _caster_without_extra("pipeline", "validate", str(bad))
+    assert rejected.returncode == 2 and "cpu_offload" in rejected.stdout + rejected.stderr
+
+    checked = _caster_without_extra("plugins", "check", "wan22")
+    assert checked.returncode == 1
+    assert "NOT INSTALLED" in checked.stdout and "pip install -e 'plugins/caster-diffusers[models]'" in checked.stdout
