@@ -2,7 +2,8 @@
 
 Rendering happens in a kinematic world of its own (one Bullet client, no physics): the robot
 (its collision meshes, as in the physics world, grey with dark fingers), the table, the floor
-and every scene object as a separate visual-only body placed at a given pose, so any object
+and every convex part of every scene object as a separate visual-only body placed at its object's
+pose, so any object
 poses can be drawn, also ones a hinge could not reach. The EGL renderer plugin (OpenGL; Mesa's
 llvmpipe on a CPU) must be loaded before any body exists, so it is loaded when the world is
 created; ``renderer: auto`` falls back to Bullet's TinyRenderer (CPU) when it does not load.
@@ -29,9 +30,9 @@ from caster_core.errors import BadInputError, PluginLoadError
 from caster_core.geometry import compose_poses, invert_pose, is_valid_pose, normalize_quat
 from caster_core.scene import CameraSpec, ImageTexture
 from caster_core.specs import SceneSpec
-from caster_pybullet.plan import LinkPlan, ScenePlan
+from caster_pybullet.plan import LinkPlan, PartPlan, ScenePlan
 from caster_pybullet.specs import PybulletConfig
-from caster_pybullet.world import FLOOR_BELOW_TABLE_M, TABLE_THICKNESS_M, cache_dir, robot_urdf, shape_arrays, to_bullet
+from caster_pybullet.world import FLOOR_BELOW_TABLE_M, TABLE_THICKNESS_M, cache_dir, hull_obj, robot_urdf, to_bullet
 
 NEAR_M = 0.01
 FAR_M = 20.0
@@ -143,30 +144,34 @@ class SceneRenderer:
         pb.createMultiBody(0.0, -1, floor, [plan.table_center[0], plan.table_center[1],
                                             plan.table_height - FLOOR_BELOW_TABLE_M - 0.01], physicsClientId=c)
         links: dict[int, LinkPlan] = {link.scene_index: link for body in plan.bodies for link in body.links}
-        self.objects: list[int] = []
-        self.X_OO: list[NDArray[np.float64]] = []
+        # one visual-only body per convex part (Bullet caps compound shapes at 16 children),
+        # placed at X_WO * X_OP; its segmentation label is its object's
+        self.parts: list[tuple[int, int, NDArray[np.float64]]] = []  # (body id, scene index, X_OP)
         self.label_of_body: dict[int, int] = {}
         for index in range(len(links)):
             link = links[index]
-            arrays, frames_p, frames_q = shape_arrays(link.parts)
-            # the visual body's frame is the object frame O: re-express the parts from L in O
+            texture = pb.loadTexture(texture_png(link.texture), physicsClientId=c) if link.texture is not None else None
             X_OL = invert_pose(link.X_LO)
-            frames = [compose_poses(X_OL, np.array([*p, q[3], q[0], q[1], q[2]])) for p, q in zip(frames_p, frames_q)]
-            visual = self._visual(link, arrays, frames)
-            uid = pb.createMultiBody(0.0, -1, visual, [0.0, 0.0, 0.0], physicsClientId=c)
-            if link.texture is not None:
-                texture = pb.loadTexture(texture_png(link.texture), physicsClientId=c)
-                pb.changeVisualShape(uid, -1, textureUniqueId=texture, rgbaColor=[1.0, 1.0, 1.0, link.rgba[3]], physicsClientId=c)
-            self.objects.append(uid)
-            self.label_of_body[uid] = index + 1
+            for part in link.parts:
+                uid = pb.createMultiBody(0.0, -1, self._visual(part, link), [0.0, 0.0, 0.0], physicsClientId=c)
+                if texture is not None:
+                    pb.changeVisualShape(uid, -1, textureUniqueId=texture, rgbaColor=[1.0, 1.0, 1.0, link.rgba[3]],
+                                         physicsClientId=c)
+                self.parts.append((uid, index, compose_poses(X_OL, part.X_LP)))
+                self.label_of_body[uid] = index + 1
 
-    def _visual(self, link: LinkPlan, arrays: dict[str, list[Any]], frames: list[NDArray[np.float64]]) -> int:
-        """A visual shape of the link's parts, each at ``frames[i]`` ``(7,)`` in the object frame."""
-        return pb.createVisualShapeArray(
-            **arrays, rgbaColors=[list(link.rgba)] * len(link.parts),
-            visualFramePositions=[list(f[:3]) for f in frames], visualFrameOrientations=[to_bullet(f[3:]) for f in frames],
-            physicsClientId=self.client,
-        )
+    def _visual(self, part: PartPlan, link: LinkPlan) -> int:
+        """A visual shape of one part, in the part's own frame."""
+        c, s, rgba = self.client, part.size, list(link.rgba)
+        if part.kind == "box":
+            return pb.createVisualShape(pb.GEOM_BOX, halfExtents=[0.5 * v for v in s], rgbaColor=rgba, physicsClientId=c)
+        if part.kind in ("cylinder", "capsule"):
+            kind = pb.GEOM_CYLINDER if part.kind == "cylinder" else pb.GEOM_CAPSULE
+            return pb.createVisualShape(kind, radius=s[0], length=s[1], rgbaColor=rgba, physicsClientId=c)
+        if part.kind == "sphere":
+            return pb.createVisualShape(pb.GEOM_SPHERE, radius=s[0], rgbaColor=rgba, physicsClientId=c)
+        return pb.createVisualShape(pb.GEOM_MESH, fileName=hull_obj(part.vertices), meshScale=[1.0, 1.0, 1.0],
+                                    rgbaColor=rgba, physicsClientId=c)
 
     # --- placing and drawing -----------------------------------------------------------------
 
@@ -181,8 +186,9 @@ class SceneRenderer:
         """Put every scene object at ``object_poses`` ``(N, 7)`` (scene order), the arm at
         ``robot_q`` ``(J,)`` and each finger at ``finger_m``."""
         c = self.client
-        for uid, pose in zip(self.objects, object_poses):
-            pb.resetBasePositionAndOrientation(uid, [float(v) for v in pose[:3]], to_bullet(normalize_quat(pose[3:])),
+        for uid, index, X_OP in self.parts:
+            X_WP = compose_poses(object_poses[index], X_OP)
+            pb.resetBasePositionAndOrientation(uid, [float(v) for v in X_WP[:3]], to_bullet(normalize_quat(X_WP[3:])),
                                                physicsClientId=c)
         for j, q in zip(self.arm, robot_q):
             pb.resetJointState(self.robot, j, float(q), physicsClientId=c)

@@ -8,7 +8,8 @@ by position motors with half of ``gripper_force_n`` each. The arm joints are dri
 Bullet's position motors (``position_gain``, ``velocity_gain``, force up to the URDF effort).
 The robot does not collide with itself. The table is a 4 cm static box whose top is the table
 rectangle, the floor a plane 0.75 m below it. Objects are the plan's multibodies; a hinge's
-damping is Bullet's joint damping, its dry friction a velocity motor holding speed 0 with at
+damping is Bullet's joint damping (capped where Bullet's explicit damping would diverge, see
+:func:`stable_damping`), its dry friction a velocity motor holding speed 0 with at
 most that torque, its range Bullet's joint limits.
 
 Frames and quaternions: caster poses are ``[x, y, z, qw, qx, qy, qz]``; Bullet takes and
@@ -24,6 +25,7 @@ back; together with a fresh build (:meth:`build`) it fixes everything the next s
 from __future__ import annotations
 
 import hashlib
+import math
 import os
 import re
 import tempfile
@@ -35,7 +37,7 @@ import pybullet as pb
 from numpy.typing import NDArray
 
 from caster_core.errors import BadInputError
-from caster_core.geometry import compose_poses, invert_pose, normalize_quat
+from caster_core.geometry import compose_poses, invert_pose, normalize_quat, quat_to_matrix
 from caster_core.robots import RobotDescription
 from caster_pybullet.plan import BodyPlan, LinkPlan, PartPlan, ScenePlan
 from caster_pybullet.specs import PybulletConfig
@@ -105,42 +107,81 @@ def hull_obj(vertices: F) -> str:
     return str(path)
 
 
-def shape_arrays(parts: tuple[PartPlan, ...]) -> dict[str, list]:
-    """Keyword arrays of ``createCollisionShapeArray`` / ``createVisualShapeArray`` for parts."""
-    types, half, radii, lengths, files, frames_p, frames_q = [], [], [], [], [], [], []
-    for part in parts:
-        s = part.size
-        h, r, length, file = [0.0, 0.0, 0.0], 0.0, 0.0, ""
-        if part.kind == "box":
-            kind, h = pb.GEOM_BOX, [0.5 * v for v in s]
-        elif part.kind == "cylinder":
-            kind, r, length = pb.GEOM_CYLINDER, s[0], s[1]
-        elif part.kind == "capsule":
-            kind, r, length = pb.GEOM_CAPSULE, s[0], s[1]
-        elif part.kind == "sphere":
-            kind, r = pb.GEOM_SPHERE, s[0]
-        elif part.kind == "mesh":
-            kind, file = pb.GEOM_MESH, hull_obj(part.vertices)
-        else:
-            raise BadInputError(f"the pybullet twin has no geometry part of kind '{part.kind}'")
-        types.append(kind)
-        half.append(h)
-        radii.append(r)
-        lengths.append(length)
-        files.append(file)
-        frames_p.append([float(v) for v in part.X_LP[:3]])
-        frames_q.append(to_bullet(normalize_quat(part.X_LP[3:])))
-    return {"shapeTypes": types, "halfExtents": half, "radii": radii, "lengths": lengths, "fileNames": files,
-            "meshScales": [[1.0, 1.0, 1.0]] * len(parts)}, frames_p, frames_q
+def rpy(q_wxyz: F) -> tuple[float, float, float]:
+    """URDF roll, pitch, yaw (fixed axes x, y, z: ``R = Rz(yaw) Ry(pitch) Rx(roll)``) of a quaternion."""
+    R = quat_to_matrix(normalize_quat(q_wxyz))
+    pitch = math.asin(max(-1.0, min(1.0, -R[2, 0])))
+    if abs(R[2, 0]) < 1.0 - 1e-12:
+        return math.atan2(R[2, 1], R[2, 2]), pitch, math.atan2(R[1, 0], R[0, 0])
+    return 0.0, pitch, math.atan2(-R[0, 1], R[1, 1])
 
 
-def collision_shape(client: int, parts: tuple[PartPlan, ...]) -> int:
-    arrays, frames_p, frames_q = shape_arrays(parts)
-    shape = pb.createCollisionShapeArray(**arrays, collisionFramePositions=frames_p, collisionFrameOrientations=frames_q,
-                                         physicsClientId=client)
-    if shape < 0:
-        raise BadInputError("pybullet could not build an object's collision shape", "check the object's geometry")
-    return shape
+def _origin(pose: F) -> str:
+    x, y, z = (repr(float(v)) for v in pose[:3])
+    r, p, w = (repr(v) for v in rpy(pose[3:]))
+    return f'<origin xyz="{x} {y} {z}" rpy="{r} {p} {w}"/>'
+
+
+def _geometry(part: PartPlan) -> str:
+    s = [repr(float(v)) for v in part.size]
+    if part.kind == "box":
+        return f'<box size="{s[0]} {s[1]} {s[2]}"/>'
+    if part.kind == "cylinder":
+        return f'<cylinder radius="{s[0]}" length="{s[1]}"/>'
+    if part.kind == "capsule":
+        return f'<capsule radius="{s[0]}" length="{s[1]}"/>'
+    if part.kind == "sphere":
+        return f'<sphere radius="{s[0]}"/>'
+    if part.kind == "mesh":
+        return f'<mesh filename="{hull_obj(part.vertices)}"/>'
+    raise BadInputError(f"the pybullet twin has no geometry part of kind '{part.kind}'")
+
+
+def _link_xml(index: int, link: LinkPlan, fixed: bool) -> str:
+    i = link.inertia
+    mass = 0.0 if fixed else link.mass_kg
+    inertial = (f'<inertial>{_origin(link.X_LI)}<mass value="{mass!r}"/>'
+                f'<inertia ixx="{float(i[0])!r}" iyy="{float(i[1])!r}" izz="{float(i[2])!r}" ixy="0" ixz="0" iyz="0"/></inertial>')
+    collisions = "".join(f"\n  <collision>{_origin(p.X_LP)}<geometry>{_geometry(p)}</geometry></collision>" for p in link.parts)
+    return f'<link name="link{index}">\n  {inertial}{collisions}\n</link>'
+
+
+def body_urdf(body: BodyPlan) -> str:
+    """Path of a URDF of one plan body: a link per object (its convex parts as collision
+    elements, its principal inertia), a revolute joint per hinge (axis, range, the link frame
+    at angle 0 in its parent's). One file per distinct body."""
+    links = [_link_xml(k, link, body.fixed and k == 0) for k, link in enumerate(body.links)]
+    joints = []
+    for k, link in enumerate(body.links[1:], start=1):
+        ax = " ".join(repr(float(v)) for v in link.axis_L)
+        low, high = (repr(float(v)) for v in link.range_rad)
+        joints.append(f'<joint name="hinge{k}" type="revolute"><parent link="link{link.parent}"/><child link="link{k}"/>'
+                      f'{_origin(link.X_PL)}<axis xyz="{ax}"/><limit lower="{low}" upper="{high}" effort="1e6" velocity="1e3"/>'
+                      "</joint>")
+    # one element per line: Bullet's URDF reader fails on very long lines
+    text = "\n".join(['<?xml version="1.0"?>', '<robot name="object">', *links, *joints, "</robot>", ""])
+    path = cache_dir() / f"body-{hashlib.sha1(text.encode()).hexdigest()[:20]}.urdf"
+    if not path.exists():
+        tmp = path.with_suffix(f".{os.getpid()}.tmp")
+        tmp.write_text(text, encoding="utf-8")
+        tmp.replace(path)
+    return str(path)
+
+
+def axis_inertia(link: LinkPlan) -> float:
+    """The link's moment of inertia (kg m^2) about its hinge axis (through the link origin)."""
+    R = quat_to_matrix(link.X_LI[3:])
+    axis = np.asarray(link.axis_L, float)
+    centre = np.asarray(link.X_LI[:3], float)
+    off_axis = centre - (centre @ axis) * axis
+    return float(axis @ (R @ np.diag(link.inertia) @ R.T) @ axis + link.mass_kg * off_axis @ off_axis)
+
+
+def stable_damping(link: LinkPlan, timestep_s: float) -> float:
+    """The hinge's damping (N m s/rad), capped at ``axis_inertia / timestep_s``: Bullet applies
+    joint damping explicitly, which diverges once ``damping * dt`` exceeds about twice the
+    inertia; at the cap one step already removes the hinge's whole rate."""
+    return float(min(link.damping, axis_inertia(link) / timestep_s))
 
 
 class PhysicsWorld:
@@ -210,37 +251,15 @@ class PhysicsWorld:
 
     def _add_body(self, body: BodyPlan) -> int:
         c = self.client
-        base, links = body.links[0], body.links[1:]
-        shapes = [collision_shape(c, link.parts) for link in body.links]
-        kwargs = {}
-        if links:
-            kwargs = dict(
-                linkMasses=[link.mass_kg for link in links],
-                linkCollisionShapeIndices=shapes[1:],
-                linkVisualShapeIndices=[-1] * len(links),
-                linkPositions=[list(link.X_PL[:3]) for link in links],
-                linkOrientations=[to_bullet(link.X_PL[3:]) for link in links],
-                linkInertialFramePositions=[list(link.X_LI[:3]) for link in links],
-                linkInertialFrameOrientations=[to_bullet(link.X_LI[3:]) for link in links],
-                linkParentIndices=[int(link.parent) for link in links],
-                linkJointTypes=[pb.JOINT_REVOLUTE] * len(links),
-                linkJointAxis=[list(link.axis_L) for link in links],
-            )
-        uid = pb.createMultiBody(
-            baseMass=0.0 if body.fixed else base.mass_kg, baseCollisionShapeIndex=shapes[0], baseVisualShapeIndex=-1,
-            basePosition=list(body.X_WL[:3]), baseOrientation=to_bullet(normalize_quat(body.X_WL[3:])),
-            baseInertialFramePosition=list(base.X_LI[:3]), baseInertialFrameOrientation=to_bullet(base.X_LI[3:]),
-            physicsClientId=c, **kwargs,
-        )
+        uid = pb.loadURDF(body_urdf(body), basePosition=[float(v) for v in body.X_WL[:3]],
+                          baseOrientation=to_bullet(normalize_quat(body.X_WL[3:])), useFixedBase=body.fixed,
+                          flags=pb.URDF_USE_INERTIA_FROM_FILE, physicsClientId=c)
         for k, link in enumerate(body.links):
             index = k - 1
             dynamics = dict(lateralFriction=link.friction, spinningFriction=self.config.spinning_friction,
                             rollingFriction=self.config.rolling_friction, linearDamping=0.0, angularDamping=0.0)
-            if not (body.fixed and index == -1):
-                dynamics["localInertiaDiagonal"] = [float(v) for v in link.inertia]
             if index >= 0:
-                dynamics.update(jointDamping=link.damping, jointLowerLimit=link.range_rad[0],
-                                jointUpperLimit=link.range_rad[1])
+                dynamics["jointDamping"] = stable_damping(link, self.config.timestep_s)
             pb.changeDynamics(uid, index, physicsClientId=c, **dynamics)
             if index >= 0:
                 pb.setJointMotorControl2(uid, index, pb.VELOCITY_CONTROL, targetVelocity=0.0, force=link.hinge_friction,
