@@ -53,6 +53,10 @@ class PybulletConfig(PluginConfig):
     finger_friction: float = Field(
         default=1.5, ge=0, description="Sliding friction of the finger pads (Bullet multiplies two bodies' frictions)."
     )
+    finger_spinning_friction: float = Field(
+        default=0.02, ge=0,
+        description="Torsional friction of the finger pads (m); stops a held object pivoting between them.",
+    )
     spinning_friction: float = Field(default=0.005, ge=0, description="Torsional friction of objects (m).")
     rolling_friction: float = Field(default=0.0001, ge=0, description="Rolling friction of objects (m).")
     unstable_speed_m_s: float = Field(

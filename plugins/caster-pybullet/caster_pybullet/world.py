@@ -228,7 +228,8 @@ class PhysicsWorld:
         for j in range(pb.getNumJoints(self.robot, physicsClientId=c)):
             pb.changeDynamics(self.robot, j, linearDamping=0.0, angularDamping=0.0, jointDamping=0.0, physicsClientId=c)
         for finger in self.fingers:
-            pb.changeDynamics(self.robot, finger, lateralFriction=config.finger_friction, spinningFriction=0.001,
+            pb.changeDynamics(self.robot, finger, lateralFriction=config.finger_friction,
+                              spinningFriction=config.finger_spinning_friction,
                               frictionAnchor=1, physicsClientId=c)
         gear = pb.createConstraint(self.robot, self.fingers[0], self.robot, self.fingers[1], pb.JOINT_GEAR, [1, 0, 0],
                                    [0, 0, 0], [0, 0, 0], physicsClientId=c)
