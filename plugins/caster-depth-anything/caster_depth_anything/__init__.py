@@ -1,0 +1,1 @@
+"""caster DepthEstimator `depth_anything`: Depth Anything (V1/V2, relative or metric) through transformers."""
