@@ -23,13 +23,13 @@ import pkgutil
 from typing import Any
 
 import numpy as np
-import pybullet as pb
 from numpy.typing import NDArray
 
 from caster_core.errors import BadInputError, PluginLoadError
 from caster_core.geometry import compose_poses, invert_pose, is_valid_pose, normalize_quat
 from caster_core.scene import CameraSpec, ImageTexture
 from caster_core.specs import SceneSpec
+from caster_pybullet.bullet import pb, quiet_stdout
 from caster_pybullet.plan import LinkPlan, PartPlan, ScenePlan
 from caster_pybullet.specs import PybulletConfig
 from caster_pybullet.world import FLOOR_BELOW_TABLE_M, TABLE_THICKNESS_M, cache_dir, hull_obj, robot_urdf, to_bullet
@@ -105,14 +105,16 @@ class SceneRenderer:
         if loader is None:
             return False
         try:
-            plugin = pb.loadPlugin(loader.get_filename(), "_eglRendererPlugin", physicsClientId=self.client)
+            with quiet_stdout():
+                plugin = pb.loadPlugin(loader.get_filename(), "_eglRendererPlugin", physicsClientId=self.client)
         except pb.error:
             return False
         return plugin >= 0
 
     def close(self) -> None:
         if self.client is not None and pb.isConnected(self.client):
-            pb.disconnect(self.client)
+            with quiet_stdout():
+                pb.disconnect(self.client)
         self.client = None
 
     def __del__(self) -> None:
@@ -198,13 +200,14 @@ class SceneRenderer:
     def draw(self, camera: CameraSpec) -> tuple[NDArray[np.uint8], NDArray[np.float32], NDArray[np.int32]]:
         """RGB ``(H, W, 3)``, depth ``(H, W)`` m and segmentation ``(H, W)`` of the placed world."""
         w, h = camera.width, camera.height
-        image = pb.getCameraImage(
-            w, h, viewMatrix=view_matrix(camera.X_WC()), projectionMatrix=projection_matrix(camera),
-            shadow=int(self.config.shadows), lightDirection=[-0.3, -0.2, 1.0], lightAmbientCoeff=0.55,
-            lightDiffuseCoeff=0.45, lightSpecularCoeff=0.05,
-            renderer=pb.ER_BULLET_HARDWARE_OPENGL if self.hardware else pb.ER_TINY_RENDERER,
-            physicsClientId=self.client,
-        )
+        with quiet_stdout():
+            image = pb.getCameraImage(
+                w, h, viewMatrix=view_matrix(camera.X_WC()), projectionMatrix=projection_matrix(camera),
+                shadow=int(self.config.shadows), lightDirection=[-0.3, -0.2, 1.0], lightAmbientCoeff=0.55,
+                lightDiffuseCoeff=0.45, lightSpecularCoeff=0.05,
+                renderer=pb.ER_BULLET_HARDWARE_OPENGL if self.hardware else pb.ER_TINY_RENDERER,
+                physicsClientId=self.client,
+            )
         rgba = np.asarray(image[2], dtype=np.uint8).reshape(h, w, 4)
         z = np.asarray(image[3], dtype=np.float64).reshape(h, w)
         raw = np.asarray(image[4], dtype=np.int64).reshape(h, w)

@@ -26,11 +26,11 @@ from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
 import numpy as np
-import pybullet as pb
 from numpy.typing import NDArray
 
 from caster_core.errors import BadInputError
 from caster_core.geometry import normalize_quat
+from caster_pybullet.bullet import pb
 from caster_pybullet.plan import ScenePlan
 from caster_pybullet.specs import PybulletConfig
 from caster_pybullet.world import PhysicsWorld

@@ -31,12 +31,12 @@ import math
 from typing import Any
 
 import numpy as np
-import pybullet as pb
 from numpy.typing import NDArray
 
 from caster_core.errors import BadInputError
 from caster_core.specs import SceneSpec
 from caster_core.types import Observation, RolloutBatch
+from caster_pybullet.bullet import pb
 from caster_pybullet.plan import ScenePlan, build_plan
 from caster_pybullet.rollout import frame_ends, pool, process_count, run_chunk, simulate_row
 from caster_pybullet.specs import PybulletConfig

@@ -33,12 +33,12 @@ from functools import cache
 from pathlib import Path
 
 import numpy as np
-import pybullet as pb
 from numpy.typing import NDArray
 
 from caster_core.errors import BadInputError
 from caster_core.geometry import compose_poses, invert_pose, normalize_quat, quat_to_matrix
 from caster_core.robots import RobotDescription
+from caster_pybullet.bullet import pb
 from caster_pybullet.plan import BodyPlan, LinkPlan, PartPlan, ScenePlan
 from caster_pybullet.specs import PybulletConfig
 

@@ -7,11 +7,11 @@ Nothing welds the object to the hand: an object that slips or drops fails these 
 from __future__ import annotations
 
 import numpy as np
-import pybullet as pb
 import pytest
 
 from caster_core.geometry import compose_poses, invert_pose, quat_from_rotvec
 from caster_core.specs import BoxShape, CapsuleShape, CylinderShape, ObjectSpec, SceneSpec, SphereShape
+from caster_pybullet.bullet import pb
 
 FPS = 24.0
 LIFT_M = 0.15
