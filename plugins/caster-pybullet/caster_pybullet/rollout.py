@@ -20,6 +20,7 @@ worker process (``spawn``); a batch of one row runs in the calling process.
 from __future__ import annotations
 
 import atexit
+import math
 import multiprocessing
 import os
 from concurrent.futures import ProcessPoolExecutor
@@ -49,12 +50,16 @@ def frame_ends(num_frames: int, fps: float, timestep_s: float) -> NDArray[np.int
     return ends
 
 
-def _resultant(points: list[Any]) -> F:
-    """The summed contact force vector ``(3,)`` of Bullet contact points (on body B)."""
-    total = np.zeros(3)
+def _resultant(points: list[Any]) -> float:
+    """The magnitude (N) of the summed contact force of Bullet contact points (normal force
+    along the normal on body B plus the two friction forces)."""
+    x = y = z = 0.0
     for p in points:
-        total += p[9] * np.asarray(p[7]) + p[10] * np.asarray(p[11]) + p[12] * np.asarray(p[13])
-    return total
+        n, f1, d1, f2, d2 = p[9], p[10], p[11], p[12], p[13]
+        x += n * p[7][0] + f1 * d1[0] + f2 * d2[0]
+        y += n * p[7][1] + f1 * d1[1] + f2 * d2[1]
+        z += n * p[7][2] + f1 * d1[2] + f2 * d2[2]
+    return math.sqrt(x * x + y * y + z * z)
 
 
 def simulate_row(world: PhysicsWorld, state: F, q: F, g: F, fps: float) -> dict[str, Any]:
@@ -82,7 +87,7 @@ def simulate_row(world: PhysicsWorld, state: F, q: F, g: F, fps: float) -> dict[
     joints = np.zeros((T, J))
     peak = np.zeros(M)
     margin = float(np.minimum(q - world.lower, world.upper - q).min())
-    lower, upper = world.lower, world.upper
+    lower, upper, arm = world.lower.tolist(), world.upper.tolist(), world.arm
     slot = world.slot
     step = 0
     for t in range(T):
@@ -90,8 +95,9 @@ def simulate_row(world: PhysicsWorld, state: F, q: F, g: F, fps: float) -> dict[
         while step < ends[t]:
             pb.stepSimulation(physicsClientId=c)
             step += 1
-            reached = world.arm_positions()
-            margin = min(margin, float(np.minimum(reached - lower, upper - reached).min()))
+            for k, state in enumerate(pb.getJointStates(robot, arm, physicsClientId=c)):
+                if state[0] - lower[k] < margin or upper[k] - state[0] < margin:
+                    margin = min(state[0] - lower[k], upper[k] - state[0])
             if M == 0:
                 continue
             by_object: dict[int, list[Any]] = {}
@@ -104,7 +110,7 @@ def simulate_row(world: PhysicsWorld, state: F, q: F, g: F, fps: float) -> dict[
                 if point[3] in finger_links:
                     touching.setdefault(m, set()).add(point[3])
             for m, points in by_object.items():
-                peak[m] = max(peak[m], float(np.linalg.norm(_resultant(points))))
+                peak[m] = max(peak[m], _resultant(points))
             for k, fingers in touching.items():
                 if len(fingers) < 2:
                     continue
@@ -115,7 +121,7 @@ def simulate_row(world: PhysicsWorld, state: F, q: F, g: F, fps: float) -> dict[
                     if m is not None and m != k:
                         via.setdefault(m, []).append(point)
                 for m, points in via.items():
-                    peak[m] = max(peak[m], float(np.linalg.norm(_resultant(points))))
+                    peak[m] = max(peak[m], _resultant(points))
         objects[t] = world.object_poses()
         ee[t] = world.tcp_pose()
         joints[t] = world.arm_positions()

@@ -247,6 +247,9 @@ class PhysicsWorld:
         self.bodies = [self._add_body(body) for body in plan.bodies]
         self._movable = [(self.bodies[b], link) for b, link in plan.movable]
         self._link_plans = [plan.bodies[b].links[link] for b, link in plan.movable]
+        # X_WO = (Bullet's pose of a base's inertial frame, or of a link's frame) * this offset
+        self._offsets = np.array([compose_poses(invert_pose(p.X_LI), p.X_LO) if link == 0 else p.X_LO
+                                  for (_, link), p in zip(self._movable, self._link_plans)]).reshape(-1, 7)
         # every (body id, bullet link index) of an object -> its index in object_names
         self.slot = {(self.bodies[b], link - 1): m for m, (b, link) in enumerate(plan.movable)}
 
@@ -366,7 +369,18 @@ class PhysicsWorld:
         """``(M, 7)`` the movable objects' poses in ``W`` (``object_names`` order)."""
         if not self._movable:
             return np.zeros((0, 7))
-        return np.stack([self.link_pose(uid, link, p) for (uid, link), p in zip(self._movable, self._link_plans)])
+        c = self.client
+        raw = np.empty((len(self._movable), 7))
+        for m, (uid, link) in enumerate(self._movable):
+            if link == 0:
+                position, orientation = pb.getBasePositionAndOrientation(uid, physicsClientId=c)
+            else:
+                state = pb.getLinkState(uid, link - 1, computeForwardKinematics=1, physicsClientId=c)
+                position, orientation = state[4], state[5]
+            raw[m, :3] = position
+            raw[m, 3] = orientation[3]
+            raw[m, 4:] = orientation[:3]
+        return compose_poses(raw, self._offsets)
 
     def all_object_poses(self) -> F:
         """``(N, 7)`` every scene object's pose in ``W``, in scene order (fixtures included)."""
@@ -386,6 +400,6 @@ class PhysicsWorld:
             else:
                 state = pb.getLinkState(uid, link - 1, computeLinkVelocity=1, physicsClientId=c)
                 v, w = state[6], state[7]
-            linear.append(float(np.linalg.norm(v)))
-            angular.append(float(np.linalg.norm(w)))
+            linear.append(math.hypot(*v))
+            angular.append(math.hypot(*w))
         return np.asarray(linear), np.asarray(angular)
