@@ -160,6 +160,8 @@ class DiffusersVideoGenerator:
                 pipe.guider = pipe.guider.new(guidance_scale=settings["guidance_scale"])
             return kwargs
         kwargs["guidance_scale"] = settings["guidance_scale"]
+        if config.max_sequence_length is not None:
+            kwargs["max_sequence_length"] = config.max_sequence_length
         if self.name == "wan22":
             if getattr(pipe, "transformer_2", None) is not None:
                 second = config.guidance_scale_2  # type: ignore[attr-defined]
@@ -171,6 +173,8 @@ class DiffusersVideoGenerator:
 
                 kwargs["sigmas"] = list(DISTILLED_SIGMA_VALUES)
                 kwargs["num_inference_steps"] = len(DISTILLED_SIGMA_VALUES)
+                # The distilled model needs no guidance: one transformer pass per step.
+                kwargs.update(stg_scale=0.0, modality_scale=1.0, audio_guidance_scale=1.0, audio_stg_scale=0.0, audio_modality_scale=1.0)
             if config.image_crf is not None:  # type: ignore[attr-defined]
                 kwargs["image_crf"] = config.image_crf  # type: ignore[attr-defined]
         elif self.name == "ltx":
@@ -211,6 +215,7 @@ class DiffusersVideoGenerator:
                 "vae_tiling": self.config.vae_tiling,
                 "vae_slicing": self.config.vae_slicing,
                 "time_mode": self.config.time_mode,
+                "max_sequence_length": self.config.max_sequence_length,
             },
             "source_num_frames": int(frames.shape[0]),
             "source_fps": float(self.settings["model_fps"]),

@@ -143,6 +143,9 @@ class DiffusersVideoConfig(PluginConfig):
     prompt_template: str = Field(
         default="{prompt}", description="Text sent to the model; {prompt} is replaced by the task prompt (e.g. '{prompt}, realistic, static camera')."
     )
+    max_sequence_length: int | None = Field(
+        default=None, ge=1, description="Most prompt tokens the text encoder sees; null = the pipeline's default (HunyuanVideo-1.5: fixed)."
+    )
     model_frames: int | None = Field(
         default=None, ge=1, description="Frames the model generates (its own rule, e.g. 4k+1); null = the model's default."
     )
@@ -233,7 +236,9 @@ class Wan22Config(DiffusersVideoConfig):
 
 class LTX2Config(DiffusersVideoConfig):
     """LTX-2 image-to-video. ``distilled`` uses the distilled checkpoint's fixed sigma schedule
-    (8 steps, guidance 1); the audio the model also makes is dropped."""
+    (8 steps) with every guidance off (text, spatio-temporal, modality, audio: one transformer
+    pass per step); otherwise the pipeline's guidance with 30 steps and guidance 3 by default.
+    The audio the model also makes is dropped."""
 
     MODEL: ClassVar[str] = "ltx2"
 
@@ -245,6 +250,13 @@ class LTX2Config(DiffusersVideoConfig):
         default=None, ge=0, le=51,
         description="H.264 CRF applied to the conditioning image as in training (PyAV); 0 = off; null = the pipeline's default.",
     )
+
+    def resolved(self) -> dict[str, Any]:
+        settings = super().resolved()
+        if not self.distilled:
+            settings["num_inference_steps"] = self.num_inference_steps or 30
+            settings["guidance_scale"] = 3.0 if self.guidance_scale is None else self.guidance_scale
+        return settings
 
     @model_validator(mode="after")
     def _distilled_steps(self) -> LTX2Config:

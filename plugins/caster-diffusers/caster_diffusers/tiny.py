@@ -236,12 +236,13 @@ def _ltx2() -> Any:
         connector_rope_base_seq_len=32, rope_theta=10000.0, rope_double_precision=False,
         causal_temporal_positioning=False, rope_type="split",
     )
+    # Three spatio-temporal downsamplings (8x in space and time) keep the token count tiny.
     vae = AutoencoderKLLTX2Video(
-        in_channels=3, out_channels=3, latent_channels=4, block_out_channels=(8,), decoder_block_out_channels=(8,),
-        layers_per_block=(1,), decoder_layers_per_block=(1, 1), spatio_temporal_scaling=(True,),
-        decoder_spatio_temporal_scaling=(True,), decoder_inject_noise=(False, False), downsample_type=("spatial",),
-        upsample_residual=(False,), upsample_factor=(1,), timestep_conditioning=False, patch_size=1, patch_size_t=1,
-        encoder_causal=True, decoder_causal=False,
+        in_channels=3, out_channels=3, latent_channels=4, block_out_channels=(8, 8, 8), decoder_block_out_channels=(8, 8, 8),
+        layers_per_block=(1, 1, 1), decoder_layers_per_block=(1, 1, 1, 1), spatio_temporal_scaling=(True, True, True),
+        decoder_spatio_temporal_scaling=(True, True, True), decoder_inject_noise=(False, False, False, False),
+        downsample_type=("spatiotemporal",) * 3, upsample_residual=(False, False, False), upsample_factor=(1, 1, 1),
+        timestep_conditioning=False, patch_size=1, patch_size_t=1, encoder_causal=True, decoder_causal=False,
     )
     vae.use_framewise_encoding = False
     vae.use_framewise_decoding = False
@@ -289,12 +290,13 @@ def save_tiny_pipeline(name: str, folder: Path) -> Path:
 
 TINY_SETTINGS: dict[str, dict[str, Any]] = {
     "hunyuanvideo15": {"model_frames": 5, "num_inference_steps": 2},
-    "wan22": {"model_frames": 5, "num_inference_steps": 2, "target_area_px": 32 * 24},
-    "cogvideox": {"model_frames": 9, "num_inference_steps": 2, "target_area_px": 32 * 32},
-    "ltx": {"model_frames": 9, "num_inference_steps": 2, "target_area_px": 32 * 32},
-    "ltx2": {"model_frames": 9, "target_area_px": 32 * 32, "image_crf": 0},
+    "wan22": {"model_frames": 5, "num_inference_steps": 2, "target_area_px": 32 * 24, "max_sequence_length": 16},
+    "cogvideox": {"model_frames": 9, "num_inference_steps": 2, "target_area_px": 32 * 32, "max_sequence_length": 16},
+    "ltx": {"model_frames": 9, "num_inference_steps": 2, "target_area_px": 32 * 32, "max_sequence_length": 16},
+    "ltx2": {"model_frames": 9, "target_area_px": 32 * 32, "image_crf": 0, "max_sequence_length": 16},
 }
-"""Plugin name -> config fields that make its tiny pipeline fast on a CPU (few frames, 2 steps, small frames)."""
+"""Plugin name -> config fields that make its tiny pipeline fast on a CPU (few frames, 2 steps, small frames;
+LTX-2 keeps its 8-step distilled schedule)."""
 
 
 _SAVED: dict[str, Path] = {}

@@ -75,7 +75,7 @@ def test_output_is_the_standardized_pipeline_output(registry, tmp_path):
     raw = pipe(
         image=Image.fromarray(image[0]), prompt=tiny_task().prompt, negative_prompt=None, num_frames=5,
         num_inference_steps=2, output_type="np", width=32, height=16, guidance_scale=3.5, guidance_scale_2=3.5,
-        generator=torch.Generator().manual_seed(5),
+        generator=torch.Generator().manual_seed(5), max_sequence_length=16,
     ).frames[0]
     raw_uint8 = np.clip(np.rint(raw.astype(np.float64) * 255), 0, 255).astype(np.uint8)
     expected, _ = standardize_video(raw_uint8, 16.0, 6, 8.0, size=(64, 48), time_mode="real_time")

@@ -72,7 +72,8 @@ def test_listed_as_not_installed_with_the_pip_command():
         assert {"torch", "diffusers"} <= set(entry["missing"])
         assert entry["install"] == "pip install -e 'plugins/caster-diffusers[models]'"
     others = [e for (kind, name), e in entries.items() if name not in NAMES]
-    assert others and all(e["status"] in ("ok", "broken") for e in others)
+    # others are unaffected (a plugin that itself needs torch, e.g. depth_anything, is not installed too)
+    assert others and all(e["status"] != "not installed" or "torch" in e["missing"] for e in others)
     assert entries[("video_generator", "files")]["status"] == "ok"
 
 
