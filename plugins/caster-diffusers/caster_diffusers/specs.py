@@ -94,7 +94,7 @@ MODELS: dict[str, ModelCard] = {
         ),
         ModelCard(
             "cogvideox", "CogVideoXImageToVideoPipeline", "zai-org/CogVideoX1.5-5B-I2V",
-            num_inference_steps=50, guidance_scale=6.0, num_frames=81, fps=16.0, frames_rule=(4, 1), target_area_px=768 * 1360,
+            num_inference_steps=50, guidance_scale=6.0, num_frames=81, fps=16.0, frames_rule=(4, 1), target_area_px=768 * 1024,
             summary="CogVideoX1.5-5B-I2V image-to-video (dynamic classifier-free guidance) via diffusers.",
         ),
     )
