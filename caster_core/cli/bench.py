@@ -1,4 +1,6 @@
-"""``caster bench``: every method on every task, the results table (docs/bench.md)."""
+"""``caster bench``: every method on every task, the results table (docs/bench.md); with
+``--eval-world ENGINE`` also every executed trajectory run again in another simulator
+(:mod:`caster_core.transfer_gap`)."""
 
 from __future__ import annotations
 
@@ -28,6 +30,11 @@ def bench(
     resume: bool = typer.Option(False, "--resume", help="Read back finished runs and continue interrupted ones."),
     out: Path = typer.Option(Path("bench"), "--out", help="Bench folder: <task>/<method>/ run directories and results.*."),
     pipelines: Path | None = typer.Option(None, "--pipelines", help="Folder of the method files (default: ./pipelines)."),
+    eval_world: str | None = typer.Option(
+        None, "--eval-world",
+        help="Also execute every trajectory in this simulator plugin (e.g. pybullet), in the same evaluation worlds; "
+             "writes transfer_<name>.md/.json with the transfer gap per method.",
+    ),
 ) -> None:
     """Run every method on every task with the same videos; write the results table (Table I)."""
     from caster_core.bench import run_bench, run_profiles
@@ -41,6 +48,14 @@ def bench(
     if profile is not None and profiles is not None:
         raise BadInputError("--profile and --profiles exclude each other", "--profiles runs the bench once per profile it names")
     registry = state(ctx).registry
+    if eval_world is not None:
+        from caster_core.plugin import Kind
+
+        if profiles is not None:
+            raise BadInputError("--eval-world and --profiles exclude each other", "run the profile study without it")
+        if eval_world not in registry.names(Kind.SIMULATOR):
+            raise BadInputError(f"--eval-world: no simulator plugin named '{eval_world}'",
+                                f"installed simulators: {', '.join(sorted(registry.names(Kind.SIMULATOR)))}")
     chosen_tasks = _names(tasks, "--tasks") if tasks is not None else []
     chosen_methods = _names(methods, "--methods")
     progress = RichProgress() if sys.stderr.isatty() else NoProgress()
@@ -54,3 +69,9 @@ def bench(
                        registry=registry, progress=progress, pipelines_dir=pipelines)
     typer.echo((out / "results.md").read_text(encoding="utf-8"), nl=False)
     typer.echo(f"results: {', '.join(str(f) for f in result.files)}")
+    if eval_world is not None:
+        from caster_core.transfer_gap import transfer_gap
+
+        gap = transfer_gap(out, eval_world, registry, methods=chosen_methods)
+        typer.echo(gap.markdown(), nl=False)
+        typer.echo(f"transfer: {', '.join(str(f) for f in gap.files)}")
