@@ -172,7 +172,9 @@ def check(
             typer.echo(f"  {len(report.results)} checks passed")
         failed += 0 if report.passed else 1
     if failed:
+        missing = [e for e in entries if e.spec is not None and not e.installed and not all_plugins]
         raise ContractError(
             f"{failed} of {len(entries)} plugin(s) failed their contract checks",
-            "the FAIL lines above name each failing check; run one plugin with CASTER_DEBUG=1 for detail",
+            f"install the missing extras: {missing[0].install}" if missing and failed == len(missing)
+            else "the FAIL lines above name each failing check; run one plugin with CASTER_DEBUG=1 for detail",
         )

@@ -23,9 +23,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from caster_core.errors import ConfigError, MissingFileError
+from caster_core.errors import ConfigError, MissingFileError, PluginLoadError
 from caster_core.types import Video
-from caster_depth_anything.specs import DepthAnythingConfig
+from caster_depth_anything.specs import INSTALL, DepthAnythingConfig
 
 __all__ = ["DepthAnythingEstimator", "disparity_to_relative_depth"]
 
@@ -77,15 +77,25 @@ class DepthAnythingEstimator:
     """Depth Anything on every frame of a video; the model is loaded once, at build."""
 
     def __init__(self, config: DepthAnythingConfig) -> None:
+        import importlib.util
+
+        for module in ("torch", "transformers", "huggingface_hub"):
+            try:
+                found = importlib.util.find_spec(module)
+            except ImportError:
+                found = None
+            if found is None:
+                raise PluginLoadError(f"{NAME}: the models extra is not installed ({module} is missing)", f"install it: {INSTALL}")
+        self.config = config
+        self.folder = self._folder(config)
+        model_config = check_model_folder(self.folder)
+
         import torch
         from transformers import AutoImageProcessor, AutoModelForDepthEstimation
         from transformers.utils import logging
 
-        self.config = config
         self.device = self._device(config, torch)
         self.dtype = getattr(torch, config.dtype if config.dtype != "auto" else ("float16" if self.device.startswith("cuda") else "float32"))
-        self.folder = self._folder(config)
-        model_config = check_model_folder(self.folder)
         self.kind = model_config.get("depth_estimation_type", "relative")
         logging.disable_progress_bar()
         self.processor = AutoImageProcessor.from_pretrained(self.folder, local_files_only=True)

@@ -84,11 +84,11 @@ def test_metric_model_returns_its_metres(estimator_factory):
 
 
 def test_missing_and_wrong_folders_are_named(tmp_path):
+    pytest.importorskip("torch")
     missing = tmp_path / "Depth-Anything-V2-Small-hf"
     with pytest.raises(MissingFileError) as info:
         DEPTH_ANYTHING.create({"model_path": str(missing), "device": "cpu"})
     assert str(missing) in info.value.message and "hf download" in info.value.hint
-    pytest.importorskip("transformers")
     from caster_depth_anything.tiny import save_tiny_model
 
     folder = save_tiny_model(tmp_path / "tiny")

@@ -30,7 +30,7 @@ from caster_core.errors import BadInputError, ConfigError
 from caster_core.specs import TaskSpec
 from caster_core.standardize import center_crop_box, check_clock, standardize_video
 from caster_core.types import Observation, Video
-from caster_diffusers.loading import load_pipeline, locate_model, resolve_device, resolve_dtype
+from caster_diffusers.loading import load_pipeline, locate_model, require_models_extra, resolve_device, resolve_dtype
 from caster_diffusers.specs import DiffusersVideoConfig
 
 __all__ = ["DiffusersVideoGenerator", "generation_size", "to_uint8_frames"]
@@ -83,9 +83,10 @@ class DiffusersVideoGenerator:
         self.config = config
         self.card = config.card()
         self.name = self.card.name
+        require_models_extra(self.name)
+        self.model_dir: Path = locate_model(config)
         self.device = resolve_device(config)
         self.dtype = resolve_dtype(config, self.device)
-        self.model_dir: Path = locate_model(config)
         self.settings = config.resolved()
         self._pipe: Any = None
         self._load_s: float | None = None

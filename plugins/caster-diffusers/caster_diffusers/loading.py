@@ -12,10 +12,10 @@ import json
 from pathlib import Path
 from typing import Any
 
-from caster_core.errors import ConfigError, MissingFileError
-from caster_diffusers.specs import DiffusersVideoConfig, ModelCard
+from caster_core.errors import ConfigError, MissingFileError, PluginLoadError
+from caster_diffusers.specs import INSTALL, DiffusersVideoConfig, ModelCard
 
-__all__ = ["quiet_libraries", "check_model_folder", "locate_model", "resolve_device", "resolve_dtype", "load_pipeline"]
+__all__ = ["require_models_extra", "quiet_libraries", "check_model_folder", "locate_model", "resolve_device", "resolve_dtype", "load_pipeline"]
 
 _NO_WEIGHTS = ("tokenizer", "scheduler", "feature_extractor", "image_processor", "processor", "guider")
 """Component names (prefixes) that carry no weights."""
@@ -69,6 +69,19 @@ def check_model_folder(folder: Path, card: ModelCard) -> dict[str, Any]:
     if missing:
         raise MissingFileError(f"{who} is incomplete: missing {', '.join(missing)}", _download_hint(card, folder))
     return index
+
+
+def require_models_extra(name: str) -> None:
+    """Raise :class:`PluginLoadError` with the pip command unless torch, diffusers and transformers import."""
+    import importlib.util
+
+    for module in ("torch", "diffusers", "transformers", "huggingface_hub"):
+        try:
+            found = importlib.util.find_spec(module)
+        except ImportError:
+            found = None
+        if found is None:
+            raise PluginLoadError(f"{name}: the models extra is not installed ({module} is missing)", f"install it: {INSTALL}")
 
 
 def locate_model(config: DiffusersVideoConfig) -> Path:

@@ -97,3 +97,18 @@ def test_configs_validate_and_building_names_the_pip_command(tmp_path):
     checked = _caster_without_extra("plugins", "check", "wan22")
     assert checked.returncode == 1
     assert "NOT INSTALLED" in checked.stdout and "pip install -e 'plugins/caster-diffusers[models]'" in checked.stdout
+
+
+def test_running_a_pipeline_names_the_pip_command(tmp_path):
+    spec = tmp_path / "wan.yaml"
+    spec.write_text(
+        "format: 1\nname: wan\nseed: 0\ntask: banana_in_pan\nnum_videos: 1\n"
+        "stages:\n  simulator: {plugin: mujoco}\n  video_generator: {plugin: wan22, model_path: models/wan}\n"
+    )
+    ran = _caster_without_extra("pipeline", "run", str(spec), "--out", str(tmp_path / "run"))
+    output = ran.stdout + ran.stderr
+    if "banana_in_pan" in output and "models extra" not in output:
+        pytest.skip("the paper task suite or mujoco is not installed")
+    assert ran.returncode == 1, output
+    assert "wan22: the models extra is not installed (torch is missing)" in output
+    assert "pip install -e 'plugins/caster-diffusers[models]'" in output and "Traceback" not in output
