@@ -206,8 +206,11 @@ def test_generation_size_keeps_aspect_on_the_multiple():
     assert generation_size((48, 64), 32 * 32, 16) == (16, 32)
 
 
-def test_pipeline_run_with_missing_folder_exits_2_naming_it(tmp_path):
+def test_pipeline_run_with_missing_folder_exits_2_naming_it(registry, tmp_path):
     import subprocess
+
+    if "mujoco" not in registry.names("simulator") or "paper" not in registry.names("task_suite"):
+        pytest.skip("the mujoco twin or the paper task suite is not installed")
 
     missing = tmp_path / "no-such-model"
     spec = tmp_path / "wan.yaml"
@@ -217,8 +220,7 @@ def test_pipeline_run_with_missing_folder_exits_2_naming_it(tmp_path):
     )
     code = "from caster_core.cli.main import entry_point; entry_point()"
     validated = subprocess.run([sys.executable, "-c", code, "pipeline", "validate", str(spec)], capture_output=True, text=True, timeout=120)
-    if validated.returncode != 0 and "banana_in_pan" in validated.stdout + validated.stderr:
-        pytest.skip("the paper task suite or mujoco is not installed")
+    assert validated.returncode == 0, validated.stdout + validated.stderr  # the folder is checked at build, not here
     ran = subprocess.run(
         [sys.executable, "-c", code, "pipeline", "run", str(spec), "--out", str(tmp_path / "run")],
         capture_output=True, text=True, timeout=300,

@@ -57,7 +57,15 @@ def _installed() -> bool:
     return True
 
 
+def _has_twin_and_tasks() -> bool:
+    from caster_core.registry import Registry
+
+    registry = Registry.discover()
+    return "mujoco" in registry.names("simulator") and "paper" in registry.names("task_suite")
+
+
 pytestmark = pytest.mark.skipif(not _installed(), reason="caster-diffusers is not installed")
+needs_twin = pytest.mark.skipif(not _has_twin_and_tasks(), reason="the mujoco twin or the paper task suite is not installed")
 
 
 def test_listed_as_not_installed_with_the_pip_command():
@@ -77,6 +85,7 @@ def test_listed_as_not_installed_with_the_pip_command():
     assert entries[("video_generator", "files")]["status"] == "ok"
 
 
+@needs_twin
 def test_configs_validate_and_building_names_the_pip_command(tmp_path):
     spec = tmp_path / "wan.yaml"
     spec.write_text(
@@ -84,8 +93,6 @@ def test_configs_validate_and_building_names_the_pip_command(tmp_path):
         "stages:\n  simulator: {plugin: mujoco}\n  video_generator: {plugin: wan22, model_path: models/wan, cpu_offload: model}\n"
     )
     validated = _caster_without_extra("pipeline", "validate", str(spec))
-    if "banana_in_pan" in validated.stdout + validated.stderr and validated.returncode != 0:
-        pytest.skip("the paper task suite is not installed")
     assert validated.returncode == 0, validated.stdout + validated.stderr
     assert "video_generator=wan22" in validated.stdout
 
@@ -99,6 +106,7 @@ def test_configs_validate_and_building_names_the_pip_command(tmp_path):
     assert "NOT INSTALLED" in checked.stdout and "pip install -e 'plugins/caster-diffusers[models]'" in checked.stdout
 
 
+@needs_twin
 def test_running_a_pipeline_names_the_pip_command(tmp_path):
     spec = tmp_path / "wan.yaml"
     spec.write_text(
@@ -107,8 +115,6 @@ def test_running_a_pipeline_names_the_pip_command(tmp_path):
     )
     ran = _caster_without_extra("pipeline", "run", str(spec), "--out", str(tmp_path / "run"))
     output = ran.stdout + ran.stderr
-    if "banana_in_pan" in output and "models extra" not in output:
-        pytest.skip("the paper task suite or mujoco is not installed")
     assert ran.returncode == 1, output
     assert "wan22: the models extra is not installed (torch is missing)" in output
     assert "pip install -e 'plugins/caster-diffusers[models]'" in output and "Traceback" not in output
