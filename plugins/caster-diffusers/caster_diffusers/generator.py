@@ -191,6 +191,8 @@ class DiffusersVideoGenerator:
         settings = dict(self.settings)
         if self.name == "wan22":
             settings["guidance_scale_2"] = self.config.guidance_scale_2  # type: ignore[attr-defined]
+            # the step fraction where the low-noise expert takes over, from the model folder
+            settings["boundary_ratio"] = getattr(getattr(self._pipe, "config", None), "boundary_ratio", None)
         if self.name == "ltx2":
             settings["distilled"] = self.config.distilled  # type: ignore[attr-defined]
             settings["image_crf"] = self.config.image_crf  # type: ignore[attr-defined]

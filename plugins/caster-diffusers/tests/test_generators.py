@@ -81,6 +81,7 @@ def test_output_is_the_standardized_pipeline_output(registry, tmp_path):
     expected, _ = standardize_video(raw_uint8, 16.0, 6, 8.0, size=(64, 48), time_mode="real_time")
     np.testing.assert_array_equal(video.frames, expected)
     assert video.provenance["source_size"] == [32, 16] and video.provenance["crop"] == [5, 0, 21, 16]
+    assert video.provenance["settings"]["boundary_ratio"] == 0.9  # the two experts, as the folder says
 
 
 def test_pipeline_is_loaded_once_and_reused_across_seeds(registry, tmp_path, monkeypatch):
