@@ -37,6 +37,7 @@ from caster_core.registry import Registry
 from caster_core.tasks import resolve_task, task_names
 from caster_core.types import GroundTruth, Observation, Video
 from caster_vision.evaluation import scripted_case, sized_task, track_errors
+from caster_vision.specs import RigidFlowConfig
 from caster_vision.tracking.rigid_flow import RigidFlowTracker
 
 GENERATOR = {"profile": "typical", "depth": "monocular"}
@@ -63,10 +64,11 @@ def main() -> None:
     parser.add_argument("--width", type=int, default=640)
     parser.add_argument("--height", type=int, default=480)
     parser.add_argument("--jobs", type=int, default=2, help="Worker processes that render the videos (tracking is not parallel).")
+    parser.add_argument("--config", default="{}", help='Tracker settings as JSON over the defaults, e.g. \'{"model_search": false}\'.')
     args = parser.parse_args()
     registry = Registry.discover()
     tasks = sorted(name for name, suite in task_names(registry).items() if suite == "paper")
-    tracker = RigidFlowTracker()
+    tracker = RigidFlowTracker(RigidFlowConfig.model_validate(json.loads(args.config)))
     rows, all_position, all_rotation = [], [], []
     per_task: dict[str, tuple[list[np.ndarray], list[np.ndarray], list[float]]] = {}
     total_frames, total_time = 0, 0.0

@@ -17,8 +17,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from caster_core.camera import back_project, project
 from caster_core.errors import BadInputError
-from caster_core.geometry import invert_pose, matrix_to_pose, transform_points
 from caster_core.specs import CameraSpec, SceneSpec, TaskSpec
 from caster_core.testing.fixtures import tiny_task
 from caster_core.types import CameraIntrinsics, ObjectTrack, Observation, Video
@@ -61,25 +61,6 @@ def camera_of(scene: SceneSpec, name: str) -> tuple[CameraIntrinsics, F]:
         raise BadInputError(f"no camera named '{name}' in the scene; cameras: {sorted(cameras) or 'none'}")
     camera: CameraSpec = cameras[name]
     return camera.intrinsics(), camera.X_WC()
-
-
-def project(points_W: F, intrinsics: CameraIntrinsics, X_WC: F) -> tuple[F, F]:
-    """Pixel coordinates ``(N, 2)`` (u right, v down) and camera depths ``(N,)`` (m) of world
-    points ``(N, 3)``; points at or behind the camera get NaN pixel coordinates."""
-    X_CW = invert_pose(matrix_to_pose(X_WC))
-    p_C = transform_points(X_CW, np.asarray(points_W, float).reshape(-1, 3))
-    z = p_C[:, 2]
-    safe = np.where(z > 1e-9, z, np.nan)
-    uv = np.stack([intrinsics.fx * p_C[:, 0] / safe + intrinsics.cx, intrinsics.fy * p_C[:, 1] / safe + intrinsics.cy], axis=-1)
-    return uv, z
-
-
-def back_project(uv: F, depth: F, intrinsics: CameraIntrinsics, X_WC: F) -> F:
-    """World points ``(N, 3)`` of pixels ``(N, 2)`` at camera depths ``(N,)`` (m)."""
-    uv = np.asarray(uv, float).reshape(-1, 2)
-    z = np.asarray(depth, float).reshape(-1)
-    p_C = np.stack([(uv[:, 0] - intrinsics.cx) / intrinsics.fx * z, (uv[:, 1] - intrinsics.cy) / intrinsics.fy * z, z], axis=-1)
-    return transform_points(matrix_to_pose(X_WC), p_C)
 
 
 # --- scenes -----------------------------------------------------------------------------------

@@ -9,11 +9,12 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import Field
 
+from caster_core.camera import back_project
 from caster_core.errors import BadInputError
 from caster_core.geometry import normalize_quat
 from caster_core.plugin import Kind, PluginSpec
 from caster_core.specs import PluginConfig, TaskSpec
-from caster_core.testing.synthetic import SQUARE_RGB, back_project, square_masks
+from caster_core.testing.synthetic import SQUARE_RGB, square_masks
 from caster_core.types import ObjectTrack, Observation, Video
 
 Channel = Annotated[int, Field(ge=0, le=255)]

@@ -10,6 +10,7 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import Field
 
+from caster_core.camera import back_project
 from caster_core.errors import BadInputError, UnknownPluginError
 from caster_core.plugin import Kind, PluginSpec
 from caster_core.specs import (
@@ -22,7 +23,6 @@ from caster_core.specs import (
     TaskSpec,
 )
 from caster_core.testing.fixtures import tiny_task
-from caster_core.testing.synthetic import back_project
 from caster_core.types import Observation, Relation
 
 # --- task suite -------------------------------------------------------------------------------

@@ -5,7 +5,10 @@ the video (a kinematic replay: no physics).
    objects in the video from the observation's first-frame masks.
 2. The scene's objects take their initial poses (hinges at their initial angles); each tracked
    object follows its track, holding its last trusted pose through frames whose confidence is
-   below ``min_confidence``. Particle groups move by :mod:`caster_validators.pouring`.
+   below ``min_confidence``. Particle groups move by :mod:`caster_validators.pouring`; where
+   the video shows them in the judging window, they are placed where they are seen
+   (:mod:`caster_validators.particles_seen`): a hand that hides the vessel's tilt does not
+   hide the water in the bowl.
 3. The predicate, its tolerances widened by ``slack_m`` and ``slack_deg``
    (:mod:`caster_validators.slack`), is judged on copies of that motion held still from each frame of the last
    ``window_s`` seconds on (one row per frame, judged as a batch); contact forces are unknown
@@ -30,6 +33,7 @@ from caster_core.registry import Registry
 from caster_core.scene import initial_poses
 from caster_core.specs import TaskSpec
 from caster_core.types import ObjectTrack, Observation, Verdict, Video
+from caster_validators.particles_seen import place_seen, see_particles
 from caster_validators.pouring import pour_particles
 from caster_validators.slack import loosen
 from caster_validators.specs import PredicateConfig
@@ -91,21 +95,39 @@ class PredicateValidator:
                 f"validator 'predicate': task '{task.name}' has no success predicate",
                 "give the task a `success:` predicate (docs/tasks.md), or use another validator",
             )
-        return self.judge(self._tracker.track(video, observation, task), task, video.num_frames, video.fps)
+        tracks = self._tracker.track(video, observation, task)
+        return self.judge(tracks, task, video.num_frames, video.fps, video=video, observation=observation)
 
-    def judge(self, tracks: Mapping[str, ObjectTrack], task: TaskSpec, num_frames: int, fps: float) -> Verdict:
+    def judge(self, tracks: Mapping[str, ObjectTrack], task: TaskSpec, num_frames: int, fps: float,
+              video: Video | None = None, observation: Observation | None = None) -> Verdict:
         """The verdict on object tracks (name -> track of ``num_frames`` frames at ``fps``):
-        steps 2 and 3 of the module docstring. :meth:`validate` calls it on the tracker's
-        output; benchmarks call it on true tracks to separate tracking errors from the rule's."""
+        steps 2 and 3 of the module docstring; with the ``video`` and its ``observation``, the
+        particles seen in the judging window override the pouring rule (``see_particles``).
+        :meth:`validate` calls it on the tracker's output; benchmarks call it on true tracks
+        to separate tracking errors from the rule's."""
         names, poses = replay_poses(task, tracks, num_frames, self.config.min_confidence,
                                     math.radians(self.config.spill_tilt_deg))
+        seen_reasons: list[str] = []
+        if self.config.see_particles and video is not None and observation is not None and task.scene.particles:
+            seen = see_particles(video, task, observation, names, poses, range(num_frames - self._window(num_frames, fps), num_frames))
+            poses = place_seen(task, names, poses, seen)
+            for item in seen:
+                means = {c: float(np.nanmean(v)) for c, v in item.shares.items() if np.isfinite(v).any()}
+                if means:
+                    where = ", ".join(f"{share:.0%} in '{c}'" for c, share in sorted(means.items(), key=lambda kv: -kv[1]))
+                    seen_reasons.append(f"'{item.group}' seen in the last frames: {where}")
         score, reasons = self.score_motion(task, names, poses, fps)
+        reasons.extend(seen_reasons)
         passed = score >= self.config.threshold
         for name, track in sorted(tracks.items()):
             reasons.append(f"'{name}' tracked in {float(np.mean(track.visibility)):.0%} of frames, "
                            f"mean confidence {float(np.mean(track.confidence)):.2f}")
         reasons.append(f"score {score:.3f} {'>=' if passed else '<'} threshold {self.config.threshold}")
         return Verdict(score=float(score), passed=bool(passed), reasons=tuple(reasons))
+
+    def _window(self, num_frames: int, fps: float) -> int:
+        """Frames in the judging window (the last ``window_s`` seconds, at least one)."""
+        return max(1, min(num_frames, round(self.config.window_s * fps) + 1))
 
     def score_motion(self, task: TaskSpec, object_names: Sequence[str], poses: NDArray[np.float64],
                      fps: float) -> tuple[float, list[str]]:
@@ -116,7 +138,7 @@ class PredicateValidator:
             raise BadInputError(f"validator 'predicate': task '{task.name}' has no success predicate",
                                 "give the task a `success:` predicate (docs/tasks.md)")
         T = poses.shape[0]
-        window = max(1, min(T, round(self.config.window_s * fps) + 1))
+        window = self._window(T, fps)
         predicate = loosen(task.success, self.config.slack_m, self.config.slack_deg)
         rows = held_from(poses, range(T - window, T))
         report = evaluate(predicate, task, object_names, rows, np.zeros((window, len(object_names))))

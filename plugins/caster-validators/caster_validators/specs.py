@@ -176,6 +176,13 @@ class PredicateConfig(PluginConfig):
     slack_deg: float = Field(
         default=10.0, ge=0.0, le=90.0, description="Every angle tolerance (and hinge range) of the predicate grows by this (deg)."
     )
+    see_particles: bool = Field(
+        default=True,
+        description=(
+            "With video depth, particle groups visible in the judging window are placed where the video shows them "
+            "(their colour's pixels lifted to 3-D, shared among the containers' cavities), over the pouring rule."
+        ),
+    )
     spill_tilt_deg: float = Field(
         default=70.0, gt=0.0, lt=180.0,
         description=(

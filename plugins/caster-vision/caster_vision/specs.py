@@ -87,6 +87,21 @@ class RigidFlowConfig(PluginConfig):
     template_search_px: int = Field(
         default=24, ge=1, description="Fallback for featureless objects: search this many px around the last match (a tiny template matches clutter far away).",
     )
+    model_search: Literal["hinged", "all", "off"] = Field(
+        default="hinged",
+        description="With video depth, check poses against the scene's geometry of the object (render-and-compare on depth and colour): "
+        "hinged = hinged parts, every frame, over their one angle; all = also free objects where flow is weak or contradicted "
+        "(experimental: ambiguous under heavy occlusion); off = flow alone.",
+    )
+    model_spacing_m: float = Field(default=0.006, gt=0, description="Spacing (m) of the surface samples of the render-and-compare search.")
+    model_points: int = Field(default=1500, ge=50, description="Most surface samples per object in the render-and-compare search.")
+    model_tolerance_m: float = Field(
+        default=0.02, gt=0, description="Depth agreement (m) of a surface sample with the frame (at least 2.5x the measured depth noise).",
+    )
+    model_margin: float = Field(
+        default=0.05, ge=0, description="A free object takes the searched pose only when it scores this much above the flow estimate (score in [-1, 1]).",
+    )
+    model_min_score: float = Field(default=0.3, ge=-1, le=1, description="Lowest render-and-compare score of a pose that counts as found.")
     smoothing: float = Field(
         default=0.8, gt=0, le=1,
         description="Forward-backward exponential smoothing factor on position; 1 = off, smaller = smoother.",

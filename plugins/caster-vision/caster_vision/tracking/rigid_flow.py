@@ -27,7 +27,14 @@ Per object (frames: ``W`` world, ``C`` the static camera with OpenCV axes, pixel
 6. A frame without a fit searches the whole frame for the object (ORB matches of its frame-0
    keypoints, 3-D RANSAC, the same refinement); lost runs between two tracked frames are
    interpolated.
-7. ``X_WO(t) = X_t X_WO(0)``; a lost frame has confidence 0. Confidence = inlier fraction x
+7. With video depth, the pose is checked against the scene's geometry of the object
+   (:mod:`caster_vision.tracking.model_fit`: its surface samples rendered into the frame and
+   compared with the aligned depth and a frame-0 colour model). A hinged part (a lid) is
+   searched every frame over its one hinge angle, with its parent where the scene puts it:
+   flow loses a lid seen edge-on, the search does not. With ``model_search: all``, free
+   objects are searched too where flow is weak, and a flow pose the camera sees through is
+   marked lost. The tracked points are re-anchored to an accepted pose.
+8. ``X_WO(t) = X_t X_WO(0)``; a lost frame has confidence 0. Confidence = inlier fraction x
    (1 - rms residual / threshold). Poses are smoothed by a forward-backward exponential
    filter (SLERP on rotation).
 
@@ -43,6 +50,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from caster_core.camera import align_depth, back_project, project
 from caster_core.errors import BadInputError
 from caster_core.geometry import (
     matrix_to_pose,
@@ -53,10 +61,12 @@ from caster_core.geometry import (
     quat_multiply,
     rotvec_from_quat,
 )
-from caster_core.scene import initial_poses
+from caster_core.scene import ObjectSpec, hinge_transform, initial_poses
+from caster_core.shapes import object_parts
 from caster_core.specs import TaskSpec
 from caster_core.types import CameraIntrinsics, ObjectTrack, Observation, Video
 from caster_vision.specs import RigidFlowConfig
+from caster_vision.tracking.model_fit import ColourModel, SurfaceModel, pose_scores, search_angle, search_pose, surface_model
 
 __all__ = [
     "RigidFlowTracker",
@@ -77,25 +87,6 @@ F = NDArray[np.float64]
 
 
 # --- camera geometry ------------------------------------------------------------------------
-
-
-def back_project(uv: F, z: F, intrinsics: CameraIntrinsics, X_WC: F) -> F:
-    """World points ``(N, 3)`` of pixels ``uv`` ``(N, 2)`` at camera depths ``z`` ``(N,)`` (m)."""
-    uv = np.asarray(uv, float).reshape(-1, 2)
-    z = np.asarray(z, float).reshape(-1)
-    p_C = np.stack([(uv[:, 0] - intrinsics.cx) / intrinsics.fx * z, (uv[:, 1] - intrinsics.cy) / intrinsics.fy * z, z], -1)
-    return p_C @ X_WC[:3, :3].T + X_WC[:3, 3]
-
-
-def project(p_W: F, intrinsics: CameraIntrinsics, X_WC: F) -> tuple[F, F]:
-    """Pixels ``(N, 2)`` and camera depths ``(N,)`` of world points ``(N, 3)``; NaN pixels
-    behind the camera."""
-    R, t = X_WC[:3, :3], X_WC[:3, 3]
-    p_C = (np.asarray(p_W, float).reshape(-1, 3) - t) @ R
-    z = p_C[:, 2]
-    safe = np.where(z > 1e-9, z, np.nan)
-    uv = np.stack([intrinsics.fx * p_C[:, 0] / safe + intrinsics.cx, intrinsics.fy * p_C[:, 1] / safe + intrinsics.cy], -1)
-    return uv, z
 
 
 def _sample(image: NDArray[np.float32], uv: NDArray[np.floating]) -> F:
@@ -276,34 +267,6 @@ def _check_calibration(video: Video, observation: Observation) -> None:
         )
 
 
-def align_depth(depth: NDArray[np.float32], reference: NDArray[np.float32], background: NDArray[np.bool_],
-                samples: int, iterations: int) -> tuple[float, float]:
-    """Scale ``a`` and shift ``b`` (m) with ``reference ~ a * depth + b`` over ``background``
-    pixels ``(H, W)`` valid in both (Huber IRLS on up to ``samples`` evenly spaced pixels).
-    Raises BadInputError when too few pixels overlap or the fitted scale is not positive."""
-    valid = background & (depth > 0) & (reference > 0) & np.isfinite(depth) & np.isfinite(reference)
-    x, y = depth[valid].astype(float), reference[valid].astype(float)
-    if len(x) < 10:
-        raise BadInputError("rigid_flow: too few background pixels with depth to align the video depth",
-                            "the video depth and the observation depth must overlap outside the object masks")
-    if len(x) > samples:
-        pick = np.linspace(0, len(x) - 1, samples).astype(int)
-        x, y = x[pick], y[pick]
-    A = np.stack([x, np.ones_like(x)], 1)
-    w = np.ones_like(x)
-    a, b = 1.0, 0.0
-    for _ in range(iterations):
-        sw = np.sqrt(w)
-        a, b = np.linalg.lstsq(A * sw[:, None], y * sw, rcond=None)[0]
-        r = np.abs(y - (a * x + b))
-        c = 1.345 * (1.4826 * np.median(r) + 1e-6)
-        w = np.minimum(1.0, c / np.maximum(r, 1e-12))
-    if not a > 0:
-        raise BadInputError(f"rigid_flow: the video depth fits the observed depth with scale {a:.3g} <= 0",
-                            "depth estimators must return depth (growing with distance), not disparity")
-    return float(a), float(b)
-
-
 def depth_noise(depth: NDArray[np.float32], reference: NDArray[np.float32], background: NDArray[np.bool_]) -> float:
     """Relative per-pixel noise (std / depth) of the aligned video depth ``depth`` ``(H, W)``
     against the metric ``reference`` over ``background`` pixels (1.4826 x the median absolute
@@ -339,6 +302,11 @@ def _parabola(values: NDArray[np.floating]) -> float:
     a, b, c = (float(x) for x in values)
     curvature = a - 2.0 * b + c
     return float(np.clip(0.5 * (a - c) / curvature, -0.5, 0.5)) if curvature > 1e-12 else 0.0
+
+
+def _box_mean(image: NDArray[np.float32], top: int, left: int, height: int, width: int) -> float:
+    """Mean of ``image`` ``(H, W)`` over the box at ``(top, left)`` of ``height`` x ``width`` px."""
+    return float(image[top:top + height, left:left + width].mean())
 
 
 def fill_gaps(motions: Sequence[F], visible: NDArray[np.bool_]) -> list[F]:
@@ -389,6 +357,101 @@ def smooth_poses(poses: F, alpha: float, rotation_alpha: float | None = None) ->
     return one_pass(one_pass(poses)[::-1])[::-1].copy()
 
 
+# --- render-and-compare against the object's geometry ---------------------------------------
+
+ROTATION_STEPS_RAD = (0.35, 0.17, 0.087, 0.044)
+TRANSLATION_STEPS_M = (0.02, 0.01, 0.005, 0.0025)
+ANGLE_STEPS_RAD = (0.35, 0.17, 0.087, 0.044, 0.02)
+CONTRADICTED = -0.05  # a flow estimate scoring under this is seen through: the object is not there
+
+
+def _hinge_family(task: TaskSpec, obj: ObjectSpec) -> tuple[object, float, float] | None:
+    """``(pose_at, low, high)`` for a hinged object: its ``X_WO`` ``(4, 4)`` at a hinge angle
+    with the parent where the scene puts it (a lid on a box nobody carries), and the angle
+    range (rad); None for other objects."""
+    hinge = obj.attached
+    if hinge is None:
+        return None
+    reference = {o.name: pose_to_matrix(np.asarray(o.pose, float)) for o in task.scene.objects}
+    X_WP = initial_poses(task.scene)[hinge.parent]
+    X_PO = np.linalg.inv(reference[hinge.parent]) @ reference[obj.name]
+
+    def pose_at(angle: float) -> F:
+        return X_WP @ hinge_transform(hinge, angle) @ X_PO
+
+    return pose_at, float(hinge.range_rad[0]), float(hinge.range_rad[1])
+
+
+class ShapeSearch:
+    """Per-object state of the render-and-compare search (:mod:`model_fit`): the surface
+    samples, the frame-0 colour model, ``X_WO0`` and the settings; for hinged objects the
+    one-angle family (``pose_at``) and the last angle found."""
+
+    def __init__(self, model: SurfaceModel, colour: ColourModel, X_WO0: F, tolerance_m: float, margin: float,
+                 min_score: float, hinge: tuple[object, float, float] | None) -> None:
+        self.model, self.colour, self.X_WO0 = model, colour, X_WO0
+        self.tolerance_m, self.margin, self.min_score = tolerance_m, margin, min_score
+        self.pose_at, self.low, self.high = hinge if hinge is not None else (None, 0.0, 0.0)
+        self.coarse = model.every(3)
+        self.reference_score = 1.0  # frame 0's score of X_WO0, set by the tracker
+        self._angles: list[float] = []
+
+    def _angle_of(self, X_WO: F) -> float:
+        """The hinge angle whose pose turns least from ``X_WO`` (search over the range)."""
+        grid = np.linspace(self.low, self.high, 91)
+        poses = np.stack([self.pose_at(a) for a in grid])  # type: ignore[operator]
+        cos = (np.einsum("kij,ij->k", poses[:, :3, :3], X_WO[:3, :3]) - 1.0) / 2.0
+        return float(grid[int(np.argmax(cos))])
+
+    def step(self, rgb: NDArray[np.uint8], depth_t: NDArray[np.float32], X: F, motions: list[F],
+             visible: NDArray[np.bool_], obs: Observation, flow_strong: bool) -> tuple[F | None, float, bool]:
+        """Check this frame's flow estimate ``X`` (motion, 4x4) against the geometry and search
+        when it is weak (``flow_strong`` false) or scores under half of frame 0's score. Returns ``(X_t or None, score, contradicted)``: the searched motion
+        when it scores at least ``min_score`` and (free objects) ``margin`` above the flow
+        estimate; ``contradicted`` when the flow estimate is seen through and nothing better
+        was found (the frame is then not tracked)."""
+        probability = self.colour.probability(rgb)
+        depth_t = cv2.medianBlur(np.ascontiguousarray(depth_t, np.float32), 5)  # per-pixel estimator noise
+
+        def scorer(model: SurfaceModel):  # noqa: ANN202
+            return lambda poses: pose_scores(poses, model, depth_t, probability, obs.depth, obs.intrinsics, obs.X_WC,
+                                             self.tolerance_m)
+
+        score, coarse = scorer(self.model), scorer(self.coarse)
+        X_WO = X @ self.X_WO0
+        flow = float(score(X_WO[None])[0])
+        if flow_strong and flow >= 0.5 * self.reference_score:
+            if self.pose_at is not None:
+                self._angles.append(self._angle_of(X_WO))
+            return None, flow, False
+        if self.pose_at is not None:
+            starts = [self._angle_of(X_WO)]
+            if self._angles:
+                starts.append(self._angles[-1])
+                if len(self._angles) > 1:
+                    starts.append(2 * self._angles[-1] - self._angles[-2])
+            angle, _ = search_angle(starts, self.pose_at, coarse, self.low, self.high, ANGLE_STEPS_RAD)  # type: ignore[arg-type]
+            angle, value = search_angle([angle], self.pose_at, score, self.low, self.high, ANGLE_STEPS_RAD[-2:])  # type: ignore[arg-type]
+            if value < self.min_score:
+                return None, value, flow < CONTRADICTED
+            self._angles.append(angle)
+            return self.pose_at(angle) @ np.linalg.inv(self.X_WO0), value, False  # type: ignore[operator]
+        starts = [X_WO, motions[-1] @ self.X_WO0]
+        if len(motions) > 1 and visible[-1] and visible[-2]:
+            velocity = motions[-1] @ np.linalg.inv(motions[-2])
+            starts.append(velocity @ motions[-1] @ self.X_WO0)
+        for heading in np.arange(4) * 0.25 * np.pi:  # coarse tilts about horizontal axes: a pour turns fast
+            axis = np.array([np.cos(heading), np.sin(heading), 0.0])
+            for angle in (-0.5 * np.pi, -0.25 * np.pi, 0.25 * np.pi, 0.5 * np.pi):
+                turned = X_WO.copy()
+                turned[:3, :3] = cv2.Rodrigues(axis * angle)[0] @ X_WO[:3, :3]
+                starts.append(turned)
+        found, value = search_pose(starts, score, ROTATION_STEPS_RAD, TRANSLATION_STEPS_M, coarse_score=coarse)
+        if value < self.min_score or value < flow + self.margin:
+            return None, value, flow < CONTRADICTED
+        return found @ np.linalg.inv(self.X_WO0), value, False
+
+
 # --- the tracker ----------------------------------------------------------------------------
 
 
@@ -398,6 +461,7 @@ class RigidFlowTracker:
     def __init__(self, config: RigidFlowConfig | None = None) -> None:
         self.config = config or RigidFlowConfig()
         self._noise = 0.02  # relative per-pixel noise of the aligned video depth (set per video)
+        self._surfaces: dict[str, SurfaceModel | None] = {}  # object spec (JSON) -> its surface samples
 
     def _names(self, task: TaskSpec) -> list[str]:
         scene = list(task.scene.object_names())
@@ -427,13 +491,39 @@ class RigidFlowTracker:
         tracks: dict[str, ObjectTrack] = {}
         for index, name in enumerate(names):
             rng = np.random.default_rng([cfg.seed, index])
-            motions, visible, confidence = self._track_object(video, gray, depth, observation, masks[name], rng)
             X_WO0 = initial[name]
+            shape = self._shape_model(task, name, X_WO0, video, masks[name], depth, observation)
+            motions, visible, confidence = self._track_object(video, gray, depth, observation, masks[name], rng, shape)
             poses = np.stack([matrix_to_pose(X @ X_WO0) for X in motions])
             poses = smooth_poses(poses, cfg.smoothing, cfg.rotation_smoothing)
             poses[:, 3:] = normalize_quat(poses[:, 3:])
             tracks[name] = ObjectTrack(poses_W=poses, visibility=visible, confidence=np.clip(confidence, 0.0, 1.0))
         return tracks
+
+    def _shape_model(self, task: TaskSpec, name: str, X_WO0: F, video: Video, mask0: NDArray[np.bool_],
+                     depth: NDArray[np.float32] | None, obs: Observation) -> ShapeSearch | None:
+        """The render-and-compare search for ``name``, or None when it is off, the video has
+        no depth, or the scene's geometry of the object cannot be sampled."""
+        cfg = self.config
+        obj = next(o for o in task.scene.objects if o.name == name)
+        if depth is None or cfg.model_search == "off" or (cfg.model_search == "hinged" and obj.attached is None):
+            return None
+        key = obj.model_dump_json()
+        if key not in self._surfaces:
+            try:
+                self._surfaces[key] = surface_model(object_parts(obj), cfg.model_spacing_m, cfg.model_points)
+            except Exception:  # noqa: BLE001 - an unreadable mesh: track by flow alone
+                self._surfaces[key] = None
+        model = self._surfaces[key]
+        if model is None:
+            return None
+        z = depth[0][mask0 & (depth[0] > 0)]
+        tolerance = max(cfg.model_tolerance_m, 1.5 * self._noise * float(np.median(z)) if len(z) else 0.0)
+        colour = ColourModel.fit(video.frames[0], mask0)
+        search = ShapeSearch(model, colour, X_WO0, tolerance, cfg.model_margin, cfg.model_min_score, _hinge_family(task, obj))
+        search.reference_score = float(pose_scores(X_WO0[None], model, cv2.medianBlur(depth[0], 5), colour.probability(video.frames[0]),
+                                                   obs.depth, obs.intrinsics, obs.X_WC, tolerance)[0])
+        return search
 
     # one object ------------------------------------------------------------------------------
 
@@ -460,7 +550,8 @@ class RigidFlowTracker:
         return np.zeros((0, 2), np.float32) if found is None else found.reshape(-1, 2).astype(np.float32)
 
     def _track_object(self, video: Video, gray: NDArray[np.uint8], depth: NDArray[np.float32] | None,
-                      obs: Observation, mask0: NDArray[np.bool_], rng: np.random.Generator) -> tuple[list[F], NDArray[np.bool_], F]:
+                      obs: Observation, mask0: NDArray[np.bool_], rng: np.random.Generator,
+                      shape: ShapeSearch | None = None) -> tuple[list[F], NDArray[np.bool_], F]:
         cfg = self.config
         K, X_WC = obs.intrinsics, obs.X_WC
         T = gray.shape[0]
@@ -484,9 +575,12 @@ class RigidFlowTracker:
             return self._track_template(video, depth, obs, mask0, d0)
         P0 = back_project(pts, z0[z0 > 0], K, X_WC)
         n0 = len(pts)
-        ii, jj = np.nonzero(mask0 & (d0 > 0))
-        step = max(1, len(ii) // 4000)
-        cloud_W = back_project(np.stack([jj, ii], 1)[::step].astype(float), d0[ii, jj][::step], K, X_WC)
+        if shape is not None:  # the whole surface: faces hidden in frame 0 can be re-seeded when they turn up
+            cloud_W = shape.model.points_O @ shape.X_WO0[:3, :3].T + shape.X_WO0[:3, 3]
+        else:
+            ii, jj = np.nonzero(mask0 & (d0 > 0))
+            step = max(1, len(ii) // 4000)
+            cloud_W = back_project(np.stack([jj, ii], 1)[::step].astype(float), d0[ii, jj][::step], K, X_WC)
         factor = 1.0 if depth is not None else cfg.no_depth_confidence
         reference = self._orb_reference(gray[0], mask0, d0, obs) if depth is not None and cfg.relocalize else None
         X = np.eye(4)
@@ -513,6 +607,16 @@ class RigidFlowTracker:
                 if found is not None:
                     X, pts, P0, score = found
                     visible[t], confidence[t] = True, factor * score
+            if shape is not None and depth is not None:
+                strong = visible[t] and fitted is not None and int(fitted[1].sum()) >= cfg.min_rotation_points
+                X_model, score, contradicted = shape.step(video.frames[t], depth[t], X, motions, visible[:t], obs, strong)
+                if X_model is not None:
+                    P0 = P0 @ X[:3, :3].T + X[:3, 3]  # keep the points where they are: re-anchor them
+                    P0 = (P0 - X_model[:3, 3]) @ X_model[:3, :3]
+                    X = X_model
+                    visible[t], confidence[t] = True, max(confidence[t], factor * score)
+                elif contradicted:
+                    visible[t], confidence[t] = False, 0.0
             motions.append(X.copy())
             if len(pts) < cfg.reseed_ratio * n0:
                 pts, P0 = self._reseed(gray[t], depth[t] if depth is not None else None, obs, cloud_W, X, pts, P0)
@@ -688,7 +792,12 @@ class RigidFlowTracker:
     def _track_template(self, video: Video, depth: NDArray[np.float32] | None, obs: Observation,
                         mask0: NDArray[np.bool_], d0: NDArray[np.float32]) -> tuple[list[F], NDArray[np.bool_], F]:
         """Translation-only fallback for objects with too few corners: match the mask's
-        bounding box (grown by 3 px) of frame 0 in each frame (normalised squared difference)."""
+        bounding box (grown by 3 px) of frame 0 in each frame (normalised squared difference)
+        near the last match. A match counts only when its box holds at least half of frame 0's
+        share of object-coloured pixels (:class:`ColourModel`); otherwise the box-sized window
+        with the most object colour anywhere in the frame is taken when it has that share (a
+        small object hidden in the hand and set down elsewhere is found again), else the frame
+        is lost."""
         cfg = self.config
         K, X_WC = obs.intrinsics, obs.X_WC
         T = video.num_frames
@@ -708,6 +817,8 @@ class RigidFlowTracker:
         factor = 1.0 if depth is not None else cfg.no_depth_confidence
         offset = np.zeros(2, int)  # (rows, columns) of the last match from the frame-0 box
         h, w = bottom - top, right - left
+        colour = ColourModel.fit(video.frames[0], mask0)
+        colour_share = _box_mean(colour.probability(video.frames[0]), top, left, h, w)  # the frame-0 box's own
         for t in range(1, T):
             # search a window around the last match: a tiny template matches far-away clutter
             r0 = int(np.clip(top + offset[0] - cfg.template_search_px, 0, H - h))
@@ -717,10 +828,19 @@ class RigidFlowTracker:
             score = cv2.matchTemplate(np.ascontiguousarray(video.frames[t, r0:r1, c0:c1]), template, cv2.TM_SQDIFF_NORMED)
             best = float(score.min())
             v, u = np.unravel_index(int(np.argmin(score)), score.shape)
-            if best <= cfg.template_threshold:
+            probability = colour.probability(video.frames[t])
+            found = best <= cfg.template_threshold and _box_mean(probability, r0 + v, c0 + u, h, w) >= 0.5 * colour_share
+            sub = (_parabola(score[max(v - 1, 0):v + 2, u]), _parabola(score[v, max(u - 1, 0):u + 2])) if found else (0.0, 0.0)
+            if not found:  # the match is not the object's colour: look for its colour anywhere in the frame
+                density = cv2.boxFilter(probability, -1, (w, h), anchor=(0, 0), borderType=cv2.BORDER_CONSTANT)[: H - h + 1, : W - w + 1]
+                v_all, u_all = np.unravel_index(int(np.argmax(density)), density.shape)
+                if density[v_all, u_all] >= 0.5 * colour_share:
+                    found, best = True, cfg.template_threshold * (1.0 - min(1.0, float(density[v_all, u_all]) / colour_share))
+                    r0, c0, v, u = 0, 0, int(v_all), int(u_all)
+            if found:
                 offset = np.array([r0 + v - top, c0 + u - left])
-                di = offset[0] + _parabola(score[max(v - 1, 0):v + 2, u])
-                dj = offset[1] + _parabola(score[v, max(u - 1, 0):u + 2])
+                di = offset[0] + sub[0]
+                dj = offset[1] + sub[1]
                 i1 = np.clip(np.rint(ii + di).astype(int), 0, H - 1)
                 j1 = np.clip(np.rint(jj + dj).astype(int), 0, W - 1)
                 zs = depth[t][i1, j1] if depth is not None else d0[ii, jj]
