@@ -7,7 +7,8 @@ execution: the world is redrawn from the run's pipeline seed, run and execution
 (:func:`caster_core.pipeline.transfer.evaluation_world_seed`) and must equal the perturbation
 the run recorded. Each is judged by the task's success predicate. Runs are scored as the bench
 scores them (:func:`caster_core.evaluation.summarize`: a run scores the share of its executions
-that succeed; a run that produced no trajectory scores 0 in both engines).
+that succeed; a run that produced no trajectory, also every run of a method whose pipeline
+failed before the optimizer, scores 0 in both engines).
 
 Per task and method the result holds the same-engine score (the bench's own executions, read
 back from ``run_<r>.json``), the other engine's score and the transfer gap (same-engine minus
@@ -101,6 +102,10 @@ def reexecute_run(registry: Registry, run_dir: Path, engine: str) -> tuple[list[
     method's run directory (``spec.yaml``, ``task.yaml``, ``optimizer/run_<r>.json``): two
     lists, one item per run, each the outcomes of that run's executions."""
     spec = load_yaml(run_dir / "spec.yaml")
+    records = sorted((run_dir / "optimizer").glob("run_[0-9][0-9][0-9].json"))
+    if not records:  # a stage before the optimizer failed: every run is one without a trajectory, as the bench counts it
+        nothing = [[RunOutcome(None, "the run produced no trajectory")] for _ in range(int(spec["transfer"]["runs"]))]
+        return nothing, [list(r) for r in nothing]
     task = load_task_file(run_dir / "task.yaml")
     if task.success is None:
         raise BadInputError(f"{run_dir}: the task has no success predicate", "only tasks with one can be re-executed")
@@ -110,7 +115,7 @@ def reexecute_run(registry: Registry, run_dir: Path, engine: str) -> tuple[list[
     same: list[list[RunOutcome]] = []
     other: list[list[RunOutcome]] = []
     try:
-        for record_path in sorted((run_dir / "optimizer").glob("run_[0-9][0-9][0-9].json")):
+        for record_path in records:
             record = json.loads(record_path.read_text(encoding="utf-8"))
             if record.get("status") != "executed":
                 reason = str(record.get("reason", record.get("status", "no trajectory")))
@@ -151,9 +156,13 @@ def transfer_gap(bench_dir: Path, engine: str, registry: Registry, methods: list
                             f"installed simulators: {', '.join(sorted(registry.names(Kind.SIMULATOR)))}")
     tasks: dict[str, dict[str, MethodGap]] = {}
     pooled: dict[str, tuple[list[list[RunOutcome]], list[list[RunOutcome]]]] = {}
+    results = bench_dir / "results.json"
+    bench = json.loads(results.read_text(encoding="utf-8")) if results.is_file() else {}
     task_dirs = sorted(p for p in bench_dir.iterdir() if p.is_dir()) if bench_dir.is_dir() else []
+    order = list(bench.get("results", {}))
+    task_dirs.sort(key=lambda p: (order.index(p.name) if p.name in order else len(order), p.name))
     for task_dir in task_dirs:
-        for run_dir in sorted(p for p in task_dir.iterdir() if (p / "optimizer").is_dir() and (p / "spec.yaml").is_file()):
+        for run_dir in sorted(p for p in task_dir.iterdir() if (p / "spec.yaml").is_file()):
             same, other = reexecute_run(registry, run_dir, engine)
             if not same:
                 continue
@@ -163,12 +172,11 @@ def transfer_gap(bench_dir: Path, engine: str, registry: Registry, methods: list
             both[0].extend(same)
             both[1].extend(other)
     if not tasks:
-        raise BadInputError(f"{bench_dir}: no bench run folders (<task>/<method>/optimizer/) to re-execute",
+        raise BadInputError(f"{bench_dir}: no bench run folders (<task>/<method>/spec.yaml) to re-execute",
                             "run caster bench into this folder first")
     if methods is None:
-        results = bench_dir / "results.json"
-        order = json.loads(results.read_text(encoding="utf-8")).get("methods", []) if results.is_file() else []
-        methods = [m for m in order if m in pooled] + sorted(m for m in pooled if m not in order)
+        listed = bench.get("methods", [])
+        methods = [m for m in listed if m in pooled] + sorted(m for m in pooled if m not in listed)
     overall = {m: MethodGap(summarize(pooled[m][0]), summarize(pooled[m][1])) for m in methods if m in pooled}
     result = TransferGap(engine, tuple(m for m in methods if m in pooled), tasks, overall)
     json_path, md_path = bench_dir / f"transfer_{engine}.json", bench_dir / f"transfer_{engine}.md"
