@@ -7,10 +7,12 @@ constraint (``JOINT_GEAR``, ratio -1) couples the two finger joints; both finger
 by position motors with half of ``gripper_force_n`` each. The arm joints are driven by
 Bullet's position motors (``position_gain``, ``velocity_gain``, force up to the URDF effort).
 The robot does not collide with itself. The table is a 4 cm static box whose top is the table
-rectangle, the floor a plane 0.75 m below it. Objects are the plan's multibodies; a hinge's
-damping is Bullet's joint damping (capped where Bullet's explicit damping would diverge, see
-:func:`stable_damping`), its dry friction a velocity motor holding speed 0 with at
-most that torque, its range Bullet's joint limits.
+rectangle, the floor a plane 0.75 m below it. Objects are the plan's multibodies, each loaded
+from a generated URDF (:func:`body_urdf`: one collision element per convex part, because
+``createCollisionShapeArray`` keeps only the first 16 parts); a hinge's damping is Bullet's
+joint damping (capped where Bullet's explicit damping would diverge, see :func:`stable_damping`),
+its dry friction a velocity motor holding speed 0 with at most that torque, its range the
+URDF joint limits.
 
 Frames and quaternions: caster poses are ``[x, y, z, qw, qx, qy, qz]``; Bullet takes and
 gives ``[qx, qy, qz, qw]``. Bullet reports a base at its inertial frame, so an object's pose
