@@ -36,7 +36,7 @@ methods).
 Prints readable lines, then as its last line one JSON object.
 
     .venv/bin/python benchmarks/task_rollout_cost.py [--tasks pour_cup,close_lid] [--rows 8]
-        [--repeats 1] [--no-profile] [--no-physics] [--sleep on|off|pipeline]
+        [--repeats 1] [--no-profile] [--no-physics] [--sleep on|off|pipeline] [--sim FIELD=VALUE]
 """
 
 from __future__ import annotations
@@ -241,6 +241,8 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--sleep", choices=("pipeline", "on", "off"), default="pipeline",
                         help="the simulator's sleep setting (default: as pipelines/caster.yaml)")
+    parser.add_argument("--sim", action="append", default=[], metavar="FIELD=VALUE",
+                        help="override a simulator config field (YAML value), e.g. --sim wall_clearance_m=0.0005")
     parser.add_argument("--perception-s", type=float, default=55.0,
                         help="seconds per task of videos, validation and tracking, shared by the methods")
     parser.add_argument("--no-profile", dest="profile", action="store_false", help="skip the cProfile split")
@@ -250,6 +252,9 @@ def main() -> None:
     settings = pipeline_settings(PIPELINE)
     if args.sleep != "pipeline":
         settings["simulator"] = {**settings["simulator"], "sleep": args.sleep == "on"}
+    for item in args.sim:
+        field, _, value = item.partition("=")
+        settings["simulator"] = {**settings["simulator"], field: yaml.safe_load(value)}
     registry = Registry.discover()
     suite = registry.create(Kind.TASK_SUITE, "paper")
     names = [n for n in args.tasks.split(",") if n] or sorted(suite.names())

@@ -41,6 +41,7 @@ from caster_core.geometry import (
     quat_to_matrix,
     transform_points,
 )
+from caster_core.meshes import hull_vertices
 from caster_core.robots import RobotDescription, robot_description
 from caster_core.shapes import GeomPart, object_parts
 from caster_core.specs import CameraSpec, ObjectSpec, SceneSpec
@@ -172,7 +173,7 @@ def _geom_type_and_size(part: GeomPart) -> tuple[Any, list[float]]:
     raise BadInputError(f"unknown geometry part kind '{part.kind}'")
 
 
-def _add_objects(spec: mujoco.MjSpec, scene: SceneSpec) -> None:
+def _add_objects(spec: mujoco.MjSpec, scene: SceneSpec, clearance_m: float) -> None:
     """One body per object, parents before the parts hinged to them."""
     by_name = {o.name: o for o in scene.objects}
     bodies: dict[str, Any] = {}
@@ -200,7 +201,7 @@ def _add_objects(spec: mujoco.MjSpec, scene: SceneSpec) -> None:
             )
         elif not obj.fixed:
             body.add_freejoint(name=f"object/{obj.name}")
-        _add_geoms(spec, body, obj)
+        _add_geoms(spec, body, obj, clearance_m)
         bodies[obj.name] = body
         return body
 
@@ -208,8 +209,51 @@ def _add_objects(spec: mujoco.MjSpec, scene: SceneSpec) -> None:
         body_of(obj)
 
 
-def _add_geoms(spec: mujoco.MjSpec, body: Any, obj: ObjectSpec) -> None:
-    parts = object_parts(obj)
+ROUND_CONTAINERS = ("pan", "bowl", "bucket")
+"""Containers lowered to a bottom disc (their first part) and a ring of convex wall cells."""
+
+
+def lift_wall_cells(obj: ObjectSpec, parts: tuple[GeomPart, ...], clearance_m: float) -> tuple[GeomPart, ...]:
+    """``parts`` of ``obj`` with, for a round container, each wall cell cut by the plane
+    ``clearance_m`` above the container's underside (the bottom of its disc), keeping what
+    lies above; other objects' parts are returned as they are.
+
+    The wall cells of a pan or bucket start at the underside, at the edge of the bottom disc,
+    so upright on a table each of them (16 to 64) adds its own contacts to the disc's. What
+    the cut removes lies inside the disc for a pan and a bucket, so the union of the parts
+    (the container's shape) is the same; for a bowl it is the lowest ``clearance_m`` of the
+    shell where it leaves the base. Tilted, the walls touch the table as before.
+    """
+    if clearance_m <= 0 or getattr(obj.shape, "type", None) not in ROUND_CONTAINERS or not parts:
+        return parts
+    disc = parts[0]
+    if disc.kind != "cylinder":
+        return parts
+    floor = float(disc.X_OP[2]) - 0.5 * float(disc.size[1]) + clearance_m
+    out = [disc]
+    for part in parts[1:]:
+        if part.kind == "mesh" and part.vertices is not None and tuple(part.X_OP) == (0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0):
+            part = GeomPart("mesh", (), vertices=_clip_above(np.asarray(part.vertices, dtype=np.float64), floor))
+        out.append(part)
+    return tuple(out)
+
+
+def _clip_above(vertices: F, z: float) -> F:
+    """Vertices of the convex hull of ``vertices`` ``(N, 3)`` cut by the plane at height ``z``
+    (the part at or above it): the vertices above, and where each segment between a vertex
+    below and one above crosses the plane (the crossings of the hull's edges are among them,
+    the others lie inside the cut hull). A hull entirely above is returned as it is."""
+    low, high = vertices[vertices[:, 2] < z], vertices[vertices[:, 2] >= z]
+    if low.shape[0] == 0 or high.shape[0] == 0:
+        return vertices
+    a, b = low[:, None, :], high[None, :, :]
+    crossing = a + (z - a[..., 2:3]) / (b[..., 2:3] - a[..., 2:3]) * (b - a)
+    crossing[..., 2] = z
+    return hull_vertices(np.vstack([high, crossing.reshape(-1, 3)]))
+
+
+def _add_geoms(spec: mujoco.MjSpec, body: Any, obj: ObjectSpec, clearance_m: float) -> None:
+    parts = lift_wall_cells(obj, object_parts(obj), clearance_m)
     if not parts:
         raise BadInputError(f"object '{obj.name}' has no geometry parts", "check its shape")
     period_m = add_texture(spec, f"object/{obj.name}", obj.texture) if obj.texture is not None else None
@@ -343,7 +387,7 @@ def build_model(scene: SceneSpec, config: MujocoConfig) -> BuiltModel:
         _add_camera(spec, camera)
 
     # --- objects and sensors --------------------------------------------------------------
-    _add_objects(spec, scene)
+    _add_objects(spec, scene, config.wall_clearance_m)
     movable = [o for o in scene.objects if not o.fixed]
     tcp_pos = spec.add_sensor(name="tcp/pos", type=mujoco.mjtSensor.mjSENS_FRAMEPOS)
     tcp_quat = spec.add_sensor(name="tcp/quat", type=mujoco.mjtSensor.mjSENS_FRAMEQUAT)
