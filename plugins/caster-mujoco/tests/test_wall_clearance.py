@@ -22,21 +22,26 @@ PAN = ObjectSpec(name="pan", shape=PanShape(type="pan", radius=0.1, wall_height=
 BOWL = ObjectSpec(name="bowl", shape=BowlShape(type="bowl", radius=0.08, height=0.06), pose=(0.7, 0.0, 0.03, 1, 0, 0, 0))
 
 
-def _box_around(parts) -> tuple[np.ndarray, np.ndarray]:
+def _samples(parts, seed: int) -> np.ndarray:
+    """``(40000, 3)`` points: half in a box around the container, half in the 1 mm above its
+    underside, where the cut is."""
     low = np.min([np.min(p.vertices, 0) for p in parts if p.vertices is not None], axis=0) - 0.01
     high = np.max([np.max(p.vertices, 0) for p in parts if p.vertices is not None], axis=0) + 0.01
-    return low, high
+    rng = np.random.default_rng(seed)
+    underside = float(parts[0].X_OP[2]) - 0.5 * parts[0].size[1]
+    slab_low, slab_high = low.copy(), high.copy()
+    slab_low[2], slab_high[2] = underside, underside + 0.001
+    return np.vstack([rng.uniform(low, high, (20_000, 3)), rng.uniform(slab_low, slab_high, (20_000, 3))])
 
 
 @pytest.mark.parametrize("obj", [MUG, PAN], ids=["bucket", "pan"])
 def test_the_cut_keeps_a_pan_or_bucket_shape(obj: ObjectSpec) -> None:
     """What the cut removes lies inside the bottom disc: the union of the parts is the same at
-    every one of 200k sampled points, while the wall cells no longer reach the underside."""
+    every sampled point, while the wall cells no longer reach the underside."""
     parts = object_parts(obj)
     cut = lift_wall_cells(obj, parts, CLEARANCE)
     assert len(cut) == len(parts)
-    low, high = _box_around(parts)
-    points = np.random.default_rng(0).uniform(low, high, (200_000, 3))
+    points = _samples(parts, 0)
     inside = parts_contain(parts, points)
     assert inside.sum() > 5_000
     np.testing.assert_array_equal(parts_contain(cut, points), inside)
@@ -49,8 +54,7 @@ def test_the_cut_keeps_a_pan_or_bucket_shape(obj: ObjectSpec) -> None:
 def test_the_cut_of_a_bowl_is_its_lowest_half_millimetre() -> None:
     parts = object_parts(BOWL)
     cut = lift_wall_cells(BOWL, parts, CLEARANCE)
-    low, high = _box_around(parts)
-    points = np.random.default_rng(1).uniform(low, high, (200_000, 3))
+    points = _samples(parts, 1)
     differ = parts_contain(parts, points) != parts_contain(cut, points)
     underside = float(parts[0].X_OP[2]) - 0.5 * parts[0].size[1]
     assert differ.any() and float(points[differ, 2].max()) <= underside + CLEARANCE
