@@ -31,8 +31,9 @@ What :meth:`MujocoSimulator.rollout` reports, per candidate ``b``:
 State. ``snapshot`` stores the scene and MuJoCo's full integration state (``mjSTATE_INTEGRATION``:
 time, positions, velocities, actuator state, controls, warm start, ...), so a restore, also into
 a fresh instance or one holding another scene, reproduces a rollout bit for bit. Rollouts run in
-``mujoco.rollout`` on a persistent thread pool with one ``MjData`` per thread, each row starting
-from the current state and warm start, so a row's result does not depend on its batch.
+``mujoco.rollout``, one row per call, on a persistent thread pool with one ``MjData`` per thread,
+each row starting from a reset ``MjData`` set to the current state and warm start, so a row's
+result depends on neither its batch nor the rows run before it (also with sleep on).
 """
 
 from __future__ import annotations
@@ -40,6 +41,8 @@ from __future__ import annotations
 import io
 import math
 import os
+import queue
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import mujoco
@@ -118,7 +121,8 @@ class MujocoSimulator:
         self.config = config
         self._built: BuiltModel | None = None
         self._data: mujoco.MjData | None = None
-        self._pool: Any = None
+        self._pool: ThreadPoolExecutor | None = None
+        self._free: queue.SimpleQueue[tuple[Any, mujoco.MjData]] | None = None
         self._thread_data: list[mujoco.MjData] = []
         self._renderer: Any = None
         self._threads = config.num_threads or os.cpu_count() or 1
@@ -214,8 +218,11 @@ class MujocoSimulator:
     def close(self) -> None:
         """Stop the rollout threads and free the renderer (a later rollout starts them again)."""
         if self._pool is not None:
-            self._pool.close()
-        self._pool, self._thread_data = None, []
+            self._pool.shutdown(wait=True)
+        if self._free is not None:
+            while not self._free.empty():
+                self._free.get()[0].close()
+        self._pool, self._free, self._thread_data = None, None, []
         if self._renderer is not None:
             self._renderer.close()
         self._renderer = None
@@ -292,12 +299,43 @@ class MujocoSimulator:
         return control
 
     def _ensure_pool(self) -> None:
-        if self._pool is not None:
+        if self._free is not None:
             return
         model = self._require().model
         threads = max(1, self._threads)
         self._thread_data = [mujoco.MjData(model) for _ in range(threads)]
-        self._pool = mj_rollout.Rollout(nthread=threads if threads > 1 else 0)
+        self._free = queue.SimpleQueue()
+        for data in self._thread_data:
+            self._free.put((mj_rollout.Rollout(nthread=0), data))
+        self._pool = ThreadPoolExecutor(max_workers=threads, thread_name_prefix="caster-mujoco") if threads > 1 else None
+
+    def _run_rows(self, model: mujoco.MjModel, initial: F, warmstart: F, control: F, nstep: int) -> tuple[F, F]:
+        """``mujoco.rollout`` of each row of ``control`` ``(n, nstep, nu)`` from ``initial`` and
+        ``warmstart``, on the pool's threads: states ``(n, nstep, S)`` and sensordata ``(n,
+        nstep, K)``. Every row runs on an ``MjData`` reset just before it: MuJoCo's sleep state
+        is not part of the state vector a rollout sets, so without the reset a row would
+        depend on the rows the same data ran before it. ``mujoco.rollout`` releases the GIL."""
+        assert self._free is not None
+        n = control.shape[0]
+        state = np.empty((n, nstep, initial.shape[0]))
+        sensordata = np.empty((n, nstep, model.nsensordata))
+        start, warm = initial[None], warmstart[None]
+
+        def row(k: int) -> None:
+            runner, data = self._free.get()
+            try:
+                mujoco.mj_resetData(model, data)
+                runner.rollout(model, data, start, control[k:k + 1], initial_warmstart=warm, nstep=nstep,
+                               state=state[k:k + 1], sensordata=sensordata[k:k + 1])
+            finally:
+                self._free.put((runner, data))
+
+        if self._pool is None:
+            for k in range(n):
+                row(k)
+        else:
+            list(self._pool.map(row, range(n)))
+        return state, sensordata
 
     def _simulate(self, q: F, g: F, fps: float, keep_states: bool = False) -> dict[str, Any]:
         built = self._require()
@@ -334,10 +372,7 @@ class MujocoSimulator:
             chunk = rows[start:start + self.config.rows_per_call]
             n = chunk.size
             control = self._controls(q[chunk], g[chunk], schedule)
-            state, sensordata = self._pool.rollout(
-                model, self._thread_data, np.repeat(initial[None], n, axis=0), control,
-                initial_warmstart=np.repeat(warmstart[None], n, axis=0), nstep=schedule.num_steps,
-            )
+            state, sensordata = self._run_rows(model, initial, warmstart, control, schedule.num_steps)
             qpos = state[:, frames_state, qpos_off:qpos_off + model.nq]
             sensors = sensordata[:, frames_sensor]
             bad = diverged(

@@ -165,3 +165,29 @@ def test_a_scene_without_objects(make_simulator) -> None:
     result = simulator.rollout(*hold(simulator, 4, batch=2), FPS)
     assert simulator.object_names == () and result.object_poses.shape == (2, 4, 0, 7)
     assert result.peak_contact_force_n.shape == (2, 0) and not result.unstable.any()
+
+
+
+def test_with_sleep_rows_do_not_depend_on_what_ran_before(make_simulator) -> None:
+    """MuJoCo's sleep state is not in the state vector a rollout sets: without a reset of the
+    thread's MjData before each row, the second rollout of the same reference of the paper
+    task ``stack_bowl`` came out different from the first. Every row of two batches, on one
+    thread and on two, is the same bit for bit."""
+    from caster_core.plugin import Kind
+    from caster_core.registry import Registry
+
+    registry = Registry.discover()
+    try:
+        suite = registry.create(Kind.TASK_SUITE, "paper")
+    except Exception:  # noqa: BLE001 - the task suite is another distribution
+        pytest.skip("the paper task suite (caster-tasks) is not installed")
+    task = suite.load("stack_bowl")
+    q, g = (np.asarray(a, float) for a in suite.reference("stack_bowl"))
+    results = []
+    for threads in (1, 2):
+        simulator = make_simulator(task.scene, sleep=True, num_threads=threads)
+        results += [simulator.rollout(np.stack([q, q]), np.stack([g, g]), task.clock.fps) for _ in range(2)]
+    first = results[0].object_poses[0]
+    for batch in results:
+        for row in batch.object_poses:
+            np.testing.assert_array_equal(row, first)
