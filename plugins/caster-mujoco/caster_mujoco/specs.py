@@ -33,8 +33,8 @@ class MujocoConfig(PluginConfig):
     rows_per_call: int = Field(
         default=32, ge=1,
         description=(
-            "Candidates simulated per mujoco.rollout call. Every call records each physics step of "
-            "its rows, so this bounds memory (about rows x steps x (state + sensors) x 8 bytes)."
+            "Candidates simulated per chunk (each row is its own mujoco.rollout call on the thread pool). A chunk "
+            "records each physics step of its rows, so this bounds memory (about rows x steps x (state + sensors) x 8 bytes)."
         ),
     )
     sleep: bool = Field(
