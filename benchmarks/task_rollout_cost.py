@@ -17,8 +17,8 @@ Per task it reports:
   size, since IK iterates a batch's rows together) plus ``twin_s_per_row`` (the rest of
   ``evaluate`` over the ``--rows`` batch: rollout, features, constraints, per row); the fastest
   of ``--repeats`` runs;
-- ``split``: where that time goes, from one run under ``cProfile``: ``rollout`` (inside
-  ``mujoco.rollout``), ``ik`` (the parameterization's spline and IK to joint targets),
+- ``split``: where that time goes, from one run under ``cProfile``: ``rollout`` (the rows'
+  ``mujoco.rollout`` calls on the simulator's thread pool), ``ik`` (the parameterization's spline and IK to joint targets),
   ``features`` (feature extractor and cost), ``sim_python`` (the simulator plugin's own Python
   around ``mujoco.rollout``: controls, reductions, divergence checks) and ``other``; as shares
   of the profiled total;
@@ -130,9 +130,9 @@ def _profile_split(stats: pstats.Stats) -> dict[str, float]:
         return sum(v[3] for k, v in raw.items() if predicate(k))
 
     total = cumulative(lambda k: k[2] == "evaluate_detailed" and k[0].endswith("twin_problem.py"))
-    mj = cumulative(lambda k: "rollout" in k[2] and "mujoco" in k[0] + k[2] and k[0] == "~")
-    if mj == 0.0:  # builtins are keyed ('~', 0, "<method 'rollout' ...>")
-        mj = cumulative(lambda k: k[0] == "~" and "rollout" in k[2])
+    # The rows run on the simulator's thread pool, which the profiler (main thread only) does
+    # not see: its _run_rows, dispatching the rows and waiting for them, is the rollout time.
+    mj = cumulative(lambda k: k[2] == "_run_rows" and "caster_mujoco" in k[0])
     sim = cumulative(lambda k: k[2] == "_simulate" and "caster_mujoco" in k[0])
     ik = cumulative(lambda k: k[2] == "joint_targets" and k[0].endswith("trajectory.py"))
     feats = cumulative(lambda k: k[2] == "features" and "twin_problem" not in k[0]) + cumulative(
