@@ -11,11 +11,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from caster_depth_anything.estimator import disparity_to_relative_depth
-from caster_depth_anything.specs import DEPTH_ANYTHING
 
 from caster_core.errors import MissingFileError
 from caster_core.types import Video
+from caster_depth_anything.estimator import disparity_to_relative_depth
+from caster_depth_anything.specs import DEPTH_ANYTHING
 
 REPO = Path(__file__).resolve().parents[3]
 

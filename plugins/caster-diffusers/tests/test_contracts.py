@@ -8,9 +8,8 @@ import pytest
 pytest.importorskip("diffusers")
 pytest.importorskip("torch")
 
-from caster_diffusers.specs import COGVIDEOX, HUNYUANVIDEO15, LTX, LTX2, WAN22  # noqa: E402
-
 from caster_core.testing import parametrize_with_contracts  # noqa: E402
+from caster_diffusers.specs import COGVIDEOX, HUNYUANVIDEO15, LTX, LTX2, WAN22  # noqa: E402
 
 
 @parametrize_with_contracts(HUNYUANVIDEO15)

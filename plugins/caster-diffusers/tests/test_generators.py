@@ -13,15 +13,14 @@ import pytest
 pytest.importorskip("diffusers")
 torch = pytest.importorskip("torch")
 
-from caster_diffusers import generator as generator_module  # noqa: E402
-from caster_diffusers.generator import generation_size  # noqa: E402
-from caster_diffusers.specs import MODELS  # noqa: E402
-from caster_diffusers.tiny import TINY_SETTINGS, copy_tiny_pipeline  # noqa: E402
-
 from caster_core.errors import ConfigError, MissingFileError  # noqa: E402
 from caster_core.registry import Registry  # noqa: E402
 from caster_core.standardize import center_crop_box, standardize_video  # noqa: E402
 from caster_core.testing.fixtures import tiny_observation, tiny_task  # noqa: E402
+from caster_diffusers import generator as generator_module  # noqa: E402
+from caster_diffusers.generator import generation_size  # noqa: E402
+from caster_diffusers.specs import MODELS  # noqa: E402
+from caster_diffusers.tiny import TINY_SETTINGS, copy_tiny_pipeline  # noqa: E402
 
 NAMES = ("hunyuanvideo15", "wan22", "ltx2", "ltx", "cogvideox")
 
