@@ -4,10 +4,11 @@ The kinematic pouring rule (:mod:`caster_validators.pouring`) needs the vessel's
 hand that holds a cup to pour hides most of it: the tilt is often not tracked. The spheres
 themselves are in plain view once they have landed. For each frame of the judging window:
 
-1. The group's pixels are those of its colour (the scene's ``rgba``): hue within
+1. The group's pixels are those of its colour (the scene's ``rgba``: hue within
    ``HUE_TOLERANCE`` of it, saturation and value at least ``SATURATION_SHARE`` and
-   ``VALUE_SHARE`` of its own. A colour that frame 0 shows widely outside the group (a blue
-   bowl for blue water) makes the evidence unusable: the group is then left to the rule.
+   ``VALUE_SHARE`` of its own) that differ from frame 0 there (summed RGB difference over
+   ``CHANGE``): a static object of the same colour (a blue mug for blue water) is not water,
+   water that has landed in it is.
 2. The pixels are lifted to ``W`` with the video's depth, made metric by the same
    scale-and-shift fit over the static background that the tracker uses
    (:func:`caster_core.camera.align_depth`), and assigned to the container whose cavity holds
@@ -17,7 +18,10 @@ themselves are in plain view once they have landed. For each frame of the judgin
    table under the median of the pixels in no container. Spheres that pile up
    hide each other, so counts are read as shares of what is seen, not as absolute numbers.
 
-With fewer than ``MIN_PIXELS`` group pixels in a frame, that frame keeps the rule's poses.
+A frame with fewer than ``MIN_PIXELS`` group pixels shows nothing new: each frame of the
+window takes the last frame at or before it that showed the group (water that has landed stays
+put, and a deep mug hides it once it has settled on the floor); before the group is first seen,
+the rule's poses stand.
 """
 
 from __future__ import annotations
@@ -40,22 +44,24 @@ F = NDArray[np.float64]
 __all__ = ["SeenGroup", "place_seen", "see_particles"]
 
 HUE_TOLERANCE = 8  # OpenCV hue units (180 per turn)
-SATURATION_SHARE, VALUE_SHARE = 0.5, 0.35
+SATURATION_SHARE, VALUE_SHARE = 0.75, 0.5  # a navy sleeve has the hue of blue water, not its saturation
 MARGIN_M = 0.02  # a lifted pixel this close to a cavity counts as inside (depth noise)
 MIN_PIXELS = 30
-FRAME0_SHARE = 0.002  # more than this share of frame 0's non-particle pixels in the colour: unusable
+CHANGE = 60  # summed |RGB| difference from frame 0 (0-765) of a pixel where something arrived
 
 
 @dataclass(frozen=True)
 class SeenGroup:
     """A particle group as seen at frames ``frames`` ``(F,)``: per frame, the share of its
-    pixels in each container (``shares[name]`` ``(F,)``; NaN where too few pixels) and the
-    median point ``W`` ``(F, 3)`` of those in none (NaN where all are in one)."""
+    pixels in each container (``shares[name]`` ``(F,)``) and the median point ``W`` ``(F, 3)``
+    of those in none (NaN where all are in one), as last seen at or before that frame
+    (``seen_at``; NaN shares where the group was never seen)."""
 
     group: str
     frames: tuple[int, ...]
     shares: dict[str, F]
     elsewhere_W: F
+    seen_at: tuple[int, ...] = ()  # per frame, the frame the evidence is from (-1: none)
 
 
 def _colour_mask(rgb: NDArray[np.uint8], rgba: Sequence[float]) -> NDArray[np.bool_]:
@@ -76,7 +82,6 @@ def see_particles(video: Video, task: TaskSpec, observation: Observation, object
     containers = [o for o in scene.objects if o.shape.type in CAVITY_TYPES and o.name in names]
     if video.depth is None or observation.segmentation is None or not observation.labels or not containers or not scene.particles:
         return []
-    ids = {name: i for i, name in observation.labels.items()}
     background = observation.segmentation == 0
     try:
         a, b = align_depth(video.depth[0], observation.depth, background, 20_000, 10)
@@ -84,14 +89,17 @@ def see_particles(video: Video, task: TaskSpec, observation: Observation, object
         return []
     cavities = {o.name: container_cavity(o) for o in containers}
     seen = []
+    frame0 = video.frames[0].astype(np.int16)
+    last = max(frames) if len(frames) else 0
     for group in scene.particles:
-        members = np.isin(observation.segmentation, [ids[n] for n in group.names() if n in ids])
-        if _colour_mask(video.frames[0], group.rgba)[~members].mean() > FRAME0_SHARE:
-            continue
-        shares = {o.name: np.full(len(frames), np.nan) for o in containers}
-        elsewhere = np.full((len(frames), 3), np.nan)
-        for k, t in enumerate(frames):
-            mask = _colour_mask(video.frames[t], group.rgba)
+        # every frame up to the window's end: water that landed stays where it was last seen
+        share_by_frame = {o.name: np.full(last + 1, np.nan) for o in containers}
+        elsewhere_by_frame = np.full((last + 1, 3), np.nan)
+        for t in range(1, last + 1):
+            arrived = np.abs(video.frames[t].astype(np.int16) - frame0).sum(axis=-1) > CHANGE
+            mask = _colour_mask(video.frames[t], group.rgba) & arrived
+            if mask.sum() < MIN_PIXELS:
+                continue
             depth = cv2.medianBlur(np.ascontiguousarray(video.depth[t], np.float32), 5)
             mask &= depth > 0
             if mask.sum() < MIN_PIXELS:
@@ -102,11 +110,16 @@ def see_particles(video: Video, task: TaskSpec, observation: Observation, object
             for obj in containers:
                 p_O = transform_points(invert_pose(poses[t, names.index(obj.name)]), p_W)
                 inside = np.all(np.stack(cavities[obj.name].excess(p_O)) <= MARGIN_M, axis=0)
-                shares[obj.name][k] = float(inside.mean())
+                share_by_frame[obj.name][t] = float(inside.mean())
                 anywhere |= inside
             if not anywhere.all():
-                elsewhere[k] = np.median(p_W[~anywhere], axis=0)
-        seen.append(SeenGroup(group=group.name, frames=tuple(int(t) for t in frames), shares=shares, elsewhere_W=elsewhere))
+                elsewhere_by_frame[t] = np.median(p_W[~anywhere], axis=0)
+        seen_at = np.flatnonzero(np.isfinite(share_by_frame[containers[0].name]))
+        source = [int(seen_at[seen_at <= t][-1]) if np.any(seen_at <= t) else -1 for t in frames]
+        shares = {c: np.array([v[s] if s >= 0 else np.nan for s in source]) for c, v in share_by_frame.items()}
+        elsewhere = np.array([elsewhere_by_frame[s] if s >= 0 else np.full(3, np.nan) for s in source])
+        seen.append(SeenGroup(group=group.name, frames=tuple(int(t) for t in frames), shares=shares, elsewhere_W=elsewhere,
+                              seen_at=tuple(source)))
     return seen
 
 

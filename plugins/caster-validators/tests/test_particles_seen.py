@@ -68,14 +68,15 @@ def test_without_depth_the_rule_alone_decides(pour_videos) -> None:
     assert see_particles(flat, task, observation, names, poses, [video.num_frames - 1]) == []
 
 
-def test_a_colour_common_in_frame_0_gives_no_evidence(pour_videos) -> None:
+def test_a_static_object_of_the_water_colour_is_not_taken_for_water(pour_videos) -> None:
+    """A band of the water's colour painted over the far table in every frame (a blue mug
+    for blue water) does not change where the water is seen."""
     task, observation, videos = pour_videos
-    video = videos[0]
+    video = videos[4]  # the water ends outside the bowl
     frames = video.frames.copy()
-    frames[:, : SIZE[1] // 3] = (np.asarray(task.scene.particles[0].rgba[:3]) * 255).astype(np.uint8)  # a wall of water colour
+    frames[:, : SIZE[1] // 4] = (np.asarray(task.scene.particles[0].rgba[:3]) * 255).astype(np.uint8)
     painted = type(video)(frames=frames, fps=video.fps, depth=video.depth)
-    names, poses = replay_poses(task, {}, video.num_frames, 0.3, np.radians(70.0))
-    assert see_particles(painted, task, observation, names, poses, [video.num_frames - 1]) == []
+    assert _shares(task, observation, painted) == pytest.approx(_shares(task, observation, video), abs=0.05)
 
 
 def test_place_seen_fills_containers_by_share_and_puts_the_rest_on_the_table() -> None:

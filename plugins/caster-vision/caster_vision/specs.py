@@ -60,6 +60,11 @@ class RigidFlowConfig(PluginConfig):
     )
     relocalize_features: int = Field(default=300, ge=8, description="Most ORB keypoints on the object in frame 0 (4x this many per frame searched).")
     relocalize_min_inliers: int = Field(default=8, ge=4, description="Fewest 3-D RANSAC inliers of a re-detection.")
+    colour_redetect: bool = Field(
+        default=True,
+        description="With video depth, find a lost object that re-detection by ORB misses by its frame-0 colour "
+        "(the mask-sized window with the most object colour; rotation held).",
+    )
     fill_gaps: bool = Field(
         default=True, description="Interpolate the pose over lost frames between two tracked frames (instead of holding it); still not visible.",
     )

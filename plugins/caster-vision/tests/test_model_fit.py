@@ -1,5 +1,5 @@
 """The render-and-compare search against the scene's geometry (``model_fit``) and what it
-buys the tracker: a hinged lid followed past edge-on."""
+buys the tracker (a hinged lid followed past edge-on), and re-detection by colour."""
 
 from __future__ import annotations
 
@@ -108,3 +108,17 @@ def test_a_hinged_lid_is_followed_past_edge_on() -> None:
     flow_only = final_error_deg(RigidFlowConfig(model_search="off"))
     assert with_search < 15.0, with_search
     assert flow_only > 30.0, flow_only
+
+
+def test_an_orange_carried_hidden_in_the_hand_is_found_again_by_its_colour() -> None:
+    """plate_orange (seed 1): the hand hides the orange while carrying it; flow and ORB lose
+    it, and only its colour finds it again on the plate."""
+    case = scripted_case("plate_orange", 1, 640, 480, 169, generator_config=MONOCULAR)
+
+    def final_error_m(config: RigidFlowConfig) -> float:
+        track = RigidFlowTracker(config).track(case.video, case.observation, case.task)["orange"]
+        position, _ = track_errors(track, case.truth, "orange")
+        return float(np.median(position[-10:]))
+
+    assert final_error_m(RigidFlowConfig()) < 0.03
+    assert final_error_m(RigidFlowConfig(colour_redetect=False)) > 0.1

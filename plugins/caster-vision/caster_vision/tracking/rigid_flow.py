@@ -309,6 +309,30 @@ def _box_mean(image: NDArray[np.float32], top: int, left: int, height: int, widt
     return float(image[top:top + height, left:left + width].mean())
 
 
+CHANGE = 60  # summed |RGB| difference from frame 0 (0-765) of a pixel where something arrived
+
+
+def arrived(frame: NDArray[np.uint8], frame0: NDArray[np.uint8]) -> NDArray[np.bool_]:
+    """Pixels ``(H, W)`` of ``frame`` that differ from frame 0 (summed RGB difference over
+    ``CHANGE``): where an object can have gone. A table the colour of the bread was that
+    colour in frame 0 already."""
+    return np.abs(frame.astype(np.int16) - frame0.astype(np.int16)).sum(axis=-1) > CHANGE
+
+
+def find_by_colour(probability: NDArray[np.float32], height: int, width: int, share: float) -> tuple[int, int, float] | None:
+    """The ``height`` x ``width`` window of an object-probability image ``(H, W)`` with the
+    most object colour: ``(top, left, ratio)`` with ``ratio`` its mean over ``share`` (frame
+    0's own box), or None when the best holds less than half of ``share``. Callers that
+    search the whole frame zero the pixels that have not changed since frame 0
+    (:func:`arrived`)."""
+    H, W = probability.shape
+    density = cv2.boxFilter(probability, -1, (width, height), anchor=(0, 0), borderType=cv2.BORDER_CONSTANT)
+    density = density[: H - height + 1, : W - width + 1]
+    top, left = np.unravel_index(int(np.argmax(density)), density.shape)
+    ratio = float(density[top, left]) / max(share, 1e-9)
+    return (int(top), int(left), min(1.0, ratio)) if ratio >= 0.5 else None
+
+
 def fill_gaps(motions: Sequence[F], visible: NDArray[np.bool_]) -> list[F]:
     """Motions ``(4, 4)`` per frame with every run of lost frames that has a tracked frame on
     both sides interpolated between them (linear in position, geodesic in rotation) instead of
@@ -355,6 +379,45 @@ def smooth_poses(poses: F, alpha: float, rotation_alpha: float | None = None) ->
         return out
 
     return one_pass(one_pass(poses)[::-1])[::-1].copy()
+
+
+# --- re-detection by colour ---------------------------------------------------------------------
+
+
+class ColourSearch:
+    """Finds a lost object again by its frame-0 colour where the frame has changed since
+    frame 0: the window the size of its frame-0 mask's bounding box with the most object
+    colour (:func:`find_by_colour`), lifted with the frame's depth at its object-coloured
+    pixels. An object that stays where it was needs no finding (its held pose is right). Small or plain objects (an orange carried in
+    the hand) have too few ORB keypoints for :meth:`RigidFlowTracker._relocalize`."""
+
+    def __init__(self, frame0: NDArray[np.uint8], mask0: NDArray[np.bool_], centre0_W: F) -> None:
+        ii, jj = np.nonzero(mask0)
+        self.top, self.left = int(ii.min()), int(jj.min())
+        self.height, self.width = int(ii.max()) - self.top + 1, int(jj.max()) - self.left + 1
+        self.colour = ColourModel.fit(frame0, mask0)
+        self.frame0 = frame0
+        self.share = _box_mean(self.colour.probability(frame0), self.top, self.left, self.height, self.width)
+        self.centre0_W = centre0_W
+
+    def find(self, rgb: NDArray[np.uint8], depth_t: NDArray[np.float32], X: F, obs: Observation) -> tuple[F, float] | None:
+        """The motion ``X_t`` (4x4, rotation of ``X`` held) that puts the object's frame-0
+        centre at the found window, and the window's colour ratio; None when not found."""
+        probability = self.colour.probability(rgb) * arrived(rgb, self.frame0)
+        window = find_by_colour(probability, self.height, self.width, self.share)
+        if window is None:
+            return None
+        top, left, ratio = window
+        box = (slice(top, top + self.height), slice(left, left + self.width))
+        pick = (probability[box] >= 0.5) & (depth_t[box] > 0)
+        if pick.sum() < 3:
+            return None
+        ii, jj = np.nonzero(pick)
+        uv = np.stack([jj + left, ii + top], 1).astype(float)
+        points = back_project(uv, depth_t[box][pick], obs.intrinsics, obs.X_WC)
+        moved = X.copy()
+        moved[:3, 3] = np.median(points, axis=0) - X[:3, :3] @ self.centre0_W
+        return moved, ratio
 
 
 # --- render-and-compare against the object's geometry ---------------------------------------
@@ -405,8 +468,9 @@ class ShapeSearch:
 
     def step(self, rgb: NDArray[np.uint8], depth_t: NDArray[np.float32], X: F, motions: list[F],
              visible: NDArray[np.bool_], obs: Observation, flow_strong: bool) -> tuple[F | None, float, bool]:
-        """Check this frame's flow estimate ``X`` (motion, 4x4) against the geometry and search
-        when it is weak (``flow_strong`` false) or scores under half of frame 0's score. Returns ``(X_t or None, score, contradicted)``: the searched motion
+        """Check this frame's flow estimate ``X`` (motion, 4x4) against the geometry and search:
+        every frame for a hinged part, else when flow is weak (``flow_strong`` false) or its
+        pose scores under half of frame 0's score. Returns ``(X_t or None, score, contradicted)``: the searched motion
         when it scores at least ``min_score`` and (free objects) ``margin`` above the flow
         estimate; ``contradicted`` when the flow estimate is seen through and nothing better
         was found (the frame is then not tracked)."""
@@ -420,7 +484,7 @@ class ShapeSearch:
         score, coarse = scorer(self.model), scorer(self.coarse)
         X_WO = X @ self.X_WO0
         flow = float(score(X_WO[None])[0])
-        if flow_strong and flow >= 0.5 * self.reference_score:
+        if self.pose_at is None and flow_strong and flow >= 0.5 * self.reference_score:
             if self.pose_at is not None:
                 self._angles.append(self._angle_of(X_WO))
             return None, flow, False
@@ -583,6 +647,7 @@ class RigidFlowTracker:
             cloud_W = back_project(np.stack([jj, ii], 1)[::step].astype(float), d0[ii, jj][::step], K, X_WC)
         factor = 1.0 if depth is not None else cfg.no_depth_confidence
         reference = self._orb_reference(gray[0], mask0, d0, obs) if depth is not None and cfg.relocalize else None
+        colour_search = ColourSearch(video.frames[0], mask0, cloud_W.mean(axis=0))
         X = np.eye(4)
         for t in range(1, T):
             fitted = None
@@ -606,6 +671,12 @@ class RigidFlowTracker:
                 found = self._relocalize(gray[t], depth[t], obs, reference, rng)
                 if found is not None:
                     X, pts, P0, score = found
+                    visible[t], confidence[t] = True, factor * score
+            if not visible[t] and depth is not None and cfg.colour_redetect:
+                moved = colour_search.find(video.frames[t], depth[t], X, obs)
+                if moved is not None:  # its rotation is held; re-seeding puts points on it again
+                    X, score = moved
+                    pts, P0 = pts[:0], P0[:0]
                     visible[t], confidence[t] = True, factor * score
             if shape is not None and depth is not None:
                 strong = visible[t] and fitted is not None and int(fitted[1].sum()) >= cfg.min_rotation_points
@@ -832,11 +903,10 @@ class RigidFlowTracker:
             found = best <= cfg.template_threshold and _box_mean(probability, r0 + v, c0 + u, h, w) >= 0.5 * colour_share
             sub = (_parabola(score[max(v - 1, 0):v + 2, u]), _parabola(score[v, max(u - 1, 0):u + 2])) if found else (0.0, 0.0)
             if not found:  # the match is not the object's colour: look for its colour anywhere in the frame
-                density = cv2.boxFilter(probability, -1, (w, h), anchor=(0, 0), borderType=cv2.BORDER_CONSTANT)[: H - h + 1, : W - w + 1]
-                v_all, u_all = np.unravel_index(int(np.argmax(density)), density.shape)
-                if density[v_all, u_all] >= 0.5 * colour_share:
-                    found, best = True, cfg.template_threshold * (1.0 - min(1.0, float(density[v_all, u_all]) / colour_share))
-                    r0, c0, v, u = 0, 0, int(v_all), int(u_all)
+                window = find_by_colour(probability * arrived(video.frames[t], video.frames[0]), h, w, colour_share)
+                if window is not None:
+                    found, best = True, cfg.template_threshold * (1.0 - window[2])
+                    r0, c0, v, u = 0, 0, window[0], window[1]
             if found:
                 offset = np.array([r0 + v - top, c0 + u - left])
                 di = offset[0] + sub[0]
