@@ -274,7 +274,8 @@ def test_a_hinged_target_starts_at_its_initial_angle() -> None:
 
 def test_a_lost_object_is_found_again(case: ScriptedCase) -> None:
     """The object jumps 40 px to the right during two blank frames: flow loses it and the
-    propagated mask misses it; the re-detection finds it at the new place."""
+    propagated mask misses it; the re-detection (ORB, or its colour) finds it at the new
+    place; without either it is held where it was."""
     frames0, depth0 = case.video.frames[0], case.video.depth[0]
     blank = np.zeros_like(frames0)
     frames = np.stack([frames0] * 8 + [blank] * 2 + [np.roll(frames0, 40, axis=1)] * 8)
@@ -291,5 +292,7 @@ def test_a_lost_object_is_found_again(case: ScriptedCase) -> None:
     moved, visible = shift(RigidFlowConfig())
     assert not visible[8:10].any() and visible[-4:].all()
     assert abs(moved[0] - 40.0) < 3.0 and abs(moved[1]) < 3.0, moved
-    held, _ = shift(RigidFlowConfig(relocalize=False))
+    by_colour, _ = shift(RigidFlowConfig(relocalize=False))  # colour alone finds it too (rotation held)
+    assert abs(by_colour[0] - 40.0) < 5.0 and abs(by_colour[1]) < 5.0, by_colour
+    held, _ = shift(RigidFlowConfig(relocalize=False, colour_redetect=False))
     assert np.linalg.norm(held) < 5.0, held
