@@ -38,7 +38,6 @@ result depends on neither its batch nor the rows run before it (also with sleep 
 
 from __future__ import annotations
 
-import io
 import math
 import os
 import queue
@@ -52,6 +51,7 @@ from numpy.typing import NDArray
 
 from caster_core.errors import BadInputError
 from caster_core.geometry import normalize_quat
+from caster_core.snapshots import pack_snapshot, unpack_snapshot
 from caster_core.specs import SceneSpec
 from caster_core.types import Observation, RolloutBatch
 from caster_mujoco.model import BuiltModel, build_model
@@ -59,7 +59,6 @@ from caster_mujoco.specs import MujocoConfig
 
 F = NDArray[np.float64]
 
-SNAPSHOT_FORMAT = 1
 _FULL = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
 _INTEGRATION = int(mujoco.mjtState.mjSTATE_INTEGRATION)
 
@@ -180,33 +179,10 @@ class MujocoSimulator:
         built = self._require()
         state = np.empty(mujoco.mj_stateSize(built.model, _INTEGRATION))
         mujoco.mj_getState(built.model, self.data, state, _INTEGRATION)
-        buffer = io.BytesIO()
-        np.savez(
-            buffer,
-            format=np.array(SNAPSHOT_FORMAT),
-            scene=np.frombuffer(built.scene.model_dump_json().encode(), np.uint8),
-            config=np.frombuffer(self.config.model_dump_json().encode(), np.uint8),
-            state=state,
-        )
-        return buffer.getvalue()
+        return pack_snapshot(built.scene, self.config, state)
 
     def restore(self, state: bytes) -> None:
-        try:
-            with np.load(io.BytesIO(state), allow_pickle=False) as archive:
-                version = int(archive["format"])
-                scene_json = archive["scene"].tobytes().decode()
-                config_json = archive["config"].tobytes().decode()
-                vector = archive["state"].copy()
-        except (OSError, ValueError, KeyError, TypeError) as exc:
-            raise BadInputError(f"not a mujoco simulator snapshot: {type(exc).__name__}: {exc}") from exc
-        if version != SNAPSHOT_FORMAT:
-            raise BadInputError(f"snapshot format {version} is not {SNAPSHOT_FORMAT}", "take the snapshot with this version")
-        if config_json != self.config.model_dump_json():
-            raise BadInputError(
-                "the snapshot comes from a mujoco simulator with another config",
-                "restore it into a simulator built with the same config",
-            )
-        scene = SceneSpec.model_validate_json(scene_json)
+        scene, vector = unpack_snapshot(state, "mujoco", self.config)
         if self._built is None or self._built.scene != scene:
             self.load(scene)
         built = self._require()

@@ -26,7 +26,6 @@ their batch and process and a restored state reproduces a rollout bit for bit.
 
 from __future__ import annotations
 
-import io
 import math
 from typing import Any
 
@@ -34,6 +33,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from caster_core.errors import BadInputError
+from caster_core.snapshots import pack_snapshot, unpack_snapshot
 from caster_core.specs import SceneSpec
 from caster_core.types import Observation, RolloutBatch
 from caster_pybullet.bullet import pb
@@ -44,7 +44,6 @@ from caster_pybullet.world import PhysicsWorld
 
 F = NDArray[np.float64]
 
-SNAPSHOT_FORMAT = 1
 
 
 class PybulletSimulator:
@@ -106,33 +105,10 @@ class PybulletSimulator:
     def snapshot(self) -> bytes:
         self._require()
         assert self._scene is not None and self._state is not None
-        buffer = io.BytesIO()
-        np.savez(
-            buffer,
-            format=np.array(SNAPSHOT_FORMAT),
-            scene=np.frombuffer(self._scene.model_dump_json().encode(), np.uint8),
-            config=np.frombuffer(self.config.model_dump_json().encode(), np.uint8),
-            state=self._state,
-        )
-        return buffer.getvalue()
+        return pack_snapshot(self._scene, self.config, self._state)
 
     def restore(self, state: bytes) -> None:
-        try:
-            with np.load(io.BytesIO(state), allow_pickle=False) as archive:
-                version = int(archive["format"])
-                scene_json = archive["scene"].tobytes().decode()
-                config_json = archive["config"].tobytes().decode()
-                vector = archive["state"].copy()
-        except (OSError, ValueError, KeyError, TypeError) as exc:
-            raise BadInputError(f"not a pybullet simulator snapshot: {type(exc).__name__}: {exc}") from exc
-        if version != SNAPSHOT_FORMAT:
-            raise BadInputError(f"snapshot format {version} is not {SNAPSHOT_FORMAT}", "take the snapshot with this version")
-        if config_json != self.config.model_dump_json():
-            raise BadInputError(
-                "the snapshot comes from a pybullet simulator with another config",
-                "restore it into a simulator built with the same config",
-            )
-        scene = SceneSpec.model_validate_json(scene_json)
+        scene, vector = unpack_snapshot(state, "pybullet", self.config)
         if self._scene is None or self._scene != scene:
             self.load(scene)
         if vector.shape != (self.world.state_size(),):

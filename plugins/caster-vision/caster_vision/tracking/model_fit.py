@@ -112,7 +112,8 @@ def _disc(radius: float, z: float, sign: float, spacing: float) -> tuple[F, F]:
     return p, np.tile([0.0, 0.0, sign], (len(p), 1))
 
 
-def _cylinder(radius: float, height: float, spacing: float) -> tuple[F, F]:
+def _side(radius: float, height: float, spacing: float) -> tuple[F, F]:
+    """Samples and normals of the open side wall of a z-axis cylinder centred on 0."""
     m = max(8, math.ceil(2 * math.pi * radius / spacing))
     h = max(1, math.ceil(height / spacing))
     a = 2 * math.pi * np.arange(m) / m
@@ -120,6 +121,11 @@ def _cylinder(radius: float, height: float, spacing: float) -> tuple[F, F]:
     A, Z = np.meshgrid(a, z, indexing="ij")
     side_n = np.stack([np.cos(A.ravel()), np.sin(A.ravel()), np.zeros(A.size)], 1)
     side = side_n * [radius, radius, 0.0] + np.stack([np.zeros(A.size), np.zeros(A.size), Z.ravel()], 1)
+    return side, side_n
+
+
+def _cylinder(radius: float, height: float, spacing: float) -> tuple[F, F]:
+    side, side_n = _side(radius, height, spacing)
     top, top_n = _disc(radius, 0.5 * height, 1.0, spacing)
     bottom, bottom_n = _disc(radius, -0.5 * height, -1.0, spacing)
     return np.concatenate([side, top, bottom]), np.concatenate([side_n, top_n, bottom_n])
@@ -131,13 +137,7 @@ def _sphere(radius: float, spacing: float) -> tuple[F, F]:
 
 
 def _capsule(radius: float, length: float, spacing: float) -> tuple[F, F]:
-    m = max(8, math.ceil(2 * math.pi * radius / spacing))
-    h = max(1, math.ceil(length / spacing))
-    a = 2 * math.pi * np.arange(m) / m
-    z = (np.arange(h) + 0.5) / h * length - 0.5 * length
-    A, Z = np.meshgrid(a, z, indexing="ij")
-    side_n = np.stack([np.cos(A.ravel()), np.sin(A.ravel()), np.zeros(A.size)], 1)
-    side = side_n * [radius, radius, 0.0] + np.stack([np.zeros(A.size), np.zeros(A.size), Z.ravel()], 1)
+    side, side_n = _side(radius, length, spacing)
     ball_p, ball_n = _sphere(radius, spacing)
     up = ball_n[:, 2] >= 0
     caps = np.where(up[:, None], ball_p + [0, 0, 0.5 * length], ball_p - [0, 0, 0.5 * length])
