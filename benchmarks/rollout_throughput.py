@@ -179,7 +179,7 @@ def raw_bullet_chunk(plan: Any, config_json: str, state: np.ndarray, q: np.ndarr
 def pybullet_part(args: argparse.Namespace, processes: int) -> dict[str, float]:
     import pybullet
 
-    from caster_pybullet.rollout import frame_ends
+    from caster_core.rollouts import frame_ends
     from caster_pybullet.simulator import PybulletSimulator
     from caster_pybullet.specs import PybulletConfig
 

@@ -38,7 +38,6 @@ result depends on neither its batch nor the rows run before it (also with sleep 
 
 from __future__ import annotations
 
-import math
 import os
 import queue
 from concurrent.futures import ThreadPoolExecutor
@@ -51,6 +50,7 @@ from numpy.typing import NDArray
 
 from caster_core.errors import BadInputError
 from caster_core.geometry import normalize_quat
+from caster_core.rollouts import check_rollout_targets, frame_ends
 from caster_core.snapshots import pack_snapshot, unpack_snapshot
 from caster_core.specs import SceneSpec
 from caster_core.types import Observation, RolloutBatch
@@ -102,12 +102,7 @@ class _Schedule:
     last step only lines the sensors up with the final state)."""
 
     def __init__(self, num_frames: int, fps: float, timestep_s: float) -> None:
-        self.ends = np.round(np.arange(1, num_frames + 1) / (fps * timestep_s)).astype(np.int64)
-        if self.ends[0] < 1 or np.any(np.diff(self.ends) < 1):
-            raise BadInputError(
-                f"frames at {fps} fps are shorter than the physics step of {timestep_s} s",
-                "lower the fps or the simulator's timestep_s",
-            )
+        self.ends = frame_ends(num_frames, fps, timestep_s)
         self.num_steps = int(self.ends[-1]) + 1
         frame = np.searchsorted(self.ends, np.arange(self.num_steps), side="right")
         self.frame_of_step = np.minimum(frame, num_frames - 1)
@@ -236,19 +231,7 @@ class MujocoSimulator:
         return batch, out.get("states")
 
     def _check_targets(self, joint_targets: F, gripper_targets: F, fps: float) -> tuple[F, F]:
-        J = self.num_joints
-        q = np.asarray(joint_targets, dtype=np.float64)
-        g = np.asarray(gripper_targets, dtype=np.float64)
-        if q.ndim != 3 or q.shape[2] != J or q.shape[1] < 1 or q.shape[0] < 1:
-            raise BadInputError(
-                f"joint_targets must be (B, T, {J}) with B, T >= 1, got shape {q.shape}",
-                f"one target per arm joint ({', '.join(self._require().robot.arm_joints)}) per frame",
-            )
-        if g.shape != q.shape[:2]:
-            raise BadInputError(f"gripper_targets must have shape {q.shape[:2]} (B, T), got shape {g.shape}")
-        if not (isinstance(fps, int | float | np.floating | np.integer) and math.isfinite(fps) and fps > 0):
-            raise BadInputError(f"fps must be positive and finite, got {fps!r}")
-        return q, g
+        return check_rollout_targets(joint_targets, gripper_targets, fps, self._require().robot.arm_joints)
 
     def controls(self, joint_targets: F, gripper_targets: F, fps: float) -> F:
         """The per-step actuator controls ``(B, N + 1, nu)`` a rollout of these targets feeds

@@ -29,25 +29,14 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from caster_core.errors import BadInputError
 from caster_core.geometry import normalize_quat
+from caster_core.rollouts import frame_ends
 from caster_pybullet.bullet import pb
 from caster_pybullet.plan import ScenePlan
 from caster_pybullet.specs import PybulletConfig
 from caster_pybullet.world import PhysicsWorld
 
 F = NDArray[np.float64]
-
-
-def frame_ends(num_frames: int, fps: float, timestep_s: float) -> NDArray[np.int64]:
-    """``(T,)`` physics steps done at the end of each frame."""
-    ends = np.round(np.arange(1, num_frames + 1) / (fps * timestep_s)).astype(np.int64)
-    if ends[0] < 1 or np.any(np.diff(ends) < 1):
-        raise BadInputError(
-            f"frames at {fps} fps are shorter than the physics step of {timestep_s} s",
-            "lower the fps or the simulator's timestep_s",
-        )
-    return ends
 
 
 def _resultant(points: list[Any]) -> float:

@@ -26,19 +26,19 @@ their batch and process and a restored state reproduces a rollout bit for bit.
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from caster_core.errors import BadInputError
+from caster_core.rollouts import check_rollout_targets, frame_ends
 from caster_core.snapshots import pack_snapshot, unpack_snapshot
 from caster_core.specs import SceneSpec
 from caster_core.types import Observation, RolloutBatch
 from caster_pybullet.bullet import pb
 from caster_pybullet.plan import ScenePlan, build_plan
-from caster_pybullet.rollout import frame_ends, pool, process_count, run_chunk, simulate_row
+from caster_pybullet.rollout import pool, process_count, run_chunk, simulate_row
 from caster_pybullet.specs import PybulletConfig
 from caster_pybullet.world import PhysicsWorld
 
@@ -136,18 +136,7 @@ class PybulletSimulator:
     # --- rollout -------------------------------------------------------------------------
 
     def _check_targets(self, joint_targets: F, gripper_targets: F, fps: float) -> tuple[F, F]:
-        J = self.num_joints
-        q = np.asarray(joint_targets, dtype=np.float64)
-        g = np.asarray(gripper_targets, dtype=np.float64)
-        if q.ndim != 3 or q.shape[2] != J or q.shape[1] < 1 or q.shape[0] < 1:
-            raise BadInputError(
-                f"joint_targets must be (B, T, {J}) with B, T >= 1, got shape {q.shape}",
-                f"one target per arm joint ({', '.join(self._require().robot.arm_joints)}) per frame",
-            )
-        if g.shape != q.shape[:2]:
-            raise BadInputError(f"gripper_targets must have shape {q.shape[:2]} (B, T), got shape {g.shape}")
-        if not (isinstance(fps, int | float | np.floating | np.integer) and math.isfinite(fps) and fps > 0):
-            raise BadInputError(f"fps must be positive and finite, got {fps!r}")
+        q, g = check_rollout_targets(joint_targets, gripper_targets, fps, self._require().robot.arm_joints)
         frame_ends(q.shape[1], float(fps), self.config.timestep_s)
         return q, g
 
