@@ -391,11 +391,11 @@ class ColourSearch:
     pixels. An object that stays where it was needs no finding (its held pose is right). Small or plain objects (an orange carried in
     the hand) have too few ORB keypoints for :meth:`RigidFlowTracker._relocalize`."""
 
-    def __init__(self, frame0: NDArray[np.uint8], mask0: NDArray[np.bool_], centre0_W: F) -> None:
+    def __init__(self, frame0: NDArray[np.uint8], mask0: NDArray[np.bool_], colour: ColourModel, centre0_W: F) -> None:
         ii, jj = np.nonzero(mask0)
         self.top, self.left = int(ii.min()), int(jj.min())
         self.height, self.width = int(ii.max()) - self.top + 1, int(jj.max()) - self.left + 1
-        self.colour = ColourModel.fit(frame0, mask0)
+        self.colour = colour
         self.frame0 = frame0
         self.share = _box_mean(self.colour.probability(frame0), self.top, self.left, self.height, self.width)
         self.centre0_W = centre0_W
@@ -556,15 +556,16 @@ class RigidFlowTracker:
         for index, name in enumerate(names):
             rng = np.random.default_rng([cfg.seed, index])
             X_WO0 = initial[name]
-            shape = self._shape_model(task, name, X_WO0, video, masks[name], depth, observation)
-            motions, visible, confidence = self._track_object(video, gray, depth, observation, masks[name], rng, shape)
+            colour = ColourModel.fit(video.frames[0], masks[name])  # frame 0's object colour, for every search
+            shape = self._shape_model(task, name, X_WO0, video, masks[name], colour, depth, observation)
+            motions, visible, confidence = self._track_object(video, gray, depth, observation, masks[name], rng, colour, shape)
             poses = np.stack([matrix_to_pose(X @ X_WO0) for X in motions])
             poses = smooth_poses(poses, cfg.smoothing, cfg.rotation_smoothing)
             poses[:, 3:] = normalize_quat(poses[:, 3:])
             tracks[name] = ObjectTrack(poses_W=poses, visibility=visible, confidence=np.clip(confidence, 0.0, 1.0))
         return tracks
 
-    def _shape_model(self, task: TaskSpec, name: str, X_WO0: F, video: Video, mask0: NDArray[np.bool_],
+    def _shape_model(self, task: TaskSpec, name: str, X_WO0: F, video: Video, mask0: NDArray[np.bool_], colour: ColourModel,
                      depth: NDArray[np.float32] | None, obs: Observation) -> ShapeSearch | None:
         """The render-and-compare search for ``name``, or None when it is off, the video has
         no depth, or the scene's geometry of the object cannot be sampled."""
@@ -583,7 +584,6 @@ class RigidFlowTracker:
             return None
         z = depth[0][mask0 & (depth[0] > 0)]
         tolerance = max(cfg.model_tolerance_m, 1.5 * self._noise * float(np.median(z)) if len(z) else 0.0)
-        colour = ColourModel.fit(video.frames[0], mask0)
         search = ShapeSearch(model, colour, X_WO0, tolerance, cfg.model_margin, cfg.model_min_score, _hinge_family(task, obj))
         search.reference_score = float(pose_scores(X_WO0[None], model, cv2.medianBlur(depth[0], 5), colour.probability(video.frames[0]),
                                                    obs.depth, obs.intrinsics, obs.X_WC, tolerance)[0])
@@ -614,7 +614,7 @@ class RigidFlowTracker:
         return np.zeros((0, 2), np.float32) if found is None else found.reshape(-1, 2).astype(np.float32)
 
     def _track_object(self, video: Video, gray: NDArray[np.uint8], depth: NDArray[np.float32] | None,
-                      obs: Observation, mask0: NDArray[np.bool_], rng: np.random.Generator,
+                      obs: Observation, mask0: NDArray[np.bool_], rng: np.random.Generator, colour: ColourModel,
                       shape: ShapeSearch | None = None) -> tuple[list[F], NDArray[np.bool_], F]:
         cfg = self.config
         K, X_WC = obs.intrinsics, obs.X_WC
@@ -636,7 +636,7 @@ class RigidFlowTracker:
         confidence = np.zeros(T)
         visible[0], confidence[0] = True, 1.0
         if len(pts) < max(cfg.min_inliers, 3):
-            return self._track_template(video, depth, obs, mask0, d0)
+            return self._track_template(video, depth, obs, mask0, d0, colour)
         P0 = back_project(pts, z0[z0 > 0], K, X_WC)
         n0 = len(pts)
         if shape is not None:  # the whole surface: faces hidden in frame 0 can be re-seeded when they turn up
@@ -647,7 +647,7 @@ class RigidFlowTracker:
             cloud_W = back_project(np.stack([jj, ii], 1)[::step].astype(float), d0[ii, jj][::step], K, X_WC)
         factor = 1.0 if depth is not None else cfg.no_depth_confidence
         reference = self._orb_reference(gray[0], mask0, d0, obs) if depth is not None and cfg.relocalize else None
-        colour_search = ColourSearch(video.frames[0], mask0, cloud_W.mean(axis=0))
+        colour_search = ColourSearch(video.frames[0], mask0, colour, cloud_W.mean(axis=0))
         X = np.eye(4)
         for t in range(1, T):
             fitted = None
@@ -861,7 +861,7 @@ class RigidFlowTracker:
         return np.concatenate([pts, new]), np.concatenate([P0, Q @ X_inv[:3, :3].T + X_inv[:3, 3]])
 
     def _track_template(self, video: Video, depth: NDArray[np.float32] | None, obs: Observation,
-                        mask0: NDArray[np.bool_], d0: NDArray[np.float32]) -> tuple[list[F], NDArray[np.bool_], F]:
+                        mask0: NDArray[np.bool_], d0: NDArray[np.float32], colour: ColourModel) -> tuple[list[F], NDArray[np.bool_], F]:
         """Translation-only fallback for objects with too few corners: match the mask's
         bounding box (grown by 3 px) of frame 0 in each frame (normalised squared difference)
         near the last match. A match counts only when its box holds at least half of frame 0's
@@ -888,7 +888,6 @@ class RigidFlowTracker:
         factor = 1.0 if depth is not None else cfg.no_depth_confidence
         offset = np.zeros(2, int)  # (rows, columns) of the last match from the frame-0 box
         h, w = bottom - top, right - left
-        colour = ColourModel.fit(video.frames[0], mask0)
         colour_share = _box_mean(colour.probability(video.frames[0]), top, left, h, w)  # the frame-0 box's own
         for t in range(1, T):
             # search a window around the last match: a tiny template matches far-away clutter
