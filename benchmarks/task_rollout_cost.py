@@ -5,10 +5,10 @@ does (docs/optimization.md), from the twin's own rollout of the task's scripted 
 standing in for a video: the reference is rolled out once in the pipeline's simulator
 (``pipelines/caster.yaml``: ``stages.simulator``), the objects' poses become the tracks of one
 video, the ``caster`` feature extractor fits its reference on them,
-:func:`caster_core.seeding.seed_from_track` seeds the target's trajectory and
+:func:`caster_core.seeding.seed_from_tracks` seeds the targets' trajectory and
 :class:`caster_core.twin_problem.TwinProblem` scores a batch of ``--rows`` candidates drawn
-like CEM's first population (the seed plus ``init_std`` times the bound width of Gaussian
-noise, clipped to the bounds).
+like CEM's first population (the seed, the zero change, plus ``init_std`` times the bound width
+of Gaussian noise, clipped to the bounds).
 
 Per task it reports:
 
@@ -55,10 +55,10 @@ import numpy as np
 import yaml
 
 from caster_core.kinematics import RobotKinematics
-from caster_core.pipeline.transfer import JOINT_LIMIT_TOLERANCE_RAD, fitted_to_seed, parameterization_for
+from caster_core.pipeline.transfer import JOINT_LIMIT_TOLERANCE_RAD, handled_objects
 from caster_core.plugin import Kind
 from caster_core.registry import Registry
-from caster_core.seeding import seed_from_track
+from caster_core.seeding import seed_from_tracks
 from caster_core.specs import TaskSpec, TransferSpec
 from caster_core.twin_problem import TwinProblem
 from caster_core.types import ObjectTrack
@@ -103,14 +103,15 @@ def build_problem(registry: Registry, task: TaskSpec, simulator: Any, q_ref: np.
     reference = extractor.fit([tracks], task)
     kinematics = RobotKinematics.load(task.scene.robot.name)
     transfer = settings["transfer"]
-    target = task.targets[0]
-    seed = seed_from_track(tracks[target], task.scene, target, parameterization_for(task, transfer), kinematics)
-    parameterization = fitted_to_seed(task, transfer, seed.vector)
+    seed = seed_from_tracks(tracks, task.scene, handled_objects(task), task.clock, kinematics)
+    box = transfer.search_box
+    parameterization = seed.parameterization(transfer.control_points, position_range_m=box.position_m,
+                                             rotation_range_rad=box.rotation_rad, time_range_s=box.time_s)
     simulator.load(task.scene)
     problem = TwinProblem(parameterization=parameterization, kinematics=kinematics, simulator=simulator,
                           feature_extractor=extractor, reference=reference, task=task,
                           joint_limit_tolerance_rad=JOINT_LIMIT_TOLERANCE_RAD)
-    return problem, parameterization.bounds.clip(seed.vector)
+    return problem, parameterization.zero
 
 
 def population(problem: TwinProblem, seed_vector: np.ndarray, rows: int, init_std: float, seed: int) -> np.ndarray:
@@ -134,7 +135,7 @@ def _profile_split(stats: pstats.Stats) -> dict[str, float]:
     # not see: its _run_rows, dispatching the rows and waiting for them, is the rollout time.
     mj = cumulative(lambda k: k[2] == "_run_rows" and "caster_mujoco" in k[0])
     sim = cumulative(lambda k: k[2] == "_simulate" and "caster_mujoco" in k[0])
-    ik = cumulative(lambda k: k[2] == "joint_targets" and k[0].endswith("trajectory.py"))
+    ik = cumulative(lambda k: k[2] == "plan_joint_targets" and k[0].endswith("trajectory.py"))
     feats = cumulative(lambda k: k[2] == "features" and "twin_problem" not in k[0]) + cumulative(
         lambda k: k[2] == "weighted_feature_cost")
     split = {"rollout": mj, "ik": ik, "features": feats, "sim_python": max(sim - mj, 0.0)}

@@ -16,7 +16,7 @@ containers (pan, bowl, bucket, basket, tray) by their rim, from outside when the
 enough (a cup), and a pan by its handle. Each candidate has a width and a score in [0, 1]
 (see :func:`grasp_candidates`).
 
-:func:`choose_grasp` keeps the candidates whose approach from above is collision-plausible
+:func:`rank_grasps` (and :func:`choose_grasp`, its first) keeps the candidates whose approach from above is collision-plausible
 (the open fingers swept down from the pre-grasp, and the palm at the grasp, clear of the
 table and the other objects) and which inverse kinematics reaches at the start pose, preferring
 those reachable all along the object's path and inside a parameterization's rotation bounds.
@@ -77,6 +77,7 @@ __all__ = [
     "RIM_DEPTH_M",
     "choose_grasp",
     "grasp_candidates",
+    "rank_grasps",
     "gripper_max_opening_m",
 ]
 
@@ -592,6 +593,17 @@ def choose_grasp(
     object_name: str,
     X_WO_path: ArrayLike | None = None,
     kinematics: RobotKinematics | None = None,
+    **options: Any,
+) -> GraspChoice:
+    """The best grasp of :func:`rank_grasps` (same arguments)."""
+    return rank_grasps(scene, object_name, X_WO_path, kinematics, **options)[0]
+
+
+def rank_grasps(
+    scene: SceneSpec,
+    object_name: str,
+    X_WO_path: ArrayLike | None = None,
+    kinematics: RobotKinematics | None = None,
     *,
     parameterization: TrajectoryParameterization | None = None,
     q_start: ArrayLike | None = None,
@@ -601,9 +613,9 @@ def choose_grasp(
     ik_tolerance_m: float = 1e-3,
     ik_tolerance_rad: float = 1e-2,
     base_dir: Path | None = None,
-) -> GraspChoice:
-    """The best grasp of ``object_name`` for the path ``X_WO_path`` ``(T, 7)`` (or one pose;
-    default: its initial scene pose).
+) -> tuple[GraspChoice, ...]:
+    """The qualifying grasps of ``object_name`` for the path ``X_WO_path`` ``(T, 7)`` (or one
+    pose; default: its initial scene pose), best first.
 
     Candidates come from :func:`grasp_candidates` at the path's first pose with the gripper's
     opening from ``kinematics`` (:func:`gripper_max_opening_m`). A candidate must be
@@ -617,8 +629,8 @@ def choose_grasp(
     ``ik_tolerance_m`` and ``ik_tolerance_rad``) must reach pre-grasp and grasp. Among those the
     order is: reachable along the whole path, then inside ``parameterization``'s bounds (when
     given), then the candidate's score minus ``0.1 * angle / pi`` of the turn from the home TCP
-    orientation to the grasp (the wrist's work). Raises :class:`BadInputError` naming the
-    reason when no candidate qualifies.
+    orientation to the grasp (the wrist's work); ties keep the candidates' order. Raises
+    :class:`BadInputError` naming the reason when no candidate qualifies.
     """
     try:
         obj = scene.object(object_name)
@@ -701,18 +713,20 @@ def choose_grasp(
                      reach_path is not None and not bool(reach_path[n]),
                      within is not None and not bool(within[n]),
                      -float(rank[n]), n))
-    best = min(keys)[-1]
-    return GraspChoice(
-        candidate=candidates[best],
-        X_WT_grasp=X_WT_grasp[best],
-        X_WT_pregrasp=X_WT_pre[best],
-        collision_free=bool(free[best]),
-        reachable_at_start=None if reach_start is None else bool(reach_start[best]),
-        reachable_along_path=None if reach_path is None else bool(reach_path[best]),
-        reachable_fraction=float(fraction[best]),
-        within_bounds=None if within is None else bool(within[best]),
-        ik_error_m=float(err_m[best]),
-        ik_error_rad=float(err_rad[best]),
-        num_candidates=N,
-        num_collision_free=int(free.sum()),
-    )
+    def choice(n: int) -> GraspChoice:
+        return GraspChoice(
+            candidate=candidates[n],
+            X_WT_grasp=X_WT_grasp[n],
+            X_WT_pregrasp=X_WT_pre[n],
+            collision_free=bool(free[n]),
+            reachable_at_start=None if reach_start is None else bool(reach_start[n]),
+            reachable_along_path=None if reach_path is None else bool(reach_path[n]),
+            reachable_fraction=float(fraction[n]),
+            within_bounds=None if within is None else bool(within[n]),
+            ik_error_m=float(err_m[n]),
+            ik_error_rad=float(err_rad[n]),
+            num_candidates=N,
+            num_collision_free=int(free.sum()),
+        )
+
+    return tuple(choice(key[-1]) for key in sorted(keys) if not key[0])

@@ -1,38 +1,48 @@
-"""Seeding an optimization run from one video: an object track -> an initial decision vector.
+"""Seeding an optimization run from one video: object tracks -> the trajectory the video shows.
 
-:func:`detect_motion` finds when the target object starts and stops moving in its track;
-:func:`seed_from_track` picks a grasp (:func:`caster_core.grasps.choose_grasp`), builds the TCP
-path that does what the video shows, fits it with :func:`caster_core.trajectory.fit_spline`
-and encodes it with a :class:`~caster_core.trajectory.TrajectoryParameterization`.
+:func:`detect_motion` finds when an object starts and stops moving in its track;
+:func:`seed_from_tracks` builds the robot's version of what the video shows: each object that
+moves, in the order it starts moving, is carried (grasped with
+:func:`caster_core.grasps.rank_grasps`, carried along its track, let go) or, for a part on a
+hinge (a lid), pushed at its free edge with the fingers closed. The result, a :class:`Seed`, is
+a TCP path sampled on the clock and a gripper schedule (one grasp per object); the decision
+vector of a run is a smooth change of it (:class:`caster_core.residual.ResidualParameterization`,
+:meth:`Seed.parameterization`) whose zero is the seed exactly.
 
-The path, on the parameterization's clock (frame ``i`` at ``i / fps``):
+The path of one object, on the clock (frame ``i`` at ``i / fps``), from where the hand is (home
+for the first):
 
-1. from the home TCP pose to the pre-grasp (``approach_m`` above the grasp along the approach)
-   in ``approach_s`` (at least ``min_approach_s``, at most ``max_tcp_speed_m_s`` on average),
-   then hold;
-2. descend to the grasp in ``descend_s``, arriving at ``close_s``, when the gripper starts
-   closing; hold while it closes (``gripper_ramp_s``) and settles (``settle_s``);
-3. carry: ``X_WT(t) = X_WO(t) * X_OT`` while the object moves in the video;
+1. to the pre-grasp (``approach_m`` back along the approach from the grasp; for a push, back
+   from the contact along the pushed face's normal) in ``approach_s`` (at least
+   ``min_approach_s``, at most ``max_tcp_speed_m_s`` on average), then hold;
+2. move in to the grasp in ``descend_s``, arriving at ``close_s``, when the gripper starts
+   closing; hold while it closes (``gripper_ramp_s``) and settles (``settle_s``) (a push
+   closes the gripper when its approach starts and arrives when the motion starts);
+3. carry: ``X_WT(t) = X_WO(t) * X_OT`` while the object moves in the video (a push: the TCP
+   follows the contact point with a fixed orientation);
 4. hold for ``settle_s`` after the object stops, open (``open_s``), wait for the fingers
-   (``gripper_ramp_s``), retreat ``retreat_m`` straight up in ``retreat_s``, hold to the end;
-   an object that stops in the air (a pour held still) or still moves at the end is never let
-   go, one the tracker lost before the end is let go where it was last seen.
+   (``gripper_ramp_s``), retreat ``retreat_m`` straight up in ``retreat_s``; an object that
+   stops in the air (a pour held still) or still moves at the end is never let go unless
+   another object follows, one the tracker lost before the end is let go where it was last
+   seen.
 
 Each move uses a cosine speed profile (zero speed at both ends); orientations turn about one
-axis (``R_a exp(s log(R_a^T R_b))``). When the video's object moves too early for steps 1-2, the
-carry starts later (``time_shift_s``) and is played faster (``carry_scale`` < 1, down to
+axis (``R_a exp(s log(R_a^T R_b))``). When an object moves too early in the video for steps 1-2,
+its carry starts later (``time_shift_s``) and is played faster (``carry_scale`` < 1, down to
 ``min_carry_scale``) so that it still ends when the video's does; when it would end too late
-for step 4 it is played faster still. By default the track is anchored to the scene: its motion
-relative to its resting pose is applied to the object's scene pose, so the grasp closes where
-the twin's object really is (``anchor_offset_m`` records how far the track's resting pose was
-from it).
+for step 4 it is played faster still. By default each track is anchored to the scene: its
+motion relative to its resting pose is applied to the object's scene pose, so the grasp closes
+where the twin's object really is (``anchor_offset_m`` records how far the track's resting pose
+was from it).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -42,25 +52,23 @@ from caster_core.geometry import (
     compose_poses,
     invert_pose,
     matrix_to_pose,
+    matrix_to_quat,
     normalize_quat,
     pose_to_matrix,
     quat_angle,
     quat_conjugate,
     quat_from_rotvec,
     quat_multiply,
+    quat_to_matrix,
     rotvec_from_quat,
+    transform_points,
 )
-from caster_core.grasps import GraspChoice, choose_grasp
+from caster_core.grasps import GraspChoice, rank_grasps
 from caster_core.kinematics import RobotKinematics
+from caster_core.residual import ResidualParameterization
 from caster_core.scene import SceneSpec, initial_poses
 from caster_core.shapes import object_aabb
-from caster_core.trajectory import (
-    GripperSchedule,
-    JointPlan,
-    TrajectoryParameterization,
-    fit_spline,
-    nearest_equivalent,
-)
+from caster_core.trajectory import GripperSchedule, JointPlan, gripper_command, nearest_equivalent, plan_joint_targets
 from caster_core.types import ObjectTrack
 
 __all__ = [
@@ -70,8 +78,9 @@ __all__ = [
     "MotionSegment",
     "Seed",
     "SeedDiagnostics",
+    "SeedSegment",
     "detect_motion",
-    "seed_from_track",
+    "seed_from_tracks",
 ]
 
 F = NDArray[np.float64]
@@ -334,64 +343,131 @@ def detect_motion(
 # --- the seed -------------------------------------------------------------------------------
 
 
+SegmentKind = Literal["carry", "push"]
+
+
+@dataclass(frozen=True, eq=False)
+class SeedSegment:
+    """One object the seed handles, in the order the video shows them.
+
+    ``kind`` ``"carry"`` (grasped, carried along its track, let go) or ``"push"`` (a part on a
+    hinge: the closed fingers push its free edge along its track); ``grasp`` the chosen grasp
+    of a carry (``None`` for a push), ``grasp_rank`` its place among the qualifying grasps
+    (:func:`~caster_core.grasps.rank_grasps`, 0 = the best) of ``grasps_available``; ``X_OT`` ``(7,)`` the TCP in the object frame at first
+    contact (the grasp, or the push's contact pose at the object's resting pose); ``motion``
+    the object's detected motion; ``close_s`` / ``open_s`` the gripper schedule of this
+    segment (s on the clock; ``inf`` = never opens); ``contact_s`` when the hand starts moving
+    the object and ``end_s`` when it stops (the carry's end); ``time_shift_s`` how much later
+    than in the video the motion starts, ``carry_scale`` its speed-up (1 = the video's
+    timing); ``anchor_offset_m`` the distance between the track's resting position and the
+    object's scene position; ``release_gap_m`` the height of the object's lowest point at its
+    final pose above what lies under it, the gap that decides whether a carry lets go.
+    """
+
+    object: str
+    kind: SegmentKind
+    grasp: GraspChoice | None
+    grasp_rank: int
+    grasps_available: int
+    X_OT: F
+    motion: MotionSegment
+    close_s: float
+    open_s: float
+    contact_s: float
+    end_s: float
+    time_shift_s: float
+    carry_scale: float
+    anchor_offset_m: float
+    release_gap_m: float
+
+    def __post_init__(self) -> None:
+        value = np.array(self.X_OT, dtype=np.float64)
+        value.setflags(write=False)
+        object.__setattr__(self, "X_OT", value)
+
+    @property
+    def releases(self) -> bool:
+        return math.isfinite(self.open_s)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-compatible summary (times in s, ``open_s`` null for never)."""
+        return {
+            "object": self.object, "kind": self.kind,
+            "grasp": None if self.grasp is None else self.grasp.candidate.kind,
+            "grasp_part": None if self.grasp is None else self.grasp.candidate.part,
+            "grasp_rank": self.grasp_rank, "grasps_available": self.grasps_available,
+            "X_OT": [float(v) for v in self.X_OT], "close_s": self.close_s,
+            "open_s": self.open_s if self.releases else None, "contact_s": self.contact_s, "end_s": self.end_s,
+            "time_shift_s": self.time_shift_s, "carry_scale": self.carry_scale, "anchor_offset_m": self.anchor_offset_m,
+            "release_gap_m": self.release_gap_m,
+        }
+
+
 @dataclass(frozen=True)
 class SeedDiagnostics:
-    """How good a seed is.
-
-    ``ik_success`` every frame of the encoded (clipped) trajectory has an IK solution, with
-    ``ik_error_m`` / ``ik_error_rad`` the worst errors; ``fit_error_m`` / ``fit_error_rad`` the
-    largest distance between the fitted spline and the built TCP path, and
-    ``grasp_fit_error_m`` that distance over the grasp (from the descent's end to the carry's
-    start); ``clip_change`` the largest change clipping to the bounds made to an entry of the
-    vector (m, rad or s); ``time_shift_s`` how much later than in the video the carry starts,
-    ``carry_scale`` its speed-up (1 = the video's timing, < 1 faster); ``anchor_offset_m``
-    the distance between the track's resting position and the object's scene position;
-    ``grasp_reachable_along_path`` from :class:`~caster_core.grasps.GraspChoice`;
-    ``release_gap_m`` the height of the object's lowest point at its final pose above the table
-    or the top of the objects under it (their initial poses), the gap that decides whether to
-    let go.
-    """
+    """How well the arm follows a seed: ``ik_success`` every frame of the path has an IK
+    solution, ``ik_error_m`` / ``ik_error_rad`` the worst errors along it."""
 
     ik_success: bool
     ik_error_m: float
     ik_error_rad: float
-    fit_error_m: float
-    fit_error_rad: float
-    grasp_fit_error_m: float
-    clip_change: float
-    time_shift_s: float
-    carry_scale: float
-    anchor_offset_m: float
-    grasp_reachable_along_path: bool | None
-    release_gap_m: float
 
 
 @dataclass(frozen=True, eq=False)
 class Seed:
-    """An initial decision vector and how it was made.
+    """The trajectory a video shows, as the robot would do it.
 
-    ``vector`` ``(D,)`` inside the parameterization's bounds; ``grasp`` the chosen grasp;
-    ``tcp_path`` ``(T, 7)`` the TCP path ``X_WT`` that was fitted, at ``times_s`` ``(T,)``;
-    ``grasp_time_s`` when the gripper starts closing, ``release_time_s`` when it starts
-    opening (``inf``: never); ``motion`` the detected motion; ``plan`` the joint targets of
-    ``vector`` (batch of one) through IK; ``diagnostics`` its quality figures.
+    ``tcp_path`` ``(T, 7)`` the TCP path ``X_WT`` in W at ``times_s`` ``(T,)``; ``grasps`` the
+    gripper schedule, one :class:`~caster_core.trajectory.GripperSchedule` per segment;
+    ``segments`` what happens to each handled object; ``plan`` the joint targets of the path
+    (a batch of one); ``diagnostics`` the IK figures. :meth:`parameterization` is the decision
+    vector around it, whose zero is this seed exactly.
     """
 
-    vector: F
-    grasp: GraspChoice
     tcp_path: F
     times_s: F
-    grasp_time_s: float
-    release_time_s: float
-    motion: MotionSegment
+    grasps: tuple[GripperSchedule, ...]
+    segments: tuple[SeedSegment, ...]
     plan: JointPlan
     diagnostics: SeedDiagnostics
 
     def __post_init__(self) -> None:
-        for name in ("vector", "tcp_path", "times_s"):
+        for name in ("tcp_path", "times_s"):
             value = np.array(getattr(self, name), dtype=np.float64)
             value.setflags(write=False)
             object.__setattr__(self, name, value)
+
+    @property
+    def fps(self) -> float:
+        return float(1.0 / (self.times_s[1] - self.times_s[0])) if self.times_s.size > 1 else 1.0
+
+    @property
+    def grasp_time_s(self) -> float:
+        """When the gripper first starts closing."""
+        return self.grasps[0].close_s
+
+    @property
+    def release_time_s(self) -> float:
+        """When the gripper last starts opening (``inf``: it never does)."""
+        return self.grasps[-1].open_s
+
+    def gripper_command(self) -> F:
+        """The gripper command ``(T,)`` in [0, 1] (1 = closed) on the clock."""
+        close = np.array([[g.close_s for g in self.grasps]])
+        open_ = np.array([[g.open_s for g in self.grasps]])
+        return gripper_command(self.times_s, close, open_, self.grasps[0].ramp_s)[0]
+
+    def parameterization(self, num_control_points: int, **ranges: float) -> ResidualParameterization:
+        """The :class:`~caster_core.residual.ResidualParameterization` around this seed (``ranges``:
+        ``position_range_m``, ``rotation_range_rad``, ``time_range_s``)."""
+        return ResidualParameterization(seed_path=self.tcp_path, grasps=self.grasps,
+                                        num_control_points=num_control_points, fps=self.fps, **ranges)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-compatible summary of the segments and the IK."""
+        d = self.diagnostics
+        return {"segments": [s.to_dict() for s in self.segments], "ik_success": d.ik_success,
+                "ik_error_m": d.ik_error_m, "ik_error_rad": d.ik_error_rad}
 
 
 def _profile(times: F, t0: float, t1: float) -> F:
@@ -425,14 +501,17 @@ def _at_times(positions: F, quats: F, frame_times: F) -> F:
     return np.concatenate([p, normalize_quat(q)], axis=1)
 
 
-def _gap_below(scene: SceneSpec, object_name: str, X_WO: F, base_dir: Path | None) -> float:
+def _gap_below(scene: SceneSpec, object_name: str, X_WO: F, base_dir: Path | None,
+               moved: Mapping[str, F] | None = None) -> float:
     """Height (m) of the object's lowest point at ``X_WO`` above the highest of the table top
-    and the tops of the other objects (at their initial poses) whose footprints overlap its
-    own; negative when it sits inside something (a block in a basket)."""
+    and the tops of the other objects whose footprints overlap its own (at their initial poses,
+    or at ``moved[name]`` ``(7,)`` for those the video moved); negative when it sits inside
+    something (a block in a basket)."""
     obj = scene.object(object_name)
     lower, upper = object_aabb(obj, pose_to_matrix(X_WO), base_dir)
     support = float(scene.table.height)
-    poses = initial_poses(scene)
+    poses = dict(initial_poses(scene))
+    poses.update({name: pose_to_matrix(X) for name, X in (moved or {}).items()})
     for other in scene.objects:
         if other.name == object_name or (other.attached is not None and other.attached.parent == object_name):
             continue
@@ -442,15 +521,110 @@ def _gap_below(scene: SceneSpec, object_name: str, X_WO: F, base_dir: Path | Non
     return float(lower[2]) - support
 
 
-def seed_from_track(
-    track: ObjectTrack,
+@dataclass(frozen=True, eq=False)
+class _Motion:
+    """One object's track made ready for seeding: ``motion``, ``poses`` ``(T, 7)`` (anchored,
+    at rest before the onset and after the stop), the resting pose ``rest`` and the ``final``
+    pose ``(7,)``, ``anchor_offset_m``."""
+
+    name: str
+    motion: MotionSegment
+    poses: F
+    rest: F
+    final: F
+    anchor_offset_m: float
+
+
+def _prepare(track: ObjectTrack, scene: SceneSpec, name: str, fps: float, anchor_to_scene: bool, threshold_m: float,
+             threshold_rad: float, min_confidence: float) -> _Motion:
+    """The motion of ``name`` in ``track`` (:func:`detect_motion`), the track filled and
+    smoothed, anchored to the scene (``X'(t) = X(t) inv(X_rest) X_scene``: its motion relative
+    to its resting pose applied to the object's scene pose), at rest before the onset (the
+    median of the usable positions up to it) and after the stop (the median from the stop on),
+    so the fingers close and open where it rests, not where the rest band ends."""
+    scene_pose = matrix_to_pose(initial_poses(scene)[name])
+    motion = detect_motion(track, fps, threshold_m=threshold_m, threshold_rad=threshold_rad, min_confidence=min_confidence)
+    positions, quats, usable = _smoothed(track, min_confidence, SMOOTH_FRAMES)
+    before = np.flatnonzero(usable[:motion.onset + 1])
+    rest_p = np.median(positions[before], axis=0) if before.size else positions[motion.onset]
+    rest = np.concatenate([rest_p, quats[motion.onset]])
+    delta = compose_poses(invert_pose(rest), scene_pose)
+    poses = np.concatenate([positions, quats], axis=1)
+    if anchor_to_scene:
+        poses = compose_poses(poses, delta[None])
+    after = np.flatnonzero(usable[motion.stop:]) + motion.stop
+    if not (motion.still_moving_at_end or motion.lost_at_end) and after.size:
+        final = np.concatenate([np.median(positions[after], axis=0), quats[after[-1]]])
+        poses[motion.stop:] = compose_poses(final, delta)[None] if anchor_to_scene else final[None]
+    X_WO_rest = scene_pose if anchor_to_scene else rest
+    poses[:motion.onset + 1] = X_WO_rest[None]
+    final_pose = _at_times(poses[:, :3], poses[:, 3:], np.array([float(motion.stop)]))[0]
+    return _Motion(name, motion, poses, X_WO_rest, final_pose, float(np.linalg.norm(rest[:3] - scene_pose[:3])))
+
+
+PUSH_STANDOFF_M = 0.013
+"""How far (m) the TCP of a pushing hand stays off the pushed face, along its normal: half the
+closed fingers' depth across the push (17.5 mm) and 4 mm."""
+
+PUSH_INSET_M = 0.015
+"""How far (m) inside the free edge of a hinged part the fingers push, so they do not slip off it."""
+
+
+def _push_contact(scene: SceneSpec, moving: _Motion, base_dir: Path | None) -> tuple[F, F, F]:
+    """Where the closed fingers push a hinged part: the contact point ``c_O`` ``(3,)`` and the
+    pushed face's outward normal ``n_O`` ``(3,)`` in the part's frame, and the TCP orientation
+    ``(4,)`` in W (pointing down, the fingers side by side along the hinge axis).
+
+    The contact is :data:`PUSH_INSET_M` inside the part's free edge (the side of its bounding box
+    farthest from the hinge axis) on the face that meets the edge's motion at the onset."""
+    obj = scene.object(moving.name)
+    hinge = obj.attached
+    assert hinge is not None
+    poses = initial_poses(scene)
+    X_WP = poses[hinge.parent]
+    X_WO = pose_to_matrix(moving.rest)
+    X_OW = np.linalg.inv(X_WO)
+    axis_W = X_WP[:3, :3] @ hinge.axis_unit()
+    anchor_W = X_WP[:3, :3] @ np.asarray(hinge.anchor, float) + X_WP[:3, 3]
+    lower, upper = object_aabb(obj, np.eye(4), base_dir)
+    centre, half = 0.5 * (lower + upper), 0.5 * (upper - lower)
+    axis_O = X_OW[:3, :3] @ axis_W
+    out = centre - (X_OW[:3, :3] @ anchor_W + X_OW[:3, 3])
+    out -= axis_O * float(out @ axis_O)
+    i_len = int(np.argmax(np.abs(out) / np.maximum(half, 1e-9) * (np.abs(out) > 1e-9)))
+    edge = centre.copy()
+    edge[i_len] += math.copysign(max(half[i_len] - PUSH_INSET_M, 0.0), out[i_len])
+    # The edge's motion right after the onset, in W, and the face that meets it.
+    i0 = moving.motion.onset
+    i1 = min(i0 + SUSTAIN_FRAMES + SMOOTH_FRAMES, moving.poses.shape[0] - 1)
+    e = [transform_points(moving.poses[i], edge[None])[0] for i in (i0, i1)]
+    v = e[1] - e[0]
+    if float(np.linalg.norm(v)) < 1e-9:
+        v = transform_points(moving.final, edge[None])[0] - e[0]
+    R_WO = X_WO[:3, :3]
+    scores = [abs(float(R_WO[:, i] @ v)) if i != i_len else -1.0 for i in range(3)]
+    i_n = int(np.argmax(scores))
+    normal = np.zeros(3)
+    normal[i_n] = -math.copysign(1.0, float(R_WO[:, i_n] @ v))
+    contact = edge.copy()
+    contact[i_n] = centre[i_n] + normal[i_n] * half[i_n]
+    # Pointing down, closing along the hinge axis laid flat (or W's y when the axis is vertical).
+    y = axis_W - axis_W[2] * np.array([0.0, 0.0, 1.0])
+    y = y / np.linalg.norm(y) if np.linalg.norm(y) > 1e-6 else np.array([0.0, 1.0, 0.0])
+    z = np.array([0.0, 0.0, -1.0])
+    R_WT = np.stack([np.cross(y, z), y, z], axis=1)
+    return contact, normal, matrix_to_quat(R_WT)
+
+
+def seed_from_tracks(
+    tracks: Mapping[str, ObjectTrack],
     scene: SceneSpec,
-    object_name: str,
-    parameterization: TrajectoryParameterization,
+    objects: Sequence[str],
+    clock: Any,
     kinematics: RobotKinematics,
     *,
     q_start: ArrayLike | None = None,
-    grasp: GraspChoice | None = None,
+    grasp_rank: Mapping[str, int] | None = None,
     anchor_to_scene: bool = True,
     approach_m: float = 0.10,
     retreat_m: float = 0.10,
@@ -461,152 +635,154 @@ def seed_from_track(
     retreat_s: float = 0.6,
     min_carry_scale: float = 0.6,
     release_gap_m: float = 0.03,
+    gripper_ramp_s: float = 0.2,
     threshold_m: float = MOVE_THRESHOLD_M,
     threshold_rad: float = MOVE_THRESHOLD_RAD,
     min_confidence: float = MIN_CONFIDENCE,
     base_dir: Path | None = None,
 ) -> Seed:
-    """The initial decision vector that picks ``object_name`` and moves it as ``track`` shows.
+    """The seed that does to ``objects`` what their ``tracks`` show (module docstring).
 
-    ``track`` is on the parameterization's clock (``num_frames`` frames at ``fps``); the robot
-    starts at ``q_start`` (default: home) with its base at ``scene.robot.base_pose``. Steps: the
-    motion (:func:`detect_motion` with ``threshold_m``, ``threshold_rad``, ``min_confidence``),
-    the grasp (``grasp``, or :func:`~caster_core.grasps.choose_grasp` along the object's path
-    from the onset on, with the parameterization's bounds), the TCP path of the module
-    docstring, :func:`~caster_core.trajectory.fit_spline` with ``P`` control points (the samples
-    of the grasp and the release weighted :data:`GRASP_WEIGHT`), ``encode`` and clipping into the bounds. The
-    gripper closes at ``grasp_time_s`` and opens ``settle_s`` after the object stops, unless
-    it is still moving at the end or it stops in the air (its lowest point more than
-    ``release_gap_m`` above the table or the top of what lies under it: held still, as in a
-    pour), then it never opens; a track lost before the end is let go at its last usable pose. Deterministic. Raises :class:`BadInputError` when the
-    track does not fit the clock, is never visible, never moves, or leaves no time to carry it.
+    ``clock`` has ``num_frames`` and ``fps`` (a task's ``clock``); every track is on it. The
+    objects the tracks show moving are handled one after the other in the order they start
+    moving (:func:`detect_motion` with ``threshold_m``, ``threshold_rad``, ``min_confidence``);
+    an object whose track never moves is left alone. A free object is carried with the grasp
+    ``grasp_rank.get(name, 0)`` of :func:`~caster_core.grasps.rank_grasps` along its path from
+    the onset on (0: the best); a part on a hinge is pushed at its free edge (:func:`_push_contact`). A carried object
+    is let go ``settle_s`` after it stops, unless it is still moving at the end or stops in
+    the air (its lowest point more than ``release_gap_m`` above the table or the top of what lies
+    under it: held still, as in a pour) while no other object follows; a track lost before the
+    end is let go at its last usable pose. Deterministic. Raises :class:`BadInputError` when a
+    track does not fit the clock, no object moves, or the motions leave no time to do them.
     """
-    param = parameterization
-    T, fps = param.num_frames, param.fps
-    if track.num_frames != T:
-        raise BadInputError(
-            f"seed_from_track: the track has {track.num_frames} frames, the parameterization's clock {T}",
-            "track the video on the task clock (num_frames frames at fps)",
-        )
+    T, fps = int(clock.num_frames), float(clock.fps)
     for name, value in (("approach_m", approach_m), ("retreat_m", retreat_m), ("min_approach_s", min_approach_s),
                         ("descend_s", descend_s), ("settle_s", settle_s), ("retreat_s", retreat_s)):
         if not (math.isfinite(value) and value >= 0):
-            raise BadInputError(f"seed_from_track: {name} must be finite and >= 0, got {value}", "see the defaults")
+            raise BadInputError(f"seed_from_tracks: {name} must be finite and >= 0, got {value}", "see the defaults")
     if not (math.isfinite(release_gap_m) and release_gap_m >= 0):
-        raise BadInputError(f"seed_from_track: release_gap_m must be >= 0, got {release_gap_m}", "e.g. 0.03 m")
+        raise BadInputError(f"seed_from_tracks: release_gap_m must be >= 0, got {release_gap_m}", "e.g. 0.03 m")
     if not (math.isfinite(min_carry_scale) and 0 < min_carry_scale <= 1):
-        raise BadInputError(f"seed_from_track: min_carry_scale must be in (0, 1], got {min_carry_scale}", "e.g. 0.6")
+        raise BadInputError(f"seed_from_tracks: min_carry_scale must be in (0, 1], got {min_carry_scale}", "e.g. 0.6")
     if not (math.isfinite(max_tcp_speed_m_s) and max_tcp_speed_m_s > 0):
-        raise BadInputError(f"seed_from_track: max_tcp_speed_m_s must be > 0, got {max_tcp_speed_m_s}", "e.g. 0.5 m/s")
-    try:
-        scene_pose = matrix_to_pose(initial_poses(scene)[object_name])
-    except KeyError:
-        raise BadInputError(f"seed_from_track: no object named '{object_name}' in the scene",
-                            f"objects: {', '.join(scene.object_names())}") from None
-    motion = detect_motion(track, fps, threshold_m=threshold_m, threshold_rad=threshold_rad, min_confidence=min_confidence)
-    positions, quats, usable = _smoothed(track, min_confidence, SMOOTH_FRAMES)
-    # The resting pose: the median position over the usable frames up to the onset.
-    before = np.flatnonzero(usable[:motion.onset + 1])
-    rest_p = np.median(positions[before], axis=0) if before.size else positions[motion.onset]
-    rest = np.concatenate([rest_p, quats[motion.onset]])
-    anchor_offset = float(np.linalg.norm(rest[:3] - scene_pose[:3]))
-    # X'(t) = X(t) * inv(X_rest) * X_scene: the track's motion relative to its rest, applied to the scene pose.
-    delta = compose_poses(invert_pose(rest), scene_pose)
-    if anchor_to_scene:
-        track_poses = compose_poses(np.concatenate([positions, quats], axis=1), delta[None])
-    else:
-        track_poses = np.concatenate([positions, quats], axis=1)
-    # Before the onset the object rests at its resting pose, after the stop at its final one
-    # (the median of the usable frames from the stop on), so the fingers close and open where
-    # it rests, not where the rest band ends.
-    after = np.flatnonzero(usable[motion.stop:]) + motion.stop
-    if not (motion.still_moving_at_end or motion.lost_at_end) and after.size:
-        final = np.concatenate([np.median(positions[after], axis=0), quats[after[-1]]])
-        track_poses[motion.stop:] = compose_poses(final, delta)[None] if anchor_to_scene else final[None]
-    X_WO_rest = scene_pose if anchor_to_scene else rest
-    track_poses[:motion.onset + 1] = X_WO_rest[None]
-    X_WO_path = np.concatenate([X_WO_rest[None], track_poses[motion.onset:motion.stop + 1]])
+        raise BadInputError(f"seed_from_tracks: max_tcp_speed_m_s must be > 0, got {max_tcp_speed_m_s}", "e.g. 0.5 m/s")
+    known = set(scene.object_names())
+    moving: list[_Motion] = []
+    still: list[str] = []
+    for name in objects:
+        if name not in known:
+            raise BadInputError(f"seed_from_tracks: no object named '{name}' in the scene", f"objects: {', '.join(sorted(known))}")
+        if name not in tracks:
+            raise BadInputError(f"seed_from_tracks: no track of '{name}'", f"tracks: {', '.join(sorted(tracks)) or 'none'}")
+        if tracks[name].num_frames != T:
+            raise BadInputError(f"seed_from_tracks: the track of '{name}' has {tracks[name].num_frames} frames, the clock {T}",
+                                "track the video on the task clock (num_frames frames at fps)")
+        try:
+            moving.append(_prepare(tracks[name], scene, name, fps, anchor_to_scene, threshold_m, threshold_rad, min_confidence))
+        except BadInputError as exc:
+            if "never moves" not in exc.message:
+                raise
+            still.append(name)
+    if not moving:
+        raise BadInputError(f"seed_from_tracks: no handled object moves in its track ({', '.join(still)})",
+                            "this video shows no motion of the targets to imitate: drop it or check the tracker")
+    moving.sort(key=lambda m: (m.motion.onset, m.name))
 
     X_WB = np.asarray(scene.robot.base_pose, dtype=np.float64)
     q0 = kinematics.home if q_start is None else np.asarray(q_start, dtype=np.float64)
-    if grasp is None:
-        grasp = choose_grasp(scene, object_name, X_WO_path, kinematics, parameterization=param, q_start=q0,
-                             approach_m=approach_m, base_dir=base_dir)
-    X_OT = grasp.X_OT
-    X_WT_grasp = compose_poses(X_WO_rest, X_OT)
-    approach_W = X_WT_grasp[:3] - grasp.X_WT_pregrasp[:3]
-    norm = float(np.linalg.norm(approach_W))
-    approach_dir = approach_W / norm if norm > 1e-9 else np.array([0.0, 0.0, -1.0])
-    X_WT_pre = np.concatenate([X_WT_grasp[:3] - approach_m * approach_dir, X_WT_grasp[3:]])
-    X_WT_home = compose_poses(X_WB, kinematics.tcp_pose(q0))
+    times = np.arange(T) / fps
+    duration = (T - 1) / fps
+    ramp = float(gripper_ramp_s)
+    cursor_pose = compose_poses(X_WB, kinematics.tcp_pose(q0))
+    cursor_s = 0.0
+    path = np.repeat(cursor_pose[None], T, axis=0)
+    segments: list[SeedSegment] = []
+    schedules: list[GripperSchedule] = []
+    for k, m in enumerate(moving):
+        motion = m.motion
+        followed = k < len(moving) - 1
+        path_from_onset = np.concatenate([m.rest[None], m.poses[motion.onset:motion.stop + 1]])
+        if scene.object(m.name).attached is None:
+            kind: SegmentKind = "carry"
+            ranked = rank_grasps(scene, m.name, path_from_onset, kinematics, q_start=q0, approach_m=approach_m,
+                                 base_dir=base_dir)
+            rank = int((grasp_rank or {}).get(m.name, 0))
+            if not 0 <= rank < len(ranked):
+                raise BadInputError(f"seed_from_tracks: grasp {rank} of '{m.name}' asked for, {len(ranked)} qualify",
+                                    f"grasp_rank counts from 0 to {len(ranked) - 1}")
+            grasp = ranked[rank]
+            X_OT = grasp.X_OT
 
-    # --- timing
-    duration = param.duration_s
-    ramp = param.gripper_ramp_s
-    approach_s = max(min_approach_s, float(np.linalg.norm(X_WT_pre[:3] - X_WT_home[:3])) / max_tcp_speed_m_s)
-    close_s = motion.onset_s - ramp - settle_s
-    shift = max(0.0, approach_s + descend_s - close_s)
-    close_s += shift
-    carry_start = motion.onset_s + shift
-    final_pose = _at_times(track_poses[:, :3], track_poses[:, 3:], np.array([float(motion.stop)]))[0]
-    gap = _gap_below(scene, object_name, final_pose, base_dir)
-    releases = not motion.still_moving_at_end and (gap <= release_gap_m or motion.lost_at_end)
-    tail = settle_s + ramp + retreat_s if releases else 0.0
-    # Keep the video's end time when the carry can catch up (at most 1 / min_carry_scale faster).
-    carry_end = min(max(motion.stop_s, carry_start + min_carry_scale * (motion.stop_s - motion.onset_s)), duration - tail)
-    if carry_end - carry_start < 2.0 / fps:
-        raise BadInputError(
-            f"seed_from_track: the object moves from {motion.onset_s:.2f} s to {motion.stop_s:.2f} s, which leaves no time "
-            f"to approach ({approach_s + descend_s:.2f} s), carry and release it within {duration:.2f} s",
-            "use a longer clock, or a video in which the object moves later",
-        )
-    scale = (carry_end - carry_start) / max(motion.stop_s - motion.onset_s, 1e-9)
-    open_s = carry_end + settle_s if releases else math.inf
+            def tcp_of(X_WO: F, X_OT: F = X_OT) -> F:
+                return compose_poses(X_WO, np.broadcast_to(X_OT, X_WO.shape))
 
-    # --- the path
-    times = param.times_s
-    path = _blend(X_WT_home, X_WT_pre, _profile(times, 0.0, approach_s))
-    descend = times >= close_s - descend_s
-    path[descend] = _blend(X_WT_pre, X_WT_grasp, _profile(times[descend], close_s - descend_s, close_s))
-    carrying = times >= carry_start
-    video_frames = motion.onset + (times[carrying] - carry_start) / scale * fps
-    X_WO_carry = _at_times(track_poses[:, :3], track_poses[:, 3:], np.minimum(video_frames, motion.stop))
-    path[carrying] = compose_poses(X_WO_carry, X_OT[None])
-    if releases:
-        X_WT_release = compose_poses(final_pose, X_OT)
-        X_WT_retreat = np.concatenate([X_WT_release[:3] + np.array([0.0, 0.0, retreat_m]), X_WT_release[3:]])
-        leaving = times >= open_s + ramp
-        path[leaving] = _blend(X_WT_release, X_WT_retreat, _profile(times[leaving], open_s + ramp, open_s + ramp + retreat_s))
+            contact_pose = tcp_of(m.rest[None])[0]
+            axis = quat_to_matrix(contact_pose[3:])[:, 2]  # along the approach, into the object
+            lead = ramp + settle_s
+        else:
+            kind, grasp, rank, ranked = "push", None, 0, ()
+            c_O, n_O, R_push = _push_contact(scene, m, base_dir)
+            target_O = c_O + PUSH_STANDOFF_M * n_O
 
-    # --- fit, encode, clip
-    holding = (times >= close_s - 0.1) & (times <= carry_start)
-    if releases:
-        holding |= (times >= carry_end - 0.1) & (times <= open_s + ramp)
-    weights = np.where(holding, GRASP_WEIGHT, 1.0)
-    spline = fit_spline(path, times, param.num_control_points, duration_s=duration, weights=weights)
-    schedule = GripperSchedule(close_s=close_s, open_s=open_s, ramp_s=ramp)
-    raw = param.encode(spline, schedule)
-    vector = param.bounds.clip(raw)
-    fitted = param.tcp_paths(vector[None])[0]
-    position_error = np.linalg.norm(fitted[:, :3] - path[:, :3], axis=1)
-    rotation_error = quat_angle(fitted[:, 3:], path[:, 3:])
-    grasp_window = (times >= close_s) & (times <= carry_start)
-    plan = param.joint_targets(vector[None], kinematics, X_WB, q0)
-    diagnostics = SeedDiagnostics(
-        ik_success=bool(plan.ik_success[0]),
-        ik_error_m=float(plan.ik_error_m[0]),
-        ik_error_rad=float(plan.ik_error_rad[0]),
-        fit_error_m=float(position_error.max()),
-        fit_error_rad=float(rotation_error.max()),
-        grasp_fit_error_m=float(position_error[grasp_window].max()) if np.any(grasp_window) else 0.0,
-        clip_change=float(np.max(np.abs(vector - raw))),
-        time_shift_s=float(shift),
-        carry_scale=float(scale),
-        anchor_offset_m=anchor_offset,
-        grasp_reachable_along_path=grasp.reachable_along_path,
-        release_gap_m=float(gap),
-    )
-    return Seed(
-        vector=vector, grasp=grasp, tcp_path=path, times_s=times, grasp_time_s=float(close_s),
-        release_time_s=float(open_s), motion=motion, plan=plan, diagnostics=diagnostics,
-    )
+            def tcp_of(X_WO: F, target_O: F = target_O, R_push: F = R_push) -> F:
+                points = np.stack([transform_points(X, target_O[None])[0] for X in X_WO])
+                return np.concatenate([points, np.broadcast_to(R_push, (X_WO.shape[0], 4))], axis=1)
+
+            contact_pose = tcp_of(m.rest[None])[0]
+            axis = -(quat_to_matrix(m.rest[3:]) @ n_O)  # into the pushed face
+            X_OT = compose_poses(invert_pose(m.rest), contact_pose)
+            lead = 0.0
+        pre = np.concatenate([contact_pose[:3] - approach_m * axis, contact_pose[3:]])
+        approach_s = max(min_approach_s, float(np.linalg.norm(pre[:3] - cursor_pose[:3])) / max_tcp_speed_m_s)
+        arrive = motion.onset_s - lead
+        shift = max(0.0, cursor_s + approach_s + descend_s - arrive)
+        arrive += shift
+        contact_s = motion.onset_s + shift
+        gap = _gap_below(scene, m.name, m.final, base_dir, {o.name: o.final for o in moving[:k]})
+        releases = kind == "push" or followed or (not motion.still_moving_at_end and (gap <= release_gap_m or motion.lost_at_end))
+        tail = (retreat_s if kind == "push" else settle_s + ramp + retreat_s) if releases else 0.0
+        end_s = min(max(motion.stop_s, contact_s + min_carry_scale * (motion.stop_s - motion.onset_s)), duration - tail)
+        if end_s - contact_s < 2.0 / fps:
+            raise BadInputError(
+                f"seed_from_tracks: '{m.name}' moves from {motion.onset_s:.2f} s to {motion.stop_s:.2f} s, which leaves no time "
+                f"to reach it ({cursor_s:.2f} s + {approach_s + descend_s:.2f} s), move it and let go within {duration:.2f} s",
+                "use a longer clock, or a video in which the objects move later",
+            )
+        scale = (end_s - contact_s) / max(motion.stop_s - motion.onset_s, 1e-9)
+
+        # The path, from the cursor on: approach, move in, carry or push, let go, retreat.
+        later = times >= cursor_s
+        path[later] = _blend(cursor_pose, pre, _profile(times[later], cursor_s, cursor_s + approach_s))
+        moving_in = times >= arrive - descend_s
+        path[moving_in] = _blend(pre, contact_pose, _profile(times[moving_in], arrive - descend_s, arrive))
+        carrying = times >= contact_s
+        frames = motion.onset + (times[carrying] - contact_s) / scale * fps
+        path[carrying] = tcp_of(_at_times(m.poses[:, :3], m.poses[:, 3:], np.minimum(frames, motion.stop)))
+        if kind == "carry":
+            close_s, open_s = arrive, (end_s + settle_s if releases else math.inf)
+            leave_s = open_s + ramp
+        else:
+            close_s, leave_s = cursor_s, end_s
+            open_s = leave_s + retreat_s if followed else math.inf
+        if releases:
+            release_pose = tcp_of(m.final[None])[0]
+            retreat_pose = np.concatenate([release_pose[:3] + np.array([0.0, 0.0, retreat_m]), release_pose[3:]])
+            leaving = times >= leave_s
+            path[leaving] = _blend(release_pose, retreat_pose, _profile(times[leaving], leave_s, leave_s + retreat_s))
+            cursor_pose, cursor_s = retreat_pose, leave_s + retreat_s
+        schedules.append(GripperSchedule(close_s=close_s, open_s=open_s, ramp_s=ramp))
+        segments.append(SeedSegment(
+            object=m.name, kind=kind, grasp=grasp, grasp_rank=rank, grasps_available=len(ranked), X_OT=X_OT, motion=motion, close_s=float(close_s), open_s=float(open_s),
+            contact_s=float(contact_s), end_s=float(end_s), time_shift_s=float(shift), carry_scale=float(scale),
+            anchor_offset_m=m.anchor_offset_m, release_gap_m=float(gap),
+        ))
+        if not releases:
+            break  # held to the end: nothing can follow
+
+    grasps_ = tuple(schedules)
+    close = np.array([[g.close_s for g in grasps_]])
+    open_ = np.array([[g.open_s for g in grasps_]])
+    plan = plan_joint_targets(path[None], gripper_command(times, close, open_, ramp), kinematics, X_WB, q0)
+    diagnostics = SeedDiagnostics(ik_success=bool(plan.ik_success[0]), ik_error_m=float(plan.ik_error_m[0]),
+                                  ik_error_rad=float(plan.ik_error_rad[0]))
+    return Seed(tcp_path=path, times_s=times, grasps=grasps_, segments=tuple(segments), plan=plan, diagnostics=diagnostics)

@@ -145,12 +145,26 @@ def _field_error(loc: tuple[str | int, ...], reason: str) -> FieldError:
 # --- pipelines --------------------------------------------------------------------------------
 
 
+class SearchBox(StrictModel):
+    """How far a searching optimizer may change a video's seed (symmetric bounds of the
+    decision vector of :class:`caster_core.residual.ResidualParameterization`)."""
+
+    position_m: float = Field(default=0.10, ge=0, description="Largest change of a control point's TCP position, per axis (m).")
+    rotation_rad: float = Field(default=0.35, ge=0, description="Largest change of a control point's TCP rotation vector, per axis (rad).")
+    time_s: float = Field(default=0.5, ge=0, description="Largest shift of a grasp's closing or opening time (s).")
+
+
 class TransferSpec(StrictModel):
     """How the optimizer stage turns retained videos into executed robot trajectories: the
     evaluation protocol of docs/evaluation.md (video-seeded runs, selection, evaluation world)."""
 
     runs: int = Field(default=7, ge=1, description="Optimization runs; run r is seeded by the r-th retained video (fewer videos: the rest fail).")
-    control_points: int = Field(default=12, ge=2, description="Spline control points P of the end-effector path (D = 6 P + 2).")
+    control_points: int = Field(default=12, ge=2, description="Control points P of the spline that changes the seeded end-effector path (D = 6 P + 2 per grasp).")
+    search_box: SearchBox = Field(default_factory=SearchBox, description="How far a searching optimizer may change the seed.")
+    grasp_trials: int = Field(
+        default=4, ge=1,
+        description="Methods with a physics check (a searching optimizer) roll the seed out in the twin and try up to this many grasps per carried object until one holds.",
+    )
     executions: int = Field(default=3, ge=1, description="Trajectories per run drawn from the feasible lowest-cost quantile and executed once each.")
     quantile: float = Field(default=0.25, gt=0, le=1, description="Share of the feasible final population, cheapest first, that executions are drawn from.")
     evaluation_world: EvaluationWorldSettings = Field(

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -41,11 +41,14 @@ __all__ = [
     "EESpline",
     "GripperSchedule",
     "JointPlan",
+    "Parameterization",
     "TrajectoryParameterization",
     "as_pose",
     "fit_spline",
     "grasp_transform",
+    "gripper_command",
     "nearest_equivalent",
+    "plan_joint_targets",
     "retarget",
     "spline_basis",
 ]
@@ -301,15 +304,20 @@ class GripperSchedule:
     def command(self, times_s: ArrayLike) -> F:
         """Gripper command ``(T,)`` in [0, 1] (1 = closed) at ``times_s`` ``(T,)`` seconds."""
         times = np.asarray(times_s, dtype=np.float64)
-        return _gripper_command(times[None], np.array([self.close_s]), np.array([self.open_s]), self.ramp_s)[0]
+        return gripper_command(times, [[self.close_s]], [[self.open_s]], self.ramp_s)[0]
 
 
-def _gripper_command(times: F, close_s: F, open_s: F, ramp_s: float) -> F:
-    """Commands ``(B, T)`` for times ``(1, T)`` and schedules ``(B,)``."""
+def gripper_command(times_s: ArrayLike, close_s: ArrayLike, open_s: ArrayLike, ramp_s: float) -> F:
+    """Gripper commands ``(B, T)`` in [0, 1] (1 = closed) at ``times_s`` ``(T,)`` for ``E``
+    grasps per row, ``close_s`` and ``open_s`` ``(B, E)`` (s; ``inf`` = never): the sum over the
+    grasps of :meth:`GripperSchedule.command`, clipped to 1 where two overlap."""
+    times = np.asarray(times_s, dtype=np.float64)[None, None, :]
+    close = np.asarray(close_s, dtype=np.float64)[..., None]
+    open_ = np.asarray(open_s, dtype=np.float64)[..., None]
     with np.errstate(invalid="ignore"):
-        closing = np.clip((times - close_s[:, None]) / ramp_s, 0.0, 1.0)
-        opening = np.clip((times - open_s[:, None]) / ramp_s, 0.0, 1.0)
-    return closing * (1.0 - opening)
+        closing = np.clip((times - close) / ramp_s, 0.0, 1.0)
+        opening = np.clip((times - open_) / ramp_s, 0.0, 1.0)
+    return np.clip(np.sum(closing * (1.0 - opening), axis=1), 0.0, 1.0)
 
 
 # --- object tracks and grasps --------------------------------------------------------------
@@ -379,6 +387,29 @@ class JointPlan:
     @property
     def batch_size(self) -> int:
         return int(self.joint_targets.shape[0])
+
+
+class Parameterization(Protocol):
+    """What :class:`caster_core.twin_problem.TwinProblem` needs of a decision vector's layout:
+    its size ``dimension`` and box ``bounds``, the clock (``num_frames`` at ``fps``) and the map
+    of vectors ``(B, D)`` to joint targets. :class:`TrajectoryParameterization` (absolute
+    control points) and :class:`caster_core.residual.ResidualParameterization` (changes of a
+    seed) are the two."""
+
+    @property
+    def dimension(self) -> int: ...
+
+    @property
+    def bounds(self) -> Bounds: ...
+
+    @property
+    def num_frames(self) -> int: ...
+
+    @property
+    def fps(self) -> float: ...
+
+    def joint_targets(self, vectors: ArrayLike, kinematics: RobotKinematics, X_WB: ArrayLike, q_start: ArrayLike,
+                      **ik_options: Any) -> JointPlan: ...
 
 
 def _triple(value: ArrayLike, name: str) -> tuple[float, float, float]:
@@ -582,7 +613,7 @@ class TrajectoryParameterization:
     def gripper_commands(self, vectors: ArrayLike) -> F:
         """Gripper commands ``(B, T)`` in [0, 1] (1 = closed) on the video clock."""
         v = self._check_vectors(vectors)
-        return _gripper_command(self.times_s[None], v[:, -2], v[:, -1], self.gripper_ramp_s)
+        return gripper_command(self.times_s, v[:, -2:-1], v[:, -1:], self.gripper_ramp_s)
 
     def joint_targets(
         self,
@@ -592,22 +623,35 @@ class TrajectoryParameterization:
         q_start: ArrayLike,
         **ik_options: Any,
     ) -> JointPlan:
-        """Joint targets for decision vectors ``(B, D)``: each TCP path on the video clock is
-        taken into the base frame (``X_BT = inv(X_WB) * X_WT``; ``X_WB`` ``(7,)`` or 4x4 from
-        the scene's ``robot.base_pose``) and solved by
-        :meth:`RobotKinematics.solve_ik_batch` from ``q_start`` ``(J,)``, warm-started along
-        the path; ``ik_options`` go to the solver (restarts default to 0 here: a restart may
-        jump to another arm configuration mid-path)."""
+        """Joint targets for decision vectors ``(B, D)`` (:func:`plan_joint_targets` of their TCP
+        paths and gripper commands)."""
         v = self._check_vectors(vectors)
-        X_WT = self.tcp_paths(v)
-        X_BW = invert_pose(as_pose(X_WB, "X_WB"))
-        X_BT = compose_poses(X_BW[None, None], X_WT)
-        ik = kinematics.solve_ik_batch(X_BT, q_start, **ik_options)
-        return JointPlan(
-            joint_targets=ik.q,
-            gripper_targets=self.gripper_commands(v),
-            tcp_targets=X_WT,
-            ik_success=np.all(ik.success, axis=1),
-            ik_error_m=np.max(ik.position_error_m, axis=1),
-            ik_error_rad=np.max(ik.rotation_error_rad, axis=1),
-        )
+        return plan_joint_targets(self.tcp_paths(v), self.gripper_commands(v), kinematics, X_WB, q_start, **ik_options)
+
+
+def plan_joint_targets(
+    X_WT: ArrayLike,
+    gripper: ArrayLike,
+    kinematics: RobotKinematics,
+    X_WB: ArrayLike,
+    q_start: ArrayLike,
+    **ik_options: Any,
+) -> JointPlan:
+    """Joint targets for TCP paths ``X_WT`` ``(B, T, 7)`` in W with gripper commands ``(B, T)``:
+    each path is taken into the base frame (``X_BT = inv(X_WB) * X_WT``; ``X_WB`` ``(7,)`` or
+    4x4 from the scene's ``robot.base_pose``) and solved by
+    :meth:`RobotKinematics.solve_ik_batch` from ``q_start`` ``(J,)``, warm-started along the
+    path; ``ik_options`` go to the solver (restarts default to 0 there: a restart may jump to
+    another arm configuration mid-path)."""
+    paths = np.asarray(X_WT, dtype=np.float64)
+    X_BW = invert_pose(as_pose(X_WB, "X_WB"))
+    X_BT = compose_poses(X_BW[None, None], paths)
+    ik = kinematics.solve_ik_batch(X_BT, q_start, **ik_options)
+    return JointPlan(
+        joint_targets=ik.q,
+        gripper_targets=np.asarray(gripper, dtype=np.float64),
+        tcp_targets=paths,
+        ik_success=np.all(ik.success, axis=1),
+        ik_error_m=np.max(ik.position_error_m, axis=1),
+        ik_error_rad=np.max(ik.rotation_error_rad, axis=1),
+    )

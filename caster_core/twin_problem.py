@@ -1,8 +1,9 @@
 """The :class:`~caster_core.protocols.Problem` the optimizer sees: trajectories scored in the twin.
 
-A candidate is a decision vector of a :class:`~caster_core.trajectory.TrajectoryParameterization`.
-:class:`TwinProblem` maps a batch ``(B, D)`` through inverse kinematics to joint targets
-(:meth:`~caster_core.trajectory.TrajectoryParameterization.joint_targets`), rolls them out in
+A candidate is a decision vector of a :class:`~caster_core.trajectory.Parameterization` (in a
+video-seeded run, a :class:`~caster_core.residual.ResidualParameterization`: a smooth change of
+the seed). :class:`TwinProblem` maps a batch ``(B, D)`` through inverse kinematics to joint
+targets (the parameterization's ``joint_targets``), rolls them out in
 a loaded :class:`~caster_core.protocols.Simulator` (its state is restored before each rollout,
 so an evaluation depends on the candidates only), reads the features of the objects' motion
 with a :class:`~caster_core.protocols.FeatureExtractor` and compares them with the
@@ -38,7 +39,7 @@ from caster_core.errors import BadInputError
 from caster_core.kinematics import RobotKinematics
 from caster_core.protocols import FeatureExtractor, Simulator
 from caster_core.specs import TaskSpec
-from caster_core.trajectory import JointPlan, TrajectoryParameterization
+from caster_core.trajectory import JointPlan, Parameterization
 from caster_core.types import Bounds, Evaluation, FeatureReference, RolloutBatch
 
 __all__ = [
@@ -138,7 +139,7 @@ class TwinProblem:
     def __init__(
         self,
         *,
-        parameterization: TrajectoryParameterization,
+        parameterization: Parameterization,
         kinematics: RobotKinematics,
         simulator: Simulator,
         feature_extractor: FeatureExtractor,
@@ -227,7 +228,7 @@ class TwinProblem:
         return self._monitored
 
     @property
-    def parameterization(self) -> TrajectoryParameterization:
+    def parameterization(self) -> Parameterization:
         return self._parameterization
 
     def evaluate(self, candidates: NDArray[np.float64]) -> Evaluation:

@@ -9,7 +9,7 @@ num_videos: 20
 transfer: {runs: 7, executions: 3, control_points: 12}
 stages:
   simulator: {plugin: mujoco, sleep: true}   # resting bodies sleep: 3-6x faster rollouts (docs/simulators/mujoco.md)
-  video_generator: {plugin: scripted, profile: typical}
+  video_generator: {plugin: scripted, profile: typical, depth: monocular}   # a monocular depth estimate, as a deployment has (docs/video-models.md)
   validator: {plugin: predicate}
   tracker: {plugin: rigid_flow}
   feature_extractor: {plugin: caster}

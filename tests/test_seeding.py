@@ -4,11 +4,11 @@ import numpy as np
 import pytest
 
 from caster_core.errors import BadInputError
-from caster_core.geometry import compose_poses, quat_angle, quat_from_rotvec
+from caster_core.geometry import compose_poses, matrix_to_pose, pose_to_matrix, quat_angle, quat_from_rotvec
 from caster_core.kinematics import RobotKinematics
-from caster_core.seeding import MOVE_THRESHOLD_M, detect_motion, seed_from_track
+from caster_core.seeding import MOVE_THRESHOLD_M, detect_motion, seed_from_tracks
+from caster_core.specs import ClockSpec, TaskSpec
 from caster_core.testing.fixtures import tiny_task
-from caster_core.trajectory import TrajectoryParameterization
 from caster_core.types import ObjectTrack
 
 FPS = 24.0
@@ -22,11 +22,12 @@ def kin() -> RobotKinematics:
     return RobotKinematics.load("panda")
 
 
-@pytest.fixture(scope="module")
-def param() -> TrajectoryParameterization:
-    table = tiny_task().scene.table
-    return TrajectoryParameterization.over_table(16, table_center_xy=table.center, table_size_xy=table.size,
-                                                 table_height_m=table.height)
+CLOCK = ClockSpec(num_frames=T, fps=FPS)
+
+
+def seed_block(track, scene=None, **options):
+    return seed_from_tracks({"block": track}, scene or tiny_task().scene, ["block"], CLOCK, RobotKinematics.load("panda"),
+                            **options)
 
 
 def track_of(positions, visibility=None, confidence=None):
@@ -101,7 +102,7 @@ def test_rotation_noise_at_rest_does_not_start_the_motion():
     assert 58 <= motion.stop <= 63
 
 
-def test_a_track_lost_in_the_air_stops_where_it_was_last_seen(kin, param):
+def test_a_track_lost_in_the_air_stops_where_it_was_last_seen():
     track = block_track()
     confidence = np.ones(T)
     confidence[70:] = 0.0  # lost at 2.9 s, while the block is carried above the bowl
@@ -109,8 +110,8 @@ def test_a_track_lost_in_the_air_stops_where_it_was_last_seen(kin, param):
     motion = detect_motion(lost, FPS)
     assert motion.lost_at_end and not motion.still_moving_at_end
     assert motion.stop == 69
-    seed = seed_from_track(lost, tiny_task().scene, "block", param, kin)
-    assert seed.diagnostics.release_gap_m > 0.03
+    seed = seed_block(lost)
+    assert seed.segments[0].release_gap_m > 0.03
     assert math.isfinite(seed.release_time_s)  # let go where it was last seen
     assert seed.release_time_s == pytest.approx(69 / FPS + 0.1)
 
@@ -128,90 +129,181 @@ def test_a_track_that_never_moves_or_is_never_seen_is_refused():
     assert MOVE_THRESHOLD_M == 0.02
 
 
-def test_seed_from_the_block_track_grasps_then_carries(kin, param):
-    task = tiny_task()
+def test_seed_from_the_block_track_grasps_then_carries(kin):
     track = block_track(noise=0.002)
-    seed = seed_from_track(track, task.scene, "block", param, kin)
-    assert seed.vector.shape == (param.dimension,)
-    assert param.bounds.contains(seed.vector)
-    assert seed.tcp_path.shape == (T, 7)
-    assert 1.4 <= seed.motion.onset_s <= 1.6 and 3.3 <= seed.motion.stop_s <= 3.6
+    seed = seed_block(track)
+    assert seed.tcp_path.shape == (T, 7) and seed.times_s.shape == (T,)
+    (segment,) = seed.segments
+    assert segment.object == "block" and segment.kind == "carry" and segment.grasp is not None
+    assert 1.4 <= segment.motion.onset_s <= 1.6 and 3.3 <= segment.motion.stop_s <= 3.6
     # The gripper closes before the carry (closing ramp + settle) and opens after it.
-    assert seed.grasp_time_s <= seed.motion.onset_s + seed.diagnostics.time_shift_s - param.gripper_ramp_s
-    assert seed.release_time_s > seed.motion.stop_s
-    (_, schedule), = param.decode(seed.vector)
-    assert schedule.close_s == pytest.approx(seed.grasp_time_s)
-    assert schedule.open_s == pytest.approx(seed.release_time_s)
+    (schedule,) = seed.grasps
+    assert schedule.close_s == seed.grasp_time_s == segment.close_s
+    assert seed.grasp_time_s <= segment.contact_s - schedule.ramp_s
+    assert seed.release_time_s > segment.motion.stop_s
+    command = seed.gripper_command()
+    assert command[0] == 0.0 and command[int(np.ceil((seed.grasp_time_s + schedule.ramp_s) * FPS))] == 1.0
+    assert command[-1] == 0.0
     # At the grasp the path is at the block's scene pose through the grasp, top-down.
     i = int(np.ceil(seed.grasp_time_s * FPS))
-    grasp_pose = compose_poses(np.array([*START, 1.0, 0.0, 0.0, 0.0]), seed.grasp.X_OT)
+    grasp_pose = compose_poses(np.array([*START, 1.0, 0.0, 0.0, 0.0]), segment.X_OT)
     np.testing.assert_allclose(seed.tcp_path[i, :3], grasp_pose[:3], atol=1e-9)
     # Starts at the home TCP, ends retreated above the bowl.
     home = kin.tcp_pose(kin.home)
     np.testing.assert_allclose(seed.tcp_path[0, :3], home[:3], atol=1e-9)
-    assert seed.tcp_path[-1, 2] == pytest.approx(END[2] + seed.grasp.X_OT[2] + 0.10, abs=0.01)
-    d = seed.diagnostics
-    assert d.ik_success and d.clip_change == 0.0
-    assert d.grasp_fit_error_m < 0.005 and d.fit_error_m < 0.03  # measured 3.8 mm and 24 mm with P = 16
-    assert d.anchor_offset_m < 0.003
+    assert seed.tcp_path[-1, 2] == pytest.approx(END[2] + segment.X_OT[2] + 0.10, abs=0.01)
+    assert seed.diagnostics.ik_success and seed.diagnostics.ik_error_m < 1e-3
+    assert segment.anchor_offset_m < 0.003
     assert seed.plan.joint_targets.shape == (1, T, 7)
-    again = seed_from_track(track, task.scene, "block", param, kin)
-    np.testing.assert_array_equal(again.vector, seed.vector)
+    np.testing.assert_array_equal(seed.plan.gripper_targets[0], command)
+    again = seed_block(track)
+    np.testing.assert_array_equal(again.tcp_path, seed.tcp_path)
 
 
-def test_an_early_motion_shifts_the_carry_and_a_late_one_is_refused(kin, param):
-    task = tiny_task()
-    early = seed_from_track(block_track(t0=0.2, t1=2.0), task.scene, "block", param, kin)
-    assert early.diagnostics.time_shift_s > 0.8
-    assert early.grasp_time_s >= 0.8 + 0.5 - 1e-9  # approach (>= 0.8 s) and descent (0.5 s) first
-    assert early.diagnostics.carry_scale == pytest.approx(0.6)  # catching up as fast as allowed
-    on_time = seed_from_track(block_track(t0=1.8, t1=3.5), task.scene, "block", param, kin)
-    assert on_time.diagnostics.time_shift_s == 0.0 and on_time.diagnostics.carry_scale == pytest.approx(1.0)
-    squeezed = seed_from_track(block_track(t0=0.2, t1=4.8), task.scene, "block", param, kin)
-    assert squeezed.diagnostics.carry_scale < 1.0
-    assert squeezed.release_time_s <= param.duration_s
+def test_the_zero_change_is_the_seed_exactly(kin):
+    seed = seed_block(block_track(noise=0.002))
+    param = seed.parameterization(12)
+    assert param.dimension == 6 * 12 + 2 and param.bounds.contains(param.zero)
+    np.testing.assert_array_equal(param.tcp_paths(param.zero[None])[0], seed.tcp_path)
+    np.testing.assert_array_equal(param.gripper_commands(param.zero[None])[0], seed.gripper_command())
+    plan = param.joint_targets(param.zero[None], kin, tiny_task().scene.robot.base_pose, kin.home)
+    np.testing.assert_array_equal(plan.joint_targets, seed.plan.joint_targets)
+    # A change is smooth and bounded: one control point moved 5 cm in x moves the path by at most that.
+    x = param.zero.copy()
+    x[6 * 6] = 0.05
+    moved = param.tcp_paths(x[None])[0]
+    shift = moved[:, 0] - seed.tcp_path[:, 0]
+    assert 0.0 < shift.max() <= 0.05 + 1e-12 and np.all(shift >= -1e-12)
+    np.testing.assert_allclose(moved[:, 1:], seed.tcp_path[:, 1:], atol=1e-12)
+
+
+def test_an_early_motion_shifts_the_carry_and_a_late_one_is_refused():
+    early = seed_block(block_track(t0=0.2, t1=2.0)).segments[0]
+    assert early.time_shift_s > 0.8
+    assert early.close_s >= 0.8 + 0.5 - 1e-9  # approach (>= 0.8 s) and descent (0.5 s) first
+    assert early.carry_scale == pytest.approx(0.6)  # catching up as fast as allowed
+    on_time = seed_block(block_track(t0=1.8, t1=3.5)).segments[0]
+    assert on_time.time_shift_s == 0.0 and on_time.carry_scale == pytest.approx(1.0)
+    squeezed = seed_block(block_track(t0=0.2, t1=4.8))
+    assert squeezed.segments[0].carry_scale < 1.0
+    assert squeezed.release_time_s <= (T - 1) / FPS
     with pytest.raises(BadInputError, match="no time"):
-        seed_from_track(block_track(t0=4.1, t1=4.7), task.scene, "block", param, kin)
+        seed_block(block_track(t0=4.1, t1=4.7))
 
 
-def test_a_track_still_moving_at_the_end_keeps_the_gripper_closed(kin, param):
-    seed = seed_from_track(block_track(t0=2.0, t1=6.0), tiny_task().scene, "block", param, kin)
-    assert seed.motion.still_moving_at_end
+def test_a_track_still_moving_at_the_end_keeps_the_gripper_closed():
+    seed = seed_block(block_track(t0=2.0, t1=6.0))
+    assert seed.segments[0].motion.still_moving_at_end
     assert math.isinf(seed.release_time_s)
-    assert seed.vector[-1] == pytest.approx(param.open_bounds_s[1])  # "never" encodes as the upper bound
+    assert seed.gripper_command()[-1] == 1.0
 
 
-def test_a_turning_object_turns_the_tcp_with_it(kin, param):
+def test_a_turning_object_turns_the_tcp_with_it():
     base = block_track()
     t = np.arange(T) / FPS
     s = np.clip((t - 1.5) / 2.0, 0.0, 1.0)
     s = s * s * (3 - 2 * s)
     quats = quat_from_rotvec(np.stack([np.zeros(T), np.zeros(T), 1.0 * s], axis=1))  # a 1 rad turn about z
     track = ObjectTrack(np.concatenate([base.poses_W[:, :3], quats], axis=1), base.visibility, base.confidence)
-    seed = seed_from_track(track, tiny_task().scene, "block", param, kin)
-    assert seed.diagnostics.ik_success and seed.diagnostics.clip_change == 0.0
+    seed = seed_block(track)
+    assert seed.diagnostics.ik_success
     i_grasp = int(np.ceil(seed.grasp_time_s * FPS))
     i_release = int(np.floor(seed.release_time_s * FPS))
     turned = quat_angle(seed.tcp_path[i_grasp, 3:], seed.tcp_path[i_release, 3:])
     assert turned == pytest.approx(1.0, abs=0.02)
-    fitted = param.tcp_paths(seed.vector[None])[0]
-    assert quat_angle(fitted[i_release, 3:], seed.tcp_path[i_release, 3:]) < 0.02
 
 
-def test_an_object_held_still_in_the_air_is_not_let_go(kin, param):
-    task = tiny_task()
-    placed = seed_from_track(block_track(), task.scene, "block", param, kin)
-    assert abs(placed.diagnostics.release_gap_m) < 0.002  # resting on the bowl's top
-    held = seed_from_track(block_track(end=(0.30, 0.05, 0.2), lift_m=0.0), task.scene, "block", param, kin)
-    assert not held.motion.still_moving_at_end
-    assert held.diagnostics.release_gap_m == pytest.approx(0.175, abs=0.005)  # its bottom above the table, at the stop
+def test_an_object_held_still_in_the_air_is_not_let_go():
+    placed = seed_block(block_track())
+    assert abs(placed.segments[0].release_gap_m) < 0.002  # resting on the bowl's top
+    held = seed_block(block_track(end=(0.30, 0.05, 0.2), lift_m=0.0))
+    assert not held.segments[0].motion.still_moving_at_end
+    assert held.segments[0].release_gap_m == pytest.approx(0.175, abs=0.005)  # its bottom above the table, at the stop
     assert math.isinf(held.release_time_s)
 
 
-def test_seed_inputs_are_checked(kin, param):
+def two_blocks_task():
+    data = tiny_task().model_dump(mode="json")
+    block = next(o for o in data["scene"]["objects"] if o["name"] == "block")
+    data["scene"]["objects"].append({**block, "name": "second", "pose": [0.40, 0.10, 0.025, 1.0, 0.0, 0.0, 0.0]})
+    data["targets"] = ["block", "second"]
+    return TaskSpec.model_validate(data)
+
+
+def test_two_objects_are_carried_one_after_the_other_in_the_order_they_move(kin):
+    task = two_blocks_task()
+    clock = ClockSpec(num_frames=241, fps=FPS)  # 10 s
+    t = np.arange(241) / FPS
+
+    def moved(start, end, t0, t1):
+        s = np.clip((t - t0) / (t1 - t0), 0.0, 1.0)
+        p = np.asarray(start) + (s * s * (3 - 2 * s))[:, None] * (np.asarray(end) - np.asarray(start))
+        p[:, 2] += 0.4 * s * (1 - s)
+        return track_of(p)
+
+    first = moved(START, END, 5.5, 7.5)  # "block" moves second, onto the bowl
+    second = moved([0.40, 0.10, 0.025], [0.40, -0.05, 0.025], 1.5, 3.0)
+    seed = seed_from_tracks({"block": first, "second": second}, task.scene, ["block", "second"], clock, kin)
+    assert [s.object for s in seed.segments] == ["second", "block"]
+    assert len(seed.grasps) == 2
+    a, b = seed.segments
+    assert a.releases and a.open_s < b.close_s  # let go of the first before closing on the second
+    command = seed.gripper_command()
+    between = (t > a.open_s + 0.25) & (t < b.close_s)
+    assert between.any() and np.all(command[between] == 0.0)
+    assert seed.diagnostics.ik_success
+    # A track that never moves is left alone.
+    still = track_of(np.tile([0.40, 0.10, 0.025], (241, 1)))
+    only = seed_from_tracks({"block": first, "second": still}, task.scene, ["block", "second"], clock, kin)
+    assert [s.object for s in only.segments] == ["block"]
+    with pytest.raises(BadInputError, match="no handled object moves"):
+        seed_from_tracks({"block": track_of(np.tile(START, (241, 1))), "second": still}, task.scene, ["block", "second"],
+                         clock, kin)
+
+
+def test_a_hinged_part_is_pushed_at_its_free_edge(kin):
+    """A lid hinged along y at its -x edge, open at 90 degrees, closed by the video: the seed
+    pushes the edge's face from the robot's side with the gripper closed, and follows it down."""
+    data = tiny_task().model_dump(mode="json")
+    data["scene"]["objects"] = [
+        {"name": "box", "shape": {"type": "box", "size": [0.16, 0.16, 0.08]}, "pose": [0.55, 0.0, 0.04, 1, 0, 0, 0], "fixed": True},
+        {"name": "lid", "shape": {"type": "box", "size": [0.16, 0.16, 0.01]}, "pose": [0.55, 0.0, 0.085, 1, 0, 0, 0],
+         "attached": {"parent": "box", "axis": [0.0, -1.0, 0.0], "anchor": [-0.08, 0.0, 0.045], "range_rad": [0.0, 2.0],
+                      "initial_rad": 1.5}},
+    ]
+    data["targets"], data["context"], data["irrelevant"], data["relations"], data["success"] = ["lid"], [], [], [], None
+    task = TaskSpec.model_validate(data)
+    from caster_core.scene import hinge_transform, initial_poses
+
+    X_WB = initial_poses(task.scene)["box"]
+    hinge = task.scene.object("lid").attached
+    X_BL = np.linalg.inv(X_WB) @ pose_to_matrix(np.asarray(task.scene.object("lid").pose))
+    t = np.arange(T) / FPS
+    angle = 1.5 * (1.0 - np.clip((t - 1.5) / 2.0, 0.0, 1.0))
+    poses = np.stack([matrix_to_pose(X_WB @ hinge_transform(hinge, a) @ X_BL) for a in angle])
+    seed = seed_from_tracks({"lid": ObjectTrack(poses, np.ones(T, bool), np.ones(T))}, task.scene, ["lid"], CLOCK, kin)
+    (segment,) = seed.segments
+    assert segment.kind == "push" and segment.grasp is None
+    assert seed.gripper_command()[int(0.3 * FPS)] == 1.0  # closed before it reaches the lid
+    contact = int(np.ceil(segment.contact_s * FPS))
+    # At contact the TCP is on the robot's side of the standing lid, below its free edge.
+    edge_x = 0.55 - 0.08
+    assert seed.tcp_path[contact, 0] < edge_x - 0.005
+    assert 0.085 + 0.08 < seed.tcp_path[contact, 2] < 0.085 + 0.16
+    # It follows the lid down: at the end of the push the TCP is just above the closed lid.
+    end = int(np.floor(segment.end_s * FPS))
+    assert seed.tcp_path[end, 2] == pytest.approx(0.09 + 0.013, abs=0.01)
+    assert seed.diagnostics.ik_success
+
+
+def test_seed_inputs_are_checked(kin):
     task = tiny_task()
     short = track_of(np.zeros((50, 3)))
     with pytest.raises(BadInputError, match="frames"):
-        seed_from_track(short, task.scene, "block", param, kin)
+        seed_block(short)
     with pytest.raises(BadInputError, match="no object named"):
-        seed_from_track(block_track(), task.scene, "banana", param, kin)
+        seed_from_tracks({"banana": block_track()}, task.scene, ["banana"], CLOCK, kin)
+    with pytest.raises(BadInputError, match="no track"):
+        seed_from_tracks({}, task.scene, ["block"], CLOCK, kin)
+    with pytest.raises(BadInputError, match="grasp 9"):
+        seed_block(block_track(), grasp_rank={"block": 9})

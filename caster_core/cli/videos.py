@@ -3,8 +3,9 @@
 ``caster videos generate TASK --generator NAME --seeds 0-19 --out DIR`` renders the task's
 observation with a simulator (the scene's first camera), asks the generator for one video per
 seed and writes, per seed, ``seed_XXX.mp4`` (+ ``seed_XXX.json`` with fps and provenance,
-``seed_XXX.depth.npz`` when the video has depth, ``seed_XXX.truth.npz``/``.truth.json`` when
-the generator declares ``ground_truth``), then ``contact_sheet.png``, and prints one JSON line.
+``seed_XXX.depth.npz`` when the video has depth (:mod:`caster_core.depthfile`),
+``seed_XXX.truth.npz``/``.truth.json`` when the generator declares ``ground_truth``), then
+``contact_sheet.png``, and prints one JSON line.
 """
 
 from __future__ import annotations

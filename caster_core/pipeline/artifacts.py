@@ -5,7 +5,8 @@ saved, so a resumed run sees exactly what a fresh run sees.
 - observation: ``observation.npz`` (``rgb``, ``depth``, ``K``, ``size``, ``X_WC``, optional
   ``segmentation`` and ``labels``) and ``observation.png`` to look at;
 - video: ``<stem>.mp4`` (frames), ``<stem>.json`` (fps, provenance), ``<stem>.depth.npz``
-  (``depth`` float32 (T, H, W) m) when the video has depth;
+  when the video has depth (:mod:`caster_core.depthfile`: uint16 mm when the provenance says
+  ``depth: metric``, else float16);
 - verdict: ``<stem>.json``; tracks: ``<stem>.npz`` with ``<object>/poses_W`` (T, 7),
   ``<object>/visibility`` (T,), ``<object>/confidence`` (T,); masks: ``<stem>.npz`` bool (H, W)
   per object; feature reference: ``reference.npz`` plus ``reference.json``.
@@ -20,6 +21,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+from caster_core.depthfile import kind_of, load_depth, save_depth
 from caster_core.errors import BadInputError, MissingFileError
 from caster_core.pipeline.rundir import atomic_path, read_json, write_json, write_npz
 from caster_core.types import (
@@ -85,7 +87,7 @@ def save_video(folder: Path, stem: str, video: Video) -> list[Path]:
     files = [mp4]
     if video.depth is not None:
         depth = folder / f"{stem}.depth.npz"
-        write_npz(depth, depth=video.depth)
+        save_depth(depth, video.depth, kind_of(video.provenance))
         files.append(depth)
     write_json(meta, {"fps": video.fps, "num_frames": video.num_frames, "provenance": dict(video.provenance)})
     return [*files, meta]
@@ -95,10 +97,7 @@ def load_video(folder: Path, stem: str) -> Video:
     meta = read_json(folder / f"{stem}.json")
     frames, _ = read_video(folder / f"{stem}.mp4")
     depth_path = folder / f"{stem}.depth.npz"
-    depth = None
-    if depth_path.is_file():
-        with np.load(depth_path) as data:
-            depth = data["depth"]
+    depth = load_depth(depth_path) if depth_path.is_file() else None
     return Video(frames=frames, fps=meta["fps"], depth=depth, provenance=meta["provenance"])
 
 

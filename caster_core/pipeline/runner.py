@@ -30,6 +30,7 @@ import numpy as np
 import yaml
 
 import caster_core
+from caster_core.depthfile import load_depth, save_depth
 from caster_core.errors import BadInputError, CasterError, SpecError, StageError
 from caster_core.pipeline import artifacts
 from caster_core.pipeline.progress import NoProgress, Progress
@@ -40,7 +41,6 @@ from caster_core.pipeline.rundir import (
     file_hash,
     read_json,
     write_json,
-    write_npz,
     write_text,
 )
 from caster_core.pipeline.spec import ResolvedPipeline, StagePlan
@@ -286,13 +286,14 @@ class _Run:
                     if depth.shape != video.frames.shape[:3]:
                         raise CasterError(f"depth must be {video.frames.shape[:3]}, got {depth.shape}")
                     path = self.run_dir / plan.key / f"{item}.depth.npz"
-                    write_npz(path, depth=depth)
+                    # uint16 mm only when the estimator says its depth is metric, else float16
+                    save_depth(path, depth, "metric" if getattr(estimator, "depth_kind", None) == "metric" else "relative")
                     return [path]
 
                 def with_depth(folder: Path, item: Item) -> Video:
-                    with np.load(folder / f"{item}.depth.npz") as data:
-                        video = videos[item]
-                        return Video(frames=video.frames, fps=video.fps, depth=data["depth"], provenance=video.provenance)
+                    video = videos[item]
+                    depth = load_depth(folder / f"{item}.depth.npz")
+                    return Video(frames=video.frames, fps=video.fps, depth=depth, provenance=video.provenance)
 
                 videos.update(self._stage(plan, without, lambda item: inputs[item], estimate, with_depth))
                 for item in without:
@@ -429,8 +430,11 @@ class _Run:
 
 def transfer_summary(task: TaskSpec, runs: dict[int, dict[str, Any]]) -> dict[str, Any]:
     """Success of the optimizer stage's runs: mean and standard error over runs (each run's
-    score the share of its executions that succeeded; a run without trajectory scores 0)."""
+    score the share of its executions that succeeded; a run without trajectory scores 0), and
+    ``failures``: the executions per stage they failed at (:mod:`caster_core.failures`), with
+    ``no_trajectory`` the runs that had none."""
     from caster_core.evaluation import RunOutcome, summarize
+    from caster_core.failures import count_categories
 
     outcomes = [
         [RunOutcome(success=bool(x["success"]), reason=x["reason"]) for x in record["executions"]]
@@ -439,6 +443,10 @@ def transfer_summary(task: TaskSpec, runs: dict[int, dict[str, Any]]) -> dict[st
     ]
     summary = summarize(outcomes, task.name).to_dict()
     summary["failed_runs"] = {f"run_{r:03d}": rec["reason"] for r, rec in sorted(runs.items()) if rec["status"] != "executed"}
+    summary["failures"] = count_categories(
+        [x["failure"] for rec in runs.values() if rec["status"] == "executed" for x in rec["executions"]],
+        runs_without_trajectory=sum(rec["status"] != "executed" for rec in runs.values()),
+    )
     return summary
 
 

@@ -5,23 +5,27 @@ One item per run (``run_000`` ...). Run ``r`` takes the ``r``-th retained video:
 
 1. its reference: the stage's shared one, or, for a feature extractor with the capability
    ``single_video`` (Mimic, Retarget), one fitted on this video alone;
-2. its seed: :func:`caster_core.seeding.seed_from_track` on the video's track of the task's
-   first target (the initial decision vector of :class:`~caster_core.trajectory.TrajectoryParameterization`);
-   the run's search box allows the seed's rotations plus a margin (:func:`fitted_to_seed`);
-3. the optimizer minimizes the :class:`~caster_core.twin_problem.TwinProblem` from that seed;
+2. its seed: :func:`caster_core.seeding.seed_from_tracks` on the video's tracks of the task's
+   targets (particles aside): what the video shows, done by the robot. A method with a physics
+   check (a searching optimizer) first rolls the seed out in the twin and tries the next best
+   grasps of an object the twin does not show held (:func:`checked_in_twin`);
+3. the optimizer minimizes the :class:`~caster_core.twin_problem.TwinProblem` over smooth
+   changes of the seed (:class:`~caster_core.residual.ResidualParameterization`, bounds
+   ``transfer.search_box``), starting from the seed itself (the zero vector);
 4. ``executions`` candidates are drawn (:func:`caster_core.evaluation.select_for_execution`)
    from the feasible lowest-cost ``quantile`` of the final population. An optimizer without
    the ``search`` capability (``replay``: the Retarget baseline) has no population to choose
-   from and no physics check: its one trajectory is executed as it is;
+   from and no physics check: its one trajectory, the seed, is executed as it is;
 5. each is executed once in its own evaluation world (:func:`caster_core.evaluation.perturb_scene`,
    seeded by the pipeline seed, the run and the execution, so every method meets the same
    worlds) by a fresh instance of the simulator stage's plugin, and judged by the task's
-   success predicate.
+   success predicate; a failed execution is put down to the stage it failed at
+   (:func:`caster_core.failures.classify_execution`).
 
 A run that cannot produce a trajectory (no video for it, no track of the target, a seed that
 cannot be built, no feasible candidate) is a failure with its reason.
 
-Files per run: ``<run>.npz`` (the seed vector, the final population with costs and total
+Files per run: ``<run>.npz`` (the seed's TCP path and gripper command, the final population with costs and total
 violations, the best candidate, the history columns, the selected rows), ``<run>.json`` (what
 happened, in words and numbers), and per execution ``<run>_exec_<e>.npz/.json``: the chosen
 trajectory in the format of docs/trajectory-format.md.
@@ -29,7 +33,6 @@ trajectory in the format of docs/trajectory-format.md.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -39,18 +42,20 @@ import numpy as np
 
 from caster_core.errors import CasterError
 from caster_core.evaluation import apply_perturbation, draw_perturbation, select_for_execution
+from caster_core.failures import classify_execution, target_stage
 from caster_core.kinematics import RobotKinematics
 from caster_core.pipeline.rundir import write_json, write_npz
 from caster_core.predicates import evaluate_rollout
 from caster_core.robots import robot_description
-from caster_core.seeding import seed_from_track
+from caster_core.scene import SceneSpec
+from caster_core.seeding import Seed, seed_from_tracks
 from caster_core.specs import TaskSpec, TransferSpec
-from caster_core.trajectory import TrajectoryParameterization
 from caster_core.trajectoryfile import RobotTrajectory, write_trajectory
 from caster_core.twin_problem import TwinProblem
-from caster_core.types import FeatureReference, ObjectTrack, OptResult
+from caster_core.types import FeatureReference, ObjectTrack, OptResult, RolloutBatch
 
-__all__ = ["TransferContext", "evaluation_world_seed", "parameterization_for", "fitted_to_seed", "run_item", "run_transfer"]
+__all__ = ["TransferContext", "checked_in_twin", "evaluation_world_seed", "execute_in_world", "handled_objects", "run_item",
+           "run_transfer"]
 
 
 def run_item(index: int) -> str:
@@ -63,35 +68,16 @@ def evaluation_world_seed(seed: int, run: int, execution: int) -> np.random.Gene
     return np.random.default_rng([seed, run, execution])
 
 
-MIN_TILT_RAD = 0.5
-MIN_YAW_RAD = math.pi / 2
-ROTATION_MARGIN_RAD = 0.3
 JOINT_LIMIT_TOLERANCE_RAD = 0.005
 """How far (rad) the twin's joints may pass a limit before a rollout counts as violating it:
 the arm's position servo overshoots targets that IK clamped to a limit by about 0.1 mrad, which
 is no violation a real controller would notice."""
 
 
-def parameterization_for(task: TaskSpec, transfer: TransferSpec, tilt_rad: float = math.pi,
-                         yaw_rad: float = math.pi) -> TrajectoryParameterization:
-    """The decision vector of the task's trajectories: ``transfer.control_points`` over the
-    table top (:meth:`TrajectoryParameterization.over_table`) on the task's clock, the TCP
-    within ``tilt_rad`` of pointing down and ``yaw_rad`` of turning about the vertical."""
-    table = task.scene.table
-    return TrajectoryParameterization.over_table(
-        transfer.control_points, table_center_xy=table.center, table_size_xy=table.size, table_height_m=table.height,
-        num_frames=task.clock.num_frames, fps=task.clock.fps, tilt_rad=tilt_rad, yaw_rad=yaw_rad,
-    )
-
-
-def fitted_to_seed(task: TaskSpec, transfer: TransferSpec, seed_vector: np.ndarray) -> TrajectoryParameterization:
-    """The search box of a run: rotations within ``ROTATION_MARGIN_RAD`` more than the seed
-    uses (at least ``MIN_TILT_RAD`` of tilt and ``MIN_YAW_RAD`` of yaw, at most pi), so a pour
-    that tips the vessel 2 rad can be searched and a top-down pick is not given room to flip."""
-    rho = seed_vector[: 6 * transfer.control_points].reshape(transfer.control_points, 6)[:, 3:]
-    tilt = min(math.pi, max(MIN_TILT_RAD, float(np.abs(rho[:, :2]).max()) + ROTATION_MARGIN_RAD))
-    yaw = min(math.pi, max(MIN_YAW_RAD, float(np.abs(rho[:, 2]).max()) + ROTATION_MARGIN_RAD))
-    return parameterization_for(task, transfer, tilt, yaw)
+def handled_objects(task: TaskSpec) -> tuple[str, ...]:
+    """The objects a seed moves: the task's targets that are not particles."""
+    particles = task.scene.all_particle_names()
+    return tuple(name for name in task.targets if name not in particles)
 
 
 @dataclass(frozen=True, eq=False)
@@ -126,19 +112,66 @@ def _failed(folder: Path, item: str, record: dict[str, Any], reason: str) -> lis
     return [path]
 
 
+def _twin_stage(ctx: TransferContext, state: Any, seed: Seed, name: str, kinematics: RobotKinematics) -> str | None:
+    """What the twin says of ``name`` under the unchanged seed: None when it is held and carried,
+    else ``grasp_missed`` or ``dropped`` (:func:`caster_core.failures.target_stage`)."""
+    ctx.twin.restore(state)
+    q = np.clip(seed.plan.joint_targets, kinematics.lower, kinematics.upper)
+    rollout = ctx.twin.rollout(q, np.clip(seed.plan.gripper_targets, 0.0, 1.0), ctx.task.clock.fps)
+    if bool(rollout.unstable[0]):
+        return "unstable"
+    j = rollout.object_names.index(name)
+    return target_stage(ctx.task, name, rollout.object_poses[0, :, j], rollout.ee_poses[0], seed.plan.gripper_targets[0])
+
+
+def checked_in_twin(ctx: TransferContext, seed: Seed, build: Callable[[dict[str, int]], Seed],
+                    kinematics: RobotKinematics) -> tuple[Seed, list[dict[str, Any]]]:
+    """The physics check of the grasps (methods with a searching optimizer): each carried object
+    of ``seed``, in order, is tried with its best grasps (``build(ranks)`` makes the seed with
+    the grasp ``ranks[name]`` of each, at most ``transfer.grasp_trials`` per object) until the
+    twin shows it held and carried; an object no tried grasp holds keeps its best-ranked one.
+    Returns the seed and one record per trial."""
+    state = ctx.twin.snapshot()
+    ranks: dict[str, int] = {}
+    trials: list[dict[str, Any]] = []
+    try:
+        for segment in [s for s in seed.segments if s.kind == "carry"]:
+            name = segment.object
+            held = False
+            for rank in range(min(ctx.transfer.grasp_trials, segment.grasps_available)):
+                try:
+                    trial = seed if rank == 0 and not ranks else build({**ranks, name: rank})
+                except CasterError as exc:
+                    trials.append({"object": name, "grasp_rank": rank, "held": False, "stage": f"no seed: {exc.message}"})
+                    continue
+                stage = _twin_stage(ctx, state, trial, name, kinematics)
+                chosen = next(s for s in trial.segments if s.object == name)
+                trials.append({"object": name, "grasp_rank": rank, "grasp": chosen.grasp.candidate.kind if chosen.grasp else None,
+                               "held": stage is None, "stage": stage})
+                if stage is None:
+                    seed, ranks[name], held = trial, rank, True
+                    break
+            if not held:
+                ranks[name] = 0
+                seed = build(dict(ranks))
+    finally:
+        ctx.twin.restore(state)
+    return seed, trials
+
+
 def run_transfer(ctx: TransferContext, optimizer: Any, index: int, folder: Path) -> list[Path]:
     """Run ``index`` (module docstring) with ``optimizer``; writes its files into ``folder``."""
     task, transfer = ctx.task, ctx.transfer
     item = run_item(index)
-    record: dict[str, Any] = {"run": index, "video_seed": None, "target": task.targets[0]}
+    record: dict[str, Any] = {"run": index, "video_seed": None, "targets": list(handled_objects(task))}
     if index >= len(ctx.videos):
         return _failed(folder, item, record, f"no retained video for run {index} ({len(ctx.videos)} retained)")
     video = ctx.videos[index]
     record["video_seed"] = video
-    target = task.targets[0]
     tracks = ctx.tracks[video]
-    if target not in tracks:
-        return _failed(folder, item, record, f"the video has no track of the target '{target}'")
+    objects = [name for name in handled_objects(task) if name in tracks]
+    if not objects:
+        return _failed(folder, item, record, f"the video has no track of the targets {list(handled_objects(task))}")
     files: list[Path] = []
     reference = ctx.reference
     if ctx.fit_one is not None:
@@ -147,19 +180,25 @@ def run_transfer(ctx: TransferContext, optimizer: Any, index: int, folder: Path)
 
         files += save_reference(folder, f"{item}.reference", reference)
     kinematics = RobotKinematics.load(task.scene.robot.name)
+
+    def build(ranks: dict[str, int]) -> Seed:
+        return seed_from_tracks(tracks, task.scene, objects, task.clock, kinematics, grasp_rank=ranks)
+
     try:
-        seed = seed_from_track(tracks[target], task.scene, target, parameterization_for(task, transfer), kinematics)
+        seed = build({})
+        trials: list[dict[str, Any]] = []
+        if ctx.searches:
+            seed, trials = checked_in_twin(ctx, seed, build, kinematics)
     except CasterError as exc:
         return files + _failed(folder, item, record, f"no seed trajectory: {exc.message}")
-    parameterization = fitted_to_seed(task, transfer, seed.vector)
-    record["seed"] = {"tilt_bound_rad": parameterization.rotation_upper[0], "yaw_bound_rad": parameterization.rotation_upper[2],
-                      "grasp_time_s": seed.grasp_time_s, "release_time_s": seed.release_time_s
-                      if math.isfinite(seed.release_time_s) else None, "ik_success": seed.diagnostics.ik_success,
-                      "fit_error_m": seed.diagnostics.fit_error_m, "time_shift_s": seed.diagnostics.time_shift_s}
+    box = transfer.search_box
+    parameterization = seed.parameterization(transfer.control_points, position_range_m=box.position_m,
+                                             rotation_range_rad=box.rotation_rad, time_range_s=box.time_s)
+    record["seed"] = {**seed.to_dict(), "grasp_trials": trials}
     problem = TwinProblem(parameterization=parameterization, kinematics=kinematics, simulator=ctx.twin,
                           feature_extractor=ctx.feature_extractor, reference=reference, task=task,
                           joint_limit_tolerance_rad=JOINT_LIMIT_TOLERANCE_RAD)
-    result = optimizer.minimize(problem, parameterization.bounds.clip(seed.vector), ctx.seed + index)
+    result = optimizer.minimize(problem, parameterization.zero, ctx.seed + index)
     record.update(constraints=list(problem.constraint_names), best_cost=result.best_cost,
                   best_violation=result.best_violation, evaluations=int(result.history.evaluations[-1]))
     if ctx.searches:
@@ -168,8 +207,9 @@ def run_transfer(ctx: TransferContext, optimizer: Any, index: int, folder: Path)
     else:
         chosen = np.zeros(transfer.executions, dtype=np.intp)  # the replayed trajectory, no physics check
     npz = folder / f"{item}.npz"
-    write_npz(npz, seed=seed.vector, population=result.population, costs=result.costs, violations=result.violations,
-              best=result.best, chosen=np.asarray(chosen, dtype=np.int64), **_history_arrays(result))
+    write_npz(npz, seed_path=seed.tcp_path, seed_gripper=seed.gripper_command(), population=result.population,
+              costs=result.costs, violations=result.violations, best=result.best, chosen=np.asarray(chosen, dtype=np.int64),
+              **_history_arrays(result))
     files.append(npz)
     if len(chosen) == 0:
         return files + _failed(folder, item, record, "no feasible candidate in the final population")
@@ -178,15 +218,8 @@ def run_transfer(ctx: TransferContext, optimizer: Any, index: int, folder: Path)
     executions = []
     for e, row in enumerate(chosen):
         perturbation = draw_perturbation(task.scene, evaluation_world_seed(ctx.seed, index, e), transfer.evaluation_world)
-        world = apply_perturbation(task.scene, perturbation)
-        simulator = ctx.new_simulator()
-        try:
-            simulator.load(world)
-            rollout = simulator.rollout(plan.joint_targets[e:e + 1], plan.gripper_targets[e:e + 1], task.clock.fps)
-        finally:
-            close = getattr(simulator, "close", None)
-            if callable(close):
-                close()
+        rollout = execute_in_world(ctx.new_simulator, apply_perturbation(task.scene, perturbation),
+                                   plan.joint_targets[e:e + 1], plan.gripper_targets[e:e + 1], task.clock.fps)
         report = evaluate_rollout(task.success, task, rollout) if task.success is not None else None
         success = bool(report.passed[0]) if report is not None else None
         trajectory = RobotTrajectory.from_plan(plan, e, robot, task.clock.fps, task.scene.robot.base_pose,
@@ -196,7 +229,10 @@ def run_transfer(ctx: TransferContext, optimizer: Any, index: int, folder: Path)
         executions.append({
             "execution": e, "population_row": int(row), "cost": float(result.costs[row]),
             "violation": float(result.violations[row]), "ik_success": bool(plan.ik_success[e]),
+            "ik_error_m": float(plan.ik_error_m[e]), "ik_error_rad": float(plan.ik_error_rad[e]),
             "success": success, "reason": report.explain(0) if report is not None else "the task has no success predicate",
+            "failure": classify_execution(task, rollout, plan.gripper_targets[e], ik_error_m=float(plan.ik_error_m[e]),
+                                          ik_error_rad=float(plan.ik_error_rad[e])),
             "unstable": bool(rollout.unstable[0]), "world": perturbation.to_dict(),
         })
     record.update(status="executed", executions=executions,
@@ -204,3 +240,17 @@ def run_transfer(ctx: TransferContext, optimizer: Any, index: int, folder: Path)
     path = folder / f"{item}.json"
     write_json(path, record)
     return [*files, path]
+
+
+def execute_in_world(new_simulator: Callable[[], Any], world: SceneSpec, joint_targets: np.ndarray,
+                     gripper_targets: np.ndarray, fps: float) -> RolloutBatch:
+    """Roll joint targets ``(B, T, J)`` and gripper commands ``(B, T)`` out in a fresh simulator
+    loaded with ``world`` (closed afterwards)."""
+    simulator = new_simulator()
+    try:
+        simulator.load(world)
+        return simulator.rollout(joint_targets, gripper_targets, fps)
+    finally:
+        close = getattr(simulator, "close", None)
+        if callable(close):
+            close()

@@ -10,18 +10,28 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 
+from caster_core.depthfile import load_depth
 from caster_core.errors import BadInputError, StageError
 from caster_core.hooks import hookimpl, plugin_manager
+from caster_core.pipeline.artifacts import load_video
 from caster_core.pipeline.rundir import read_json
 from caster_core.pipeline.runner import run_pipeline
 from caster_core.pipeline.spec import load_pipeline
 from caster_core.plugin import Kind, PluginSpec
 from caster_core.registry import Registry
 from caster_core.testing.fakes import fake_specs
-from caster_core.testing.fakes.perception import FakeTracker, FakeTrackerConfig
+from caster_core.testing.fakes.perception import (
+    FakeDepthEstimator,
+    FakeDepthEstimatorConfig,
+    FakeTracker,
+    FakeTrackerConfig,
+)
+from caster_core.testing.fakes.video import FakeVideoGenerator, FakeVideoGeneratorConfig
+from caster_core.types import Video
 
 FAKES_ENV = {"CASTER_PLUGINS": "caster_core.testing.fakes:fake_specs"}
 VOLATILE = {"manifest.json", "summary.json"}  # timings and platform
@@ -261,3 +271,41 @@ def test_without_a_clock_the_task_clock_is_used(tmp_path, registry):
     result = run_pipeline(load_pipeline(path, registry), registry, tmp_path / "run")
     clock = tiny_task().clock
     assert result.videos[0].num_frames == clock.num_frames and result.videos[0].fps == clock.fps
+
+
+class DepthlessVideo(FakeVideoGenerator):
+    """The fake video without its depth, so the depth_estimator stage runs."""
+
+    def generate(self, task, observation, seed, num_frames, fps):
+        video = super().generate(task, observation, seed, num_frames, fps)
+        return Video(frames=video.frames, fps=video.fps, depth=None, provenance=video.provenance)
+
+
+class MetricFakeDepth(FakeDepthEstimator):
+    depth_kind = "metric"
+
+
+@pytest.mark.parametrize("estimator, key", [("fake_depth", "first_f16"), ("metric_fake_depth", "first_mm")])
+def test_estimated_depth_is_stored_by_the_estimators_depth_kind(tmp_path, estimator, key):
+    registry = Registry.from_specs([
+        *fake_specs(),
+        PluginSpec(kind=Kind.VIDEO_GENERATOR, name="depthless_video", factory=DepthlessVideo, config=FakeVideoGeneratorConfig),
+        PluginSpec(kind=Kind.DEPTH_ESTIMATOR, name="metric_fake_depth", factory=MetricFakeDepth, config=FakeDepthEstimatorConfig),
+    ])
+    spec = yaml.safe_load(write_spec(tmp_path, num_videos=2).read_text())
+    spec["stages"] = {
+        "simulator": {"plugin": "fake_simulator"},
+        "video_generator": {"plugin": "depthless_video"},
+        "depth_estimator": {"plugin": estimator, "constant_depth_m": 1.2345},
+        "tracker": {"plugin": "fake_tracker"},
+    }
+    path = tmp_path / "depth.yaml"
+    path.write_text(yaml.safe_dump(spec))
+    run_pipeline(load_pipeline(path, registry), registry, tmp_path / "run")
+    sidecar = tmp_path / "run" / "depth_estimator" / "seed_001.depth.npz"
+    with np.load(sidecar) as data:
+        assert key in data.files
+    depth = load_depth(sidecar)
+    assert depth.dtype == np.float32 and depth.shape == (24, *load_video(tmp_path / "run" / "video_generator", "seed_001").frames.shape[1:3])
+    np.testing.assert_allclose(depth, 1.2345, atol=0.0005)  # mm, or float16 (2**-10 steps at 1-2)
+    assert not (tmp_path / "run" / "video_generator" / "seed_001.depth.npz").exists()

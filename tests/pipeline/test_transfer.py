@@ -67,6 +67,9 @@ def test_each_run_is_seeded_by_its_own_video_and_a_missing_video_is_a_failed_run
     summary = result.summary["transfer"]
     assert summary["num_runs"] == 3 and summary["num_without_trajectory"] == 1 and summary["num_executions"] == 4
     assert summary["failed_runs"] == {"run_002": "no retained video for run 2 (2 retained)"}
+    failures = summary["failures"]
+    assert failures["no_trajectory"] == 1 and sum(v for k, v in failures.items() if k != "no_trajectory") == 4
+    assert failures["success"] == sum(x["success"] for r in (0, 1) for x in result.runs[r]["executions"])
     scores = [result.runs[r]["success_rate"] for r in (0, 1, 2)]
     assert summary["run_scores"] == scores and summary["mean"] == pytest.approx(np.mean(scores))
 
@@ -76,7 +79,8 @@ def test_searching_optimizers_execute_feasible_rows_of_the_final_population(cem_
     for r in (0, 1):
         with np.load(folder / "run" / "optimizer" / f"run_{r:03d}.npz") as saved:
             population, costs, violations, chosen = saved["population"], saved["costs"], saved["violations"], saved["chosen"]
-            assert population.shape == (4, 6 * 6 + 2) and saved["seed"].shape == (38,)
+            assert population.shape == (4, 6 * 6 + 2) and saved["seed_path"].shape == (72, 7)
+            assert saved["seed_gripper"].shape == (72,)
         executions = result.runs[r]["executions"]
         assert [x["population_row"] for x in executions] == chosen.tolist()
         for x in executions:
@@ -100,10 +104,24 @@ def test_evaluation_worlds_depend_on_seed_run_and_execution_only(cem_run, tmp_pa
     assert [x["world"] for x in replayed.runs[0]["executions"]] == [x["world"] for x in result.runs[0]["executions"]]
 
 
-def test_replay_executes_its_one_trajectory_without_a_physics_check(tmp_path: Path, registry: Registry) -> None:
+def test_replay_executes_the_seed_exactly_without_a_physics_check(tmp_path: Path, registry: Registry) -> None:
     result = run(tmp_path, registry, {"plugin": "replay"}, runs=1, num_videos=1)
     executions = result.runs[0]["executions"]
     assert [x["population_row"] for x in executions] == [0, 0] and result.runs[0]["evaluations"] == 1
+    assert result.runs[0]["seed"]["grasp_trials"] == []  # no grasp tried in the twin
+    with np.load(tmp_path / "run" / "optimizer" / "run_000.npz") as saved:
+        np.testing.assert_array_equal(saved["population"][0], 0.0)  # the zero change: the seed
+        seed_path, seed_gripper = saved["seed_path"], saved["seed_gripper"]
+    trajectory = read_trajectory(tmp_path / "run" / "optimizer" / "run_000_exec_0")
+    np.testing.assert_array_equal(trajectory.gripper_commands, seed_gripper)
+    np.testing.assert_allclose(trajectory.tcp_poses_W[:, :3], seed_path[:, :3], atol=1e-12)
+
+
+def test_a_searching_method_checks_the_grasp_in_the_twin(cem_run) -> None:
+    _, result = cem_run
+    trials = result.runs[0]["seed"]["grasp_trials"]
+    assert trials and trials[0]["object"] == "block" and trials[0]["grasp_rank"] == 0
+    assert trials[-1]["held"] in (True, False) and len(trials) <= 4
 
 
 def test_pictures_and_the_best_rollout_video_are_written(cem_run) -> None:

@@ -12,6 +12,8 @@ sides a multiple of 14) and the model; the prediction is resized back to ``(H, W
 - Metric models (``metric``, e.g. Depth-Anything-V2-Metric-Indoor) predict metres; returned as is.
 
 Result: ``float32 (T, H, W)``, finite, ``>= 0``. Same video, same depth (no sampling).
+``depth_kind`` (``metric`` for a metric model, else ``relative``) tells the pipeline runner how
+to store it (:mod:`caster_core.depthfile`: uint16 mm or float16).
 """
 
 from __future__ import annotations
@@ -97,6 +99,7 @@ class DepthAnythingEstimator:
         self.device = self._device(config, torch)
         self.dtype = getattr(torch, config.dtype if config.dtype != "auto" else ("float16" if self.device.startswith("cuda") else "float32"))
         self.kind = model_config.get("depth_estimation_type", "relative")
+        self.depth_kind = "metric" if self.kind == "metric" else "relative"  # how the runner stores it
         logging.disable_progress_bar()
         self.processor = AutoImageProcessor.from_pretrained(self.folder, local_files_only=True)
         self.model = AutoModelForDepthEstimation.from_pretrained(self.folder, local_files_only=True, dtype=self.dtype)

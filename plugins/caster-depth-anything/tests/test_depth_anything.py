@@ -69,17 +69,24 @@ def test_contracts(tmp_path):
 
 def test_estimate_shape_batches_and_input_size(estimator_factory):
     video = _video(frames=5, width=64, height=48)
-    whole = estimator_factory(batch_size=8).estimate(video)
+    estimator = estimator_factory(batch_size=8)
+    assert estimator.depth_kind == "relative"  # the runner stores its depth as float16
+    whole = estimator.estimate(video)
     assert whole.shape == (5, 48, 64) and whole.dtype == np.float32
     assert np.isfinite(whole).all() and (whole >= 0).all() and (whole > 0).mean() > 0.5
     single = estimator_factory(batch_size=1).estimate(video)
-    np.testing.assert_allclose(single, whole, rtol=1e-4, atol=1e-6)  # batching does not change a frame's depth
+    # batching does not change a frame's depth beyond float32 rounding; torch's CPU kernels pick
+    # other summation orders per CPU and batch size (an AMD CPU gave a relative 1.3e-4), so the
+    # tolerance is 1e-3 relative, still far below what a wrong frame order or batch mix-up gives
+    np.testing.assert_allclose(single, whole, rtol=1e-3, atol=1e-6)
     larger = estimator_factory(input_size=56).estimate(video)
     assert larger.shape == (5, 48, 64) and not np.allclose(larger, whole)
 
 
 def test_metric_model_returns_its_metres(estimator_factory):
-    depth = estimator_factory("metric").estimate(_video(frames=2))
+    estimator = estimator_factory("metric")
+    assert estimator.depth_kind == "metric"  # the runner stores its depth as uint16 mm
+    depth = estimator.estimate(_video(frames=2))
     assert depth.shape == (2, 48, 64) and (depth >= 0).all() and (depth <= 20).all() and depth.max() > 0
 
 

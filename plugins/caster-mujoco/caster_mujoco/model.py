@@ -58,7 +58,16 @@ ARM_ARMATURE = 0.1  # kg m^2: reflected rotor inertia of the Panda's joints; kee
 HINGE_ARMATURE = 1e-4  # kg m^2: keeps light hinged lids and doors stable at a 2 ms step
 GRIPPER_KP = 2000.0  # N/m on the finger-average tendon
 GRIPPER_KV = 200.0  # N s/m: the fingers close at about GRIPPER_KP * 0.04 / GRIPPER_KV = 0.4 m/s
+# kg, on each finger joint: reflected inertia of the hand's finger drive. GRIPPER_KV acts on a
+# tendon that spans the two finger branches, and MuJoCo integrates such cross-branch velocity
+# forces explicitly (4.2.0 changelog, bug fix 42; 4.0.x treated them partly implicitly, which
+# hid this): closing together, each finger of mass m (0.015 kg) sees damping GRIPPER_KV / 2, an
+# explicit step h is stable only while h * GRIPPER_KV / 2 / (m + armature) < 2 and rings above
+# 1. Without armature that is 13 at 2 ms: the fingers chatter open at 2.3 m/s and never grip.
+# With 0.2 kg it is 0.93 at 2 ms (stable up to a 4.3 ms step), on every integrator and version.
+FINGER_ARMATURE = 0.2
 OBJECT_SPIN_FRICTION = (0.005, 0.0001)  # torsional, rolling
+PARTICLE_PRIORITY = 2  # a particle sphere's contact parameters win over whatever it touches (the pads have 1)
 FINGER_SOLREF = (0.005, 1.0)  # stiff pads: a held object neither sinks into nor pivots between them
 FINGER_SOLIMP = (0.9, 0.95, 0.001, 0.5, 2.0)
 ROBOT_RGBA = (0.92, 0.92, 0.92, 1.0)
@@ -176,6 +185,7 @@ def _geom_type_and_size(part: GeomPart) -> tuple[Any, list[float]]:
 def _add_objects(spec: mujoco.MjSpec, scene: SceneSpec, clearance_m: float) -> None:
     """One body per object, parents before the parts hinged to them."""
     by_name = {o.name: o for o in scene.objects}
+    particles = scene.all_particle_names()
     bodies: dict[str, Any] = {}
 
     def body_of(obj: ObjectSpec) -> Any:
@@ -202,11 +212,23 @@ def _add_objects(spec: mujoco.MjSpec, scene: SceneSpec, clearance_m: float) -> N
         elif not obj.fixed:
             body.add_freejoint(name=f"object/{obj.name}")
         _add_geoms(spec, body, obj, clearance_m)
+        if obj.name in particles:
+            _particle_contacts(body, obj)
         bodies[obj.name] = body
         return body
 
     for obj in scene.objects:
         body_of(obj)
+
+
+def _particle_contacts(body: Any, obj: ObjectSpec) -> None:
+    """A particle sphere's own friction holds in its every contact (MuJoCo otherwise takes the
+    larger of two geoms' frictions, so a vessel's would win); with friction 0 it is frictionless,
+    a contact of dimension 1 (one constraint row instead of three)."""
+    for geom in body.geoms:
+        geom.priority = PARTICLE_PRIORITY
+        if obj.friction == 0.0:
+            geom.condim = 1
 
 
 ROUND_CONTAINERS = ("pan", "bowl", "bucket")
@@ -323,6 +345,7 @@ def build_model(scene: SceneSpec, config: MujocoConfig) -> BuiltModel:
         joint = spec.joint(joint_name)
         if joint is None:
             raise BadInputError(f"robot '{robot.name}': the URDF has no finger joint '{joint_name}'")
+        joint.armature = FINGER_ARMATURE
         finger_bodies.append(joint.parent.name)
     for body in robot_bodies:
         body.gravcomp = 1.0

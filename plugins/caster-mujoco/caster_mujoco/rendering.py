@@ -8,6 +8,7 @@ config asks for them (they dominate the CPU cost); reflections and multisampling
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from typing import Any
 
 import mujoco
@@ -35,6 +36,41 @@ def _backend_seen() -> str:
     if seen is None:
         return os.environ.get("MUJOCO_GL", "(unset)")
     return repr(seen) if seen else "(unset when mujoco was imported: glfw, which needs a display)"
+
+
+def colour_pass_depth(renderer: Any, model: mujoco.MjModel) -> Callable[[NDArray[np.float32]], None] | None:
+    """A function that writes the depth (m) of the colour frame just rendered into an ``(H, W)``
+    array, the same values as a separate depth pass gives, or ``None`` when it cannot: a
+    transparent geom in the scene writes no depth in the colour pass (the depth pass draws it
+    opaque), or the renderer lacks the internals it reads. Reading the depth buffer the colour
+    pass already filled saves a second render and read-back per frame (on llvmpipe the depth
+    pass cost as much as the colour pass). Call it after ``update_scene``."""
+    scene = renderer.scene
+    context, rect = getattr(renderer, "_mjr_context", None), getattr(renderer, "_rect", None)
+    geoms = (scene.geoms[i] for i in range(scene.ngeom))
+    if context is None or rect is None or any(g.rgba[3] < 1.0 or g.transparent for g in geoms):
+        return None
+    flip = bool(getattr(renderer, "_gl_context", None))  # EGL, OSMesa and GLFW images come upside down
+    orthographic = bool(scene.camera[0].orthographic)
+    extent = model.stat.extent
+    # MuJoCo's Renderer.render depth conversion, term by term, so the values are identical
+    znear, zfar = np.float32(model.vis.map.znear * extent), np.float32(model.vis.map.zfar * extent)
+    c_coef = np.float32(-0.5) * (-(zfar + znear) / (zfar - znear)) - np.float32(0.5)
+    d_coef = np.float32(-0.5) * (-(np.float32(2) * zfar * znear) / (zfar - znear))
+    buffer = np.empty((renderer.height, renderer.width), dtype=np.float32)
+    metric = np.empty(buffer.shape, dtype=np.float64)  # in place: no temporaries per frame
+
+    def read(out: NDArray[np.float32]) -> None:
+        mujoco.mjr_readPixels(None, buffer, rect, context)
+        if orthographic:
+            np.multiply(buffer, zfar - znear, out=metric, dtype=np.float64)
+            np.subtract(zfar, metric, out=metric)
+        else:
+            np.add(buffer, c_coef, out=metric, dtype=np.float64)
+            np.divide(d_coef, metric, out=metric)
+        np.copyto(out, metric[::-1] if flip else metric, casting="same_kind")
+
+    return read
 
 
 class SceneRenderer:
@@ -185,16 +221,21 @@ class SceneRenderer:
         repeat = np.zeros(T, dtype=bool)
         repeat[1:] = np.all(poses[1:] == poses[:-1], axis=(1, 2))
         rgb = np.empty((T, spec.height, spec.width, 3), dtype=np.uint8)
+        depth = np.empty((T, spec.height, spec.width), dtype=np.float32) if with_depth else None
+        read_depth = None  # reads the depth of the colour pass, when that is the depth pass's
         for t in range(T):
             if repeat[t]:
                 rgb[t] = rgb[t - 1]
+                if read_depth is not None:
+                    depth[t] = depth[t - 1]
                 continue
             place(t)
+            if t == 0 and with_depth:
+                read_depth = colour_pass_depth(renderer, model)
             renderer.render(out=rgb[t])
-        depth = None
-        if with_depth:
-            depth = np.empty((T, spec.height, spec.width), dtype=np.float32)
-            far = 0.999 * model.vis.map.zfar * model.stat.extent
+            if read_depth is not None:
+                read_depth(depth[t])
+        if depth is not None and read_depth is None:
             try:
                 renderer.enable_depth_rendering()
                 for t in range(T):
@@ -205,7 +246,10 @@ class SceneRenderer:
                     depth[t] = renderer.render()
             finally:
                 renderer.disable_depth_rendering()
-            depth[~np.isfinite(depth) | (depth >= far)] = 0.0
+        if depth is not None:
+            far = 0.999 * model.vis.map.zfar * model.stat.extent
+            for frame in depth:
+                frame[~np.isfinite(frame) | (frame >= far)] = 0.0
         segmentation = None
         if with_segmentation:
             segmentation = np.empty((T, spec.height, spec.width), dtype=np.int32)

@@ -46,11 +46,12 @@ class MujocoConfig(PluginConfig):
         ),
     )
     wall_clearance_m: float = Field(
-        default=0.0, ge=0, le=0.005,
+        default=0.0005, ge=0, le=0.005,
         description=(
             "Round containers (pan, bowl, bucket): cut the wall cells this far above the underside, so an upright "
             "container stands on its bottom disc alone, not on 16-64 wall cells too (the same shape for pans and "
-            "buckets; 0.0005 makes container scenes 2-20x faster; docs/simulators/mujoco.md). 0 = the parts as lowered."
+            "buckets; container scenes 2-20x faster, and a bowl set in a bowl comes to rest instead of rocking on "
+            "its cells; docs/simulators/mujoco.md). 0 = the parts as lowered."
         ),
     )
     impratio: float = Field(

@@ -192,3 +192,31 @@ def test_render_poses_repeats_equal_frames_exactly(make_simulator) -> None:
         np.testing.assert_array_equal(rgb[t], image)
         np.testing.assert_array_equal(depth[t], d)
         np.testing.assert_array_equal(seg[t], s)
+
+
+@pytest.mark.parametrize("alpha, one_pass", [(1.0, True), (0.5, False)])
+def test_render_poses_reads_depth_from_the_colour_pass_unless_something_is_transparent(
+    make_simulator, monkeypatch, alpha, one_pass
+) -> None:
+    from caster_mujoco import rendering
+
+    scene = scene_with_cameras()
+    objects = list(scene.objects)
+    objects[1] = objects[1].model_copy(update={"rgba": (*objects[1].rgba[:3], alpha)})  # the bowl
+    scene = scene.model_copy(update={"objects": tuple(objects)})
+    simulator = make_simulator(scene)
+    original, readers = rendering.colour_pass_depth, []
+
+    def spy(renderer, model):
+        readers.append(original(renderer, model))
+        return readers[-1]
+
+    monkeypatch.setattr(rendering, "colour_pass_depth", spy)
+    poses = np.repeat(_scene_poses(simulator, scene)[None], 3, axis=0)
+    poses[1:, 0, :3] = (0.5, 0.0, 0.3)
+    _, depth, _ = simulator.render_poses("front", poses, with_segmentation=False)
+    assert len(readers) == 1 and (readers[0] is not None) == one_pass  # a transparent bowl writes no depth there
+    monkeypatch.setattr(rendering, "colour_pass_depth", lambda renderer, model: None)  # the separate depth pass
+    _, separate, _ = simulator.render_poses("front", poses, with_segmentation=False)
+    np.testing.assert_array_equal(depth, separate)  # the same values either way
+    np.testing.assert_array_equal(depth[0], simulator.render("front").depth)

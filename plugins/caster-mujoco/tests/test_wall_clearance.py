@@ -88,7 +88,7 @@ def test_upright_containers_stand_on_their_disc_and_rest_where_they_stand(make_s
     """Upright, the wall cells no longer touch the table (the disc alone does), and the
     containers stand still exactly as with the uncut parts."""
     scene = SceneSpec(objects=(MUG, PAN, BOWL))
-    with_walls = make_simulator(scene)
+    with_walls = make_simulator(scene, wall_clearance_m=0.0)
     cut = make_simulator(scene, wall_clearance_m=CLEARANCE)
     before, after = _table_contacts(with_walls), _table_contacts(cut)
     for name in ("object/mug", "object/pan", "object/bowl"):
@@ -113,3 +113,19 @@ def test_a_tipped_bucket_still_lands_on_its_wall(make_simulator) -> None:
         assert not result.unstable[0]
         heights.append(float(result.object_poses[0, -1, 0, 2]))
     assert heights[0] > 0.035 and heights[1] == pytest.approx(heights[0], abs=2e-3)
+
+
+def test_a_bowl_set_in_a_bowl_comes_to_rest(make_simulator) -> None:
+    """The default cut: a small bowl set centred in a big bowl stays within a millimetre for 2 s;
+    with the uncut wall cells it rocks on them by several millimetres and never settles."""
+    small = ObjectSpec(name="small", shape=BowlShape(type="bowl", radius=0.055, height=0.045, thickness=0.004),
+                       pose=(0.5, 0.11, 0.0275, 1, 0, 0, 0), mass_kg=0.15)
+    big = ObjectSpec(name="big", shape=BowlShape(type="bowl", radius=0.095, height=0.065, thickness=0.004),
+                     pose=(0.5, 0.11, 0.0325, 1, 0, 0, 0), mass_kg=0.35)
+    spread = {}
+    for clearance in (CLEARANCE, 0.0):
+        simulator = make_simulator(SceneSpec(objects=(small, big)), wall_clearance_m=clearance)
+        q = np.tile(simulator.built.robot.home, (1, 49, 1))
+        path = simulator.rollout(q, np.zeros((1, 49)), FPS).object_poses[0, 12:, 0, :3]  # after the first 0.5 s
+        spread[clearance] = float(np.max(path.max(axis=0) - path.min(axis=0)))
+    assert spread[CLEARANCE] < 0.001 and spread[0.0] > 0.003, spread

@@ -165,13 +165,26 @@ class ScriptedVideoGenerator:
                 depth[t][mask > 0] = z
 
     def _monocular(self, depth: NDArray[np.float32], rng: np.random.Generator) -> NDArray[np.float32]:
-        """``a * depth + b`` times ``1 + noise`` where depth is known (0 stays 0)."""
+        """``a * depth + b`` times ``1 + noise`` where depth is known (0 stays 0), in place.
+
+        ``noise`` is one per-pixel field ``(H, W)`` for the whole clip: an estimator shown the
+        same still background gives the same error in every frame. (Fresh noise per frame and
+        pixel carries ~6 bits per pixel that no stored form can drop: ~30 MB per 121-frame
+        640x480 clip at float16; with one field a still background stores as zeros.)"""
         c = self.config
         a = rng.uniform(*sorted(c.depth_scale_range))
         b = rng.uniform(*sorted(c.depth_shift_range_m))
-        noise = rng.standard_normal(depth.shape, dtype=np.float32) * np.float32(c.depth_noise)
-        out = (np.float32(a) * depth + np.float32(b)) * (np.float32(1.0) + noise)
-        return np.where(depth > 0, np.maximum(out, 0.0), 0.0).astype(np.float32)
+        factor = rng.standard_normal(depth.shape[1:], dtype=np.float32)
+        factor *= np.float32(c.depth_noise)
+        factor += np.float32(1.0)
+        for frame in depth:  # frame by frame: no temporaries of the clip's size
+            unknown = frame <= 0
+            frame *= np.float32(a)
+            frame += np.float32(b)
+            frame *= factor
+            np.maximum(frame, 0.0, out=frame)
+            frame[unknown] = 0.0
+        return depth
 
 
 __all__ = ["ScriptedVideoGenerator", "textured_scene", "render_camera"]

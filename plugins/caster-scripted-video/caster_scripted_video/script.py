@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from caster_core.cavities import container_cavity
 from caster_core.geometry import (
     matrix_to_quat,
     normalize_quat,
@@ -146,10 +147,7 @@ def _plan(task: TaskSpec, T: int, rng: dict[str, np.random.Generator], wrong: bo
         last = i == len(goals) - 1
         w, sink, lift = wrong and last, sink_m if last else 0.0, float_m if last else 0.0
         if goal.kind in ("inside", "on_top", "near", "shift"):
-            position = planner.goal_position(name, goal, rs)
-            yaw = rs.uniform(-0.35, 0.35)
-            if goal.kind == "inside" and task.scene.object(goal.params["container"]).shape.type == "toaster":
-                yaw = 0.0  # a slice goes into a slot only square to it
+            position, yaw = planner.goal_pose(name, goal, rs)
             if w:
                 position = planner.wrong_position(name, position[:2], rng["wrong_goal"])
             move = planner.place(name, position, a, b, rs, yaw, sink_m=sink, float_m=lift)
@@ -158,10 +156,12 @@ def _plan(task: TaskSpec, T: int, rng: dict[str, np.random.Generator], wrong: bo
             assert hinge is not None
             lo, hi = hinge.range_rad
             a0 = hinge.initial_rad
+            # A part left part-way falls to a stop: turned down to its lowest angle, or up to its highest.
             if "max_rad" in goal.params:
-                angle = rs.uniform(lo, max(lo, min(hi, 0.5 * goal.params["max_rad"])))
+                rs.uniform(lo, max(lo, min(hi, 0.5 * goal.params["max_rad"])))  # drawn as before, so the later draws stay
+                angle = lo
             elif "min_rad" in goal.params:
-                angle = rs.uniform(min(hi, goal.params["min_rad"] + 0.1), hi)
+                angle = hi
             else:
                 angle = lo if abs(a0 - lo) > abs(hi - a0) else hi
             direction = np.sign(angle - a0) or 1.0
@@ -172,13 +172,18 @@ def _plan(task: TaskSpec, T: int, rng: dict[str, np.random.Generator], wrong: bo
             move = planner.hinge(name, angle, a, b, rs)
         elif goal.kind == "pour":
             container = goal.params["container"]
-            centre, top = g.centre(container)[:2], g.top(container)
-            lo = g.box[container][0]
-            room = 0.5 * float(g.half_xy(container).min())
-            surface = lo[2] + 0.01
+            group = next(gr for gr in task.scene.particles if goal.params["particles"][0] in gr.names())
+            cavity = container_cavity(task.scene.object(container))
+            floor_W = transform_points(g.pose[container], np.array([[0.0, 0.0, cavity.floor_z]]))[0]
+            centre, top = floor_W[:2], g.top(container)
+            # Spheres land on the cavity's floor, within half of what its section leaves them.
+            section = float(cavity.radius_at(np.array(cavity.floor_z))) if cavity.round else float(
+                0.5 * np.min(cavity.rects[:, 1::2] - cavity.rects[:, ::2]))
+            room = 0.5 * max(section - group.radius, 0.0)
+            surface = floor_W[2] + group.radius
             if w:
                 centre = planner.wrong_position(name, centre, rng["wrong_goal"])[:2]
-                top, surface, room = task.scene.table.height, task.scene.table.height + 0.008, 0.06
+                top, surface, room = task.scene.table.height, task.scene.table.height + group.radius, 0.06
 
             def landing(r: np.random.Generator, c: F = centre, s: float = surface, rr: float = room) -> F:
                 angle, radius = r.uniform(0.0, 2.0 * np.pi), rr * np.sqrt(r.uniform())

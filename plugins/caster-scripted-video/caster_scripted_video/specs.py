@@ -105,7 +105,8 @@ class ScriptedConfig(PluginConfig):
         default=(0.0, 0.5), description="Monocular depth: the shift b (m) is drawn uniformly from this range (>= 0)."
     )
     depth_noise: float = Field(
-        default=0.02, ge=0.0, description="Monocular depth: relative standard deviation of per-pixel noise."
+        default=0.02, ge=0.0,
+        description="Monocular depth: relative standard deviation of per-pixel noise (one noise field for the whole clip).",
     )
 
     def knobs(self) -> dict[str, float]:

@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from caster_core.cavities import container_cavity
 from caster_core.containers import toaster_slots
 from caster_core.geometry import (
     compose_poses,
@@ -40,11 +41,26 @@ from caster_core.geometry import (
     transform_points,
 )
 from caster_core.scene import hinge_transform, initial_poses
-from caster_core.shapes import object_aabb
+from caster_core.shapes import object_aabb, object_parts, penetration_depth, place_parts, signed_distance, table_part
 from caster_core.specs import SceneSpec, TaskSpec
 
 F = NDArray[np.float64]
 Z = np.array([0.0, 0.0, 1.0])
+
+
+INSIDE_CLEARANCE_M = 0.01
+"""How far (m) an object put inside a container keeps from its walls and from other objects
+(the evaluation world moves objects by up to 1.5 cm; a tip on the rim would leave it there)."""
+
+INSIDE_ATTEMPTS = 64
+"""Resting poses tried for an ``inside`` goal before the cavity's middle is taken."""
+
+FLOOR_TOLERANCE_M = 0.002
+"""A body lowered into a container stands on its floor when it comes to rest this close (m) to
+the floor's height; higher, it leans on a wall (and slides once let go)."""
+
+DROP_STEPS = 18
+"""Bisection steps that lower a placed object onto what is under it (0.2 m to under 1 micron)."""
 
 
 def minimum_jerk(s: F) -> F:
@@ -137,14 +153,6 @@ class SceneGeometry:
     def highest(self, exclude: set[str]) -> float:
         tops = [self.top(o.name) for o in self.scene.objects if o.name not in exclude]
         return max(tops, default=self.scene.table.height)
-
-
-def _bottom_thickness(shape: Any) -> float:
-    for attribute in ("bottom_thickness", "thickness", "wall_thickness"):
-        value = getattr(shape, attribute, None)
-        if isinstance(value, float):
-            return value
-    return 0.005
 
 
 def leaves(predicate: Any) -> list[tuple[str, dict[str, Any]]]:
@@ -255,6 +263,7 @@ class Planner:
         self.T = num_frames
         self.u = np.linspace(0.0, 1.0, num_frames) if num_frames > 1 else np.zeros(1)
         self.placed: dict[str, F] = {}  # goal poses of objects already moved (for stacking)
+        self._parts: dict[str, Any] = {}
 
     # --- goal positions ----------------------------------------------------------------------
 
@@ -268,7 +277,10 @@ class Planner:
             return self.geometry.centre(support)[:2] + shift[:2], self.geometry.top(support) + shift[2]
         return self.geometry.centre(support)[:2], self.geometry.top(support)
 
-    def goal_position(self, name: str, goal: Goal, rng: np.random.Generator) -> F:
+    def goal_pose(self, name: str, goal: Goal, rng: np.random.Generator) -> tuple[F, float]:
+        """Where a placing move ends: the object's origin ``(3,)`` in W and its turn about z
+        (rad) from its initial orientation. ``inside`` and ``on_top`` goals rest where the body,
+        lowered from above, first meets what is under it (:meth:`_drop`)."""
         g = self.geometry
         if goal.kind == "inside" and self.scene.object(goal.params["container"]).shape.type == "toaster":
             container = goal.params["container"]
@@ -276,25 +288,110 @@ class Planner:
             low, high = toaster_slots(shape)[int(rng.integers(shape.slots))]
             floor = 0.5 * shape.size[2] - shape.slot_size[2]
             slot_O = np.array([0.0, 0.5 * (low + high), floor + g.below(name) + 0.002])
-            return transform_points(g.pose[container], slot_O[None])[0]
+            return transform_points(g.pose[container], slot_O[None])[0], 0.0  # a slice goes in square to its slot
         if goal.kind == "inside":
-            container = goal.params["container"]
-            lo, _ = g.box[container]
-            room = np.clip(g.half_xy(container) - g.half_xy(name) - 0.01, 0.0, None)
-            xy = g.centre(container)[:2] + rng.uniform(-0.3, 0.3, 2) * room
-            bottom = lo[2] + _bottom_thickness(self.scene.object(container).shape)
-            return np.array([*xy, self.rest_z(name, bottom)])
+            return self.inside_pose(name, goal.params["container"], rng)
+        yaw = float(rng.uniform(-0.35, 0.35))
         if goal.kind == "on_top":
             xy, top = self.support_top(goal.params["support"])
             xy = xy + rng.uniform(-0.15, 0.15, 2) * g.half_xy(goal.params["support"])
-            return np.array([*xy, self.rest_z(name, top)])
+            return self._drop(name, self._turned(name, yaw), xy, self._others(name), top), yaw
         if goal.kind == "near":
             offset = rng.uniform(-0.3, 0.3, 3) * goal.params["tolerance_m"]
             offset[2] = 0.0
-            return goal.params["position"] + offset
+            return goal.params["position"] + offset, yaw
         # shift: a short move on the table
         angle = rng.uniform(0.0, 2.0 * np.pi)
-        return g.pose[name][:3] + rng.uniform(0.12, 0.2) * np.array([np.cos(angle), np.sin(angle), 0.0])
+        return g.pose[name][:3] + rng.uniform(0.12, 0.2) * np.array([np.cos(angle), np.sin(angle), 0.0]), yaw
+
+    def _body(self, name: str, R_WO: F, position: F) -> list[Any]:
+        """``name``'s convex parts placed with the rotation ``R_WO`` (3, 3) at ``position`` (3,)."""
+        if name not in self._parts:
+            self._parts[name] = object_parts(self.scene.object(name))
+        X = np.eye(4)
+        X[:3, :3], X[:3, 3] = R_WO, position
+        return place_parts(self._parts[name], X)
+
+    def _others(self, name: str) -> list[Any]:
+        """The placed parts of the table and of every object but ``name``, what rides on it and
+        the particles, each at its planned goal pose when it was moved, else its initial one."""
+        g = self.geometry
+        skip = {o.name for o in self.scene.objects if o.attached is not None and o.attached.parent == name}
+        skip |= set(self.scene.all_particle_names()) | {name}
+        return [table_part(self.scene.table)] + [
+            part for other in self.scene.objects if other.name not in skip
+            for part in place_parts(object_parts(other), pose_to_matrix(self.placed[other.name]) if other.name in self.placed
+                                    else g.X[other.name])]
+
+    def _turned(self, name: str, yaw: float) -> F:
+        """``name``'s initial rotation turned by ``yaw`` about W's z."""
+        c, s = np.cos(yaw), np.sin(yaw)
+        return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ self.geometry.X[name][:3, :3]
+
+    def _drop(self, name: str, R_WO: F, xy: F, others: list[Any], top: float) -> F:
+        """The origin ``(3,)`` of ``name`` lowered at ``xy`` with rotation ``R_WO`` from above
+        ``top`` (m) until it touches ``others``, 1 mm above that."""
+        below = self.geometry.below(name)
+        low, high = self.scene.table.height - 0.05 + below, top + below + 0.05
+        for _ in range(DROP_STEPS):
+            mid = 0.5 * (low + high)
+            if penetration_depth(self._body(name, R_WO, np.array([*xy, mid])), others) > 1e-5:
+                low = mid
+            else:
+                high = mid
+        return np.array([*xy, high + 0.001])
+
+    def _clearance(self, body: list[Any], others: list[Any]) -> float:
+        """Smallest distance (m) between the placed parts ``body`` and ``others``, capped at
+        :data:`INSIDE_CLEARANCE_M` (part pairs whose boxes lie farther apart are not measured)."""
+        nearest = INSIDE_CLEARANCE_M
+        for a in body:
+            for b in others:
+                if np.any(a.lower > b.upper + nearest) or np.any(b.lower > a.upper + nearest):
+                    continue
+                nearest = min(nearest, signed_distance(a, b))
+        return float(nearest)
+
+    def inside_pose(self, name: str, container: str, rng: np.random.Generator) -> tuple[F, float]:
+        """A resting pose of ``name`` in ``container`` whose whole body, raised by
+        :data:`INSIDE_CLEARANCE_M`, keeps that far from the container's walls and every other
+        object: random places in the cavity's floor section (shrunk towards its middle) and turns
+        of up to 0.35 rad are tried first, then any turn, each lowered until it rests
+        (:meth:`_drop`) and kept only when it then stands on the cavity's floor with its centre
+        in the cavity; failing those, the middle of the cavity."""
+        cavity = container_cavity(self.scene.object(container))
+        X_WC = self.geometry.X[container]
+        if cavity.round:
+            radius = float(cavity.radius_at(np.array(cavity.floor_z)))
+            sections = [(-radius, radius, -radius, radius)]
+        else:
+            assert cavity.rects is not None
+            sections = [tuple(float(v) for v in rect) for rect in cavity.rects]
+        others = self._others(name)
+        rim = float((X_WC @ np.array([0.0, 0.0, cavity.rim_z, 1.0]))[2])
+        floor_z = float((X_WC @ np.array([0.0, 0.0, cavity.floor_z, 1.0]))[2])
+        for attempt in range(INSIDE_ATTEMPTS):
+            yaw = float(rng.uniform(-0.35, 0.35) if attempt < INSIDE_ATTEMPTS // 2 else rng.uniform(-np.pi, np.pi))
+            x_low, x_high, y_low, y_high = sections[int(rng.integers(len(sections)))]
+            shrink = 0.5 * (1.0 - attempt / INSIDE_ATTEMPTS)
+            centre = np.array([0.5 * (x_low + x_high), 0.5 * (y_low + y_high)])
+            xy_C = centre + shrink * rng.uniform(-0.5, 0.5, 2) * np.array([x_high - x_low, y_high - y_low])
+            xy = (X_WC @ np.array([*xy_C, cavity.floor_z, 1.0]))[:2]
+            R = self._turned(name, yaw)
+            position = self._drop(name, R, xy, others, rim)
+            body = self._body(name, R, position)
+            centre_W = 0.5 * (np.min([b.lower for b in body], axis=0) + np.max([b.upper for b in body], axis=0))
+            on_floor = position[2] <= floor_z + self.geometry.below(name) + 0.001 + FLOOR_TOLERANCE_M
+            if not (on_floor and cavity.contains(transform_points(invert_pose(matrix_to_pose(X_WC)), centre_W[None]))[0]):
+                continue  # it came to rest on the rim, a wall or something else, not on the cavity's floor
+            clearance = self._clearance(self._body(name, R, position + np.array([0.0, 0.0, INSIDE_CLEARANCE_M])), others)
+            if clearance >= INSIDE_CLEARANCE_M - 1e-12:
+                return position, yaw
+        # Nothing keeps its distance (a bowl nested in a bowl): the middle of the widest section,
+        # where a round body rests on a ring of contacts instead of sliding down a wall.
+        x_low, x_high, y_low, y_high = max(sections, key=lambda r: (r[1] - r[0]) * (r[3] - r[2]))
+        xy = (X_WC @ np.array([0.5 * (x_low + x_high), 0.5 * (y_low + y_high), cavity.floor_z, 1.0]))[:2]
+        return self._drop(name, self._turned(name, 0.0), xy, others, rim), 0.0
 
     def wrong_position(self, name: str, avoid: F, rng: np.random.Generator) -> F:
         """A resting place on the table at least 0.15 m (plus the object sizes) from ``avoid``

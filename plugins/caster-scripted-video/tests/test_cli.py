@@ -13,6 +13,7 @@ import pytest
 import yaml
 
 from caster_core.cli.videos import parse_seeds
+from caster_core.depthfile import load_depth
 from caster_core.errors import BadInputError
 from caster_core.testing.fixtures import tiny_task
 from caster_core.truthfile import load_truth
@@ -46,7 +47,9 @@ def test_generate_writes_videos_truth_and_a_contact_sheet(tmp_path, task_file, j
         frames, fps = read_video(out / f"seed_{seed:03d}.mp4")
         assert frames.shape == (10, 60, 80, 3) and fps == pytest.approx(12.0)
         with np.load(out / f"seed_{seed:03d}.depth.npz") as data:
-            assert data["depth"].shape == (10, 60, 80)
+            assert data["first_mm"].dtype == np.uint16 and str(data["kind"]) == "metric"  # depth: metric -> mm
+        depth = load_depth(out / f"seed_{seed:03d}.depth.npz")
+        assert depth.shape == (10, 60, 80) and depth.dtype == np.float32 and depth.max() > 0
         truth = load_truth(out, f"seed_{seed:03d}")
         assert truth.object_names == ("block", "bowl", "mug") and truth.knobs["wrong_goal_rate"] == 0.35
         meta = json.loads((out / f"seed_{seed:03d}.json").read_text())

@@ -11,6 +11,7 @@ import pytest
 import yaml
 
 from caster_core.geometry import quat_angle
+from caster_core.pipeline.artifacts import load_video, save_video
 from caster_core.pipeline.rundir import read_json
 from caster_core.pipeline.runner import run_pipeline
 from caster_core.pipeline.spec import load_pipeline
@@ -213,6 +214,26 @@ def test_depth_modes(rendered) -> None:
     np.testing.assert_allclose(video.depth[known], a * true.depth[known] + b, atol=1e-4)
     assert abs(a - 1.0) > 1e-3 or abs(b) > 1e-3, "scale and shift are not the identity"
     assert ScriptedVideoGenerator(ScriptedConfig()).generate(task, observation, 0, 9, 12.0).depth is None
+
+
+def test_monocular_noise_is_one_per_pixel_field_for_the_clip(rendered, tmp_path) -> None:
+    task, observation, _ = rendered
+    clean = ScriptedVideoGenerator(ScriptedConfig(profile="ideal", depth="monocular", hand=False, depth_noise=0.0))
+    noisy = ScriptedVideoGenerator(ScriptedConfig(profile="ideal", depth="monocular", hand=False, depth_noise=0.05))
+    exact = clean.generate(task, observation, 3, 9, 12.0).depth  # a * depth + b: the same a, b for the seed
+    video = noisy.generate(task, observation, 3, 9, 12.0)
+    assert video.depth.dtype == np.float32 and video.depth.shape == exact.shape
+    np.testing.assert_array_equal(video.depth > 0, exact > 0)  # 0 stays 0
+    known = np.all(exact > 0, axis=0)
+    factor = video.depth[:, known] / exact[:, known]  # 1 + noise, per frame and pixel
+    np.testing.assert_allclose(factor, np.broadcast_to(factor[0], factor.shape), rtol=1e-5)  # the same in every frame
+    assert 0.035 < factor[0].std() < 0.065 and abs(factor[0].mean() - 1.0) < 0.01  # depth_noise: 0.05
+    assert not np.allclose(noisy.generate(task, observation, 4, 9, 12.0).depth[0][known], video.depth[0][known])
+    # its provenance (depth: monocular) makes the stored form float16
+    save_video(tmp_path, "seed_003", video)
+    with np.load(tmp_path / "seed_003.depth.npz") as data:
+        assert str(data["kind"]) == "relative" and "first_f16" in data.files  # monocular: float16
+    np.testing.assert_allclose(load_video(tmp_path, "seed_003").depth, video.depth, rtol=2.0**-11)
 
 
 def test_pipeline_saves_the_truth_beside_the_video(tmp_path) -> None:

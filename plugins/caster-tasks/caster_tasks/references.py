@@ -5,7 +5,8 @@ carry, place / pour / push / draw, release, retreat. Waypoints are read off the 
 (object poses and sizes), so a moved object moves its script. A segment goes from the previous
 waypoint to the next with a cosine speed profile (zero speed at both ends); the orientation is
 the home TCP orientation (pointing down) turned by a world-frame rotation vector, interpolated
-linearly (exact for turns about one axis, which is all the scripts use). The gripper follows
+linearly (exact for turns about one axis); the pours' side grasp is not such a turn, and its
+script interpolates the shortest turn between waypoints instead. The gripper follows
 one :class:`caster_core.trajectory.GripperSchedule` per grasp. The path is sampled on the task
 clock (``clock.num_frames`` frames at ``clock.fps``; the script ends by ``horizon_s`` and its
 last waypoint is held to the end) and turned
@@ -23,8 +24,19 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from caster_core.cavities import container_cavity
 from caster_core.errors import CasterError
-from caster_core.geometry import compose_poses, invert_pose, matrix_to_pose, quat_from_rotvec, quat_multiply, transform_points
+from caster_core.geometry import (
+    compose_poses,
+    invert_pose,
+    matrix_to_pose,
+    matrix_to_quat,
+    quat_from_rotvec,
+    quat_multiply,
+    quat_to_matrix,
+    rotvec_from_quat,
+    transform_points,
+)
 from caster_core.kinematics import RobotKinematics
 from caster_core.predicates import TraceMatchesPredicate
 from caster_core.scene import initial_poses
@@ -242,13 +254,14 @@ def _toast_bread(sc: Scene, start: F) -> Script:
 
 
 def _draw_on_whiteboard(sc: Scene, start: F) -> Script:
-    """Pick the marker near its top, touch the stroke's start, draw it, lift off."""
-    marker = sc.shape("marker")
-    grasp_dz = marker.height / 2 - 0.02  # TCP 2 cm below the marker's top
+    """Pick the marker near its top (the fingers closing across the stroke, so the grasp centres
+    the marker on the line), touch the stroke's start, draw it, lift off."""
+    height = sc.shape("marker").size[2]
+    grasp_dz = height / 2 - 0.02  # TCP 2 cm below the marker's top
     board_top = sc.at("whiteboard")[2] + sc.shape("whiteboard").size[2] / 2
-    tip_to_tcp = marker.height / 2 + grasp_dz
+    tip_to_tcp = height / 2 + grasp_dz
     path = _stroke_in_world(sc)
-    z = board_top + tip_to_tcp - 0.002  # the tip pressed 2 mm into the board; the grasp gives
+    z = board_top + tip_to_tcp  # the tip just touching the board: pressing drags and tilts the marker in the hand
     script = _pick(Script(start), sc.at("marker") + [0.0, 0.0, grasp_dz], lift_z=0.24)
     script.move("to_start", [path[0, 0], path[0, 1], 0.24], 1.2).move("touch", [path[0, 0], path[0, 1], z], 0.8)
     for i, point in enumerate(path[1:]):
@@ -277,17 +290,89 @@ def _stroke_in_world(sc: Scene) -> F:
     return transform_points(matrix_to_pose(sc.poses[trace.surface]), points_S)
 
 
-def _pour(sc: Scene, start: F, vessel: str, into: str, tilt_rad: float, pour_z: float = 0.21, offset_y: float = -0.02) -> Script:
-    """Grasp ``vessel`` around its top, lift, carry beside ``into``, tilt about world x so the
-    mouth turns towards ``into`` (+y), hold, tilt back, set down where it was."""
+class _SlerpScript(Script):
+    """A :class:`Script` whose orientation follows the shortest turn between waypoints (slerp),
+    with the same cosine speed profile. The pour's side grasp is not a turn about one axis of
+    the home orientation, which is all that the linear rotation-vector interpolation of
+    :meth:`Script.sample` follows exactly; its tilt, a turn about one world axis from there,
+    is then exact too."""
+
+    def sample(self, fps: float, num_frames: int) -> tuple[F, F, F]:
+        positions, rotvecs, gripper = super().sample(fps, num_frames)
+        times = np.arange(num_frames) / fps
+        t0, q0 = 0.0, np.array([1.0, 0.0, 0.0, 0.0])
+        for seg in self.segments:
+            q1 = quat_from_rotvec(seg.rotvec)
+            inside = times >= t0
+            s = np.clip((times[inside] - t0) / max(seg.duration_s, 1e-9), 0.0, 1.0)
+            rotvecs[inside] = rotvec_from_quat(_slerp(q0, q1, 0.5 * (1.0 - np.cos(np.pi * s))))
+            t0, q0 = t0 + seg.duration_s, q1
+        return positions, rotvecs, gripper
+
+
+def _slerp(q0: F, q1: F, s: F) -> F:
+    """Quaternions ``(len(s), 4)`` along the shortest turn from ``q0`` (s = 0) to ``q1`` (s = 1)."""
+    q1 = q1 if float(np.dot(q0, q1)) >= 0.0 else -q1
+    relative = quat_multiply(q1, q0 * np.array([1.0, -1.0, -1.0, -1.0]))  # q1 q0^-1, a world-frame turn
+    return quat_multiply(quat_from_rotvec(np.outer(s, rotvec_from_quat(relative))), q0)
+
+
+HOME_TCP_AXES = np.diag([1.0, -1.0, -1.0])
+"""The home TCP orientation in W as columns x, y, z: pointing down, fingers closing along y."""
+
+
+def _turn(axes: F) -> F:
+    """The world-frame rotation vector that turns the home TCP orientation into ``axes`` (columns x, y, z)."""
+    return rotvec_from_quat(matrix_to_quat(axes @ HOME_TCP_AXES.T))
+
+
+def _about(axis: F, angle: float) -> F:
+    """Rotation matrix of ``angle`` (rad) about the unit ``axis``."""
+    return quat_to_matrix(quat_from_rotvec(np.asarray(axis, float) * angle))
+
+
+def _pour(sc: Scene, start: F, vessel: str, into: str, tilt_rad: float = 2.1, grasp_frac: float = 0.5,
+          reach_m: float = 0.01, lip_above_m: float = 0.015, lip_short_m: float = 0.03, approach_s: float = 1.0,
+          lift_s: float = 0.5, carry_s: float = 0.8, tilt_s: float = 1.4, hold_s: float = 0.5,
+          untilt_s: float = 0.6) -> Script:
+    """Side grasp of ``vessel`` (a bucket), tilt about the fingers' closing line, pour into ``into``.
+
+    ``d`` is the horizontal direction from ``vessel`` to ``into``, ``u = z x d`` the tilt axis.
+    The hand comes in level along ``d`` from the side away from ``into``, fingers closing along
+    ``u`` at ``grasp_frac`` of the vessel's height, the TCP ``reach_m`` past its axis; it lifts,
+    carries the vessel upright to 3 cm above where it pours, then turns it by ``tilt_rad``
+    about ``u`` through the TCP (the mouth towards ``into``) while lowering it those 3 cm,
+    holds, and turns it back. The pour point is chosen so that at full tilt the lip (the rim's
+    point towards ``d``, its lowest) is ``lip_above_m`` above ``into``'s rim and ``lip_short_m``
+    short of its axis: the spheres slide over the lip and drop a few centimetres; the far wall
+    of ``into`` catches those that leave fast. At full tilt the hand is above the vessel, out of
+    the stream and clear of ``into`` (a top grasp puts it over the mouth, so the pour has to
+    happen high). The fingers close along the tilt axis, so what holds the vessel's turn is the
+    pads' torsional friction; grasping at mid-height, near the vessel's centre of mass, keeps
+    the moment it has to hold small."""
     shape = sc.shape(vessel)
-    grasp = sc.at(vessel) + [0.0, 0.0, shape.height / 2 - 0.018]
-    target = sc.at(into)
-    pour_at = np.array([target[0], target[1] + offset_y, pour_z])
-    script = _pick(Script(start), grasp, lift_z=pour_z)
-    script.move("carry", [pour_at[0], pour_at[1] - 0.08, pour_z], 1.0)
-    script.move("tilt", pour_at, 1.5, rotvec=[-tilt_rad, 0.0, 0.0]).wait("pour", 1.2)
-    script.move("untilt", [pour_at[0], pour_at[1] - 0.08, pour_z], 1.0, rotvec=[0.0, 0.0, 0.0])
+    height, lip_r = float(shape.height), float(shape.radius_top)
+    centre, target = sc.at(vessel), sc.at(into)
+    d = np.array([target[0] - centre[0], target[1] - centre[1], 0.0])
+    d /= np.linalg.norm(d)
+    z = np.array([0.0, 0.0, 1.0])
+    u = np.cross(z, d)  # a turn by +angle about u moves the mouth (z) towards d
+    grasp_axes = np.stack([z, -u, d], axis=1)  # TCP axes x, y (fingers' closing line), z (approach) in W
+    grasp_rot = _turn(grasp_axes)
+    grasp = centre + (grasp_frac - 0.5) * height * z + reach_m * d
+    tilt = _about(u, tilt_rad)
+    tcp_to_lip = (lip_r - reach_m) * d + (1.0 - grasp_frac) * height * z  # upright, in W
+    lip = target - lip_short_m * d
+    lip[2] = target[2] + float(container_cavity(sc.task.scene.object(into)).rim_z) + lip_above_m
+    pour_at = lip - tilt @ tcp_to_lip
+    above = pour_at + [0.0, 0.0, 0.03]
+    script = _SlerpScript(start)
+    script.move("approach", grasp - 0.09 * d + [0.0, 0.0, 0.03], approach_s, rotvec=grasp_rot)
+    script.move("reach", grasp, 0.6).close(0.5)
+    script.move("lift", [grasp[0], grasp[1], max(above[2], grasp[2] + 0.08)], lift_s)
+    script.move("carry", above, carry_s)
+    script.move("tilt", pour_at, tilt_s, rotvec=_turn(tilt @ grasp_axes)).wait("pour", hold_s)
+    script.move("untilt", pour_at + [0.0, 0.0, 0.02], untilt_s, rotvec=grasp_rot)
     return script
 
 
@@ -300,8 +385,8 @@ SCRIPTS: dict[str, Callable[[Scene, F], Script]] = {
     "pick_without_collision": _pick_without_collision,
     "pile_blocks": _pile_blocks,
     "plate_orange": _plate_orange,
-    "pour_cup": lambda sc, start: _pour(sc, start, "cup", "bowl", 2.0, pour_z=0.17),
-    "pour_kettle": lambda sc, start: _pour(sc, start, "kettle", "mug", 2.0),
+    "pour_cup": lambda sc, start: _pour(sc, start, "cup", "bowl"),
+    "pour_kettle": lambda sc, start: _pour(sc, start, "kettle", "mug"),
     "stack_bowl": _stack_bowl,
     "toast_bread": _toast_bread,
 }

@@ -94,7 +94,7 @@ def test_cli_lists_every_task_as_json(capsys) -> None:
     assert set(TASKS) <= set(by_name)
     assert by_name["banana_in_pan"] == {"name": "banana_in_pan", "suite": "paper", "prompt": "put the banana in the pan",
                                         "objects": ["banana", "pan", "mug"]}
-    assert "water_19" in by_name["pour_cup"]["objects"]
+    assert "water_7" in by_name["pour_cup"]["objects"] and "water_8" not in by_name["pour_cup"]["objects"]
 
 
 def test_cli_shows_a_task_with_its_roles_and_success(capsys) -> None:

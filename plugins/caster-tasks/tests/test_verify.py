@@ -47,7 +47,7 @@ def test_verify_the_simplest_tasks(capsys) -> None:
 
 @pytest.mark.slow
 def test_verify_all_every_reference_succeeds_and_doing_nothing_fails(capsys) -> None:
-    """About 20 s on 2 cores (the two pouring tasks take most of it)."""
+    """About 20 s on 2 cores (banana_in_pan and the two pours take half of it)."""
     code = main(["tasks", "verify", "--all", "--simulator", "mujoco"])
     captured = capsys.readouterr()
     results = _results(captured.out)

@@ -91,6 +91,9 @@ def test_place_seen_fills_containers_by_share_and_puts_the_rest_on_the_table() -
     bowl, cup = names.index("bowl"), names.index("cup")
     near_bowl = np.linalg.norm(out[2, water, :2] - out[2, bowl, :2], axis=1) < 1e-6
     near_cup = np.linalg.norm(out[2, water, :2] - out[2, cup, :2], axis=1) < 1e-6
-    on_table = np.all(np.isclose(out[2, water, :3], [0.3, -0.2, task.scene.table.height + 0.008]), axis=1)
-    assert (near_bowl.sum(), near_cup.sum(), on_table.sum()) == (10, 5, 5)
+    group = task.scene.particle_group("water")
+    on_table = np.all(np.isclose(out[2, water, :3], [0.3, -0.2, task.scene.table.height + group.radius]), axis=1)
+    # half of the spheres in the bowl, a quarter in the cup, the rest on the table
+    assert (near_bowl.sum(), near_cup.sum(), on_table.sum()) == (group.count // 2, group.count // 4,
+                                                                 group.count - group.count // 2 - group.count // 4)
     np.testing.assert_array_equal(out[:2], poses[:2])  # frames not seen are untouched

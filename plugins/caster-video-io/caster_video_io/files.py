@@ -5,9 +5,13 @@ file-name order, at ``frames_fps``). It is brought onto the requested clock and 
 size by :func:`caster_core.standardize.standardize_video`.
 
 Depth: a file ``<stem>.depth.npz`` next to the source (``seed_000.mp4`` -> ``seed_000.depth.npz``;
-for a frame folder ``clip/`` -> ``clip.depth.npz``) holding an array ``depth`` ``(N, H_s, W_s)``
-in metres, one map per source frame, is resampled with the frames (nearest neighbour). Non-finite
-values become 0 (unknown); negative values are an error.
+for a frame folder ``clip/`` -> ``clip.depth.npz``) with one map per source frame ``(N, H_s, W_s)``
+is resampled with the frames (nearest neighbour): either an array ``depth`` (float, metres) or
+the compact form caster writes (:mod:`caster_core.depthfile`, e.g. the ``seed_XXX.depth.npz`` of
+``caster videos generate``). Non-finite values become 0 (unknown); negative values are an error.
+The provenance's ``depth`` is the file's kind (``metric`` or ``relative``) when the file says
+it, ``unmarked`` for a plain ``depth`` array, so the run directory keeps a compact file's kind
+(a plain array is stored as float16 there).
 """
 
 from __future__ import annotations
@@ -22,6 +26,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from caster_core.depthfile import DEPTH_KEYS, DepthKind, decode_depth
 from caster_core.errors import BadInputError, CasterError, MissingFileError
 from caster_core.specs import TaskSpec
 from caster_core.standardize import center_crop_box, check_clock, standardize_video
@@ -121,8 +126,9 @@ class FilesVideoGenerator:
             raise _with_seed(exc, seed) from exc
         return frames, (fps if math.isfinite(fps) and fps > 0 else None), "video"
 
-    def _read_depth(self, sidecar: Path, shape: tuple[int, ...], seed: int) -> NDArray[np.float32]:
-        """The sidecar's ``depth`` ``float32 (N, H_s, W_s)`` metres, 0 where unknown."""
+    def _read_depth(self, sidecar: Path, shape: tuple[int, ...], seed: int) -> tuple[NDArray[np.float32], DepthKind | None]:
+        """The sidecar's depth ``float32 (N, H_s, W_s)``, 0 where unknown, and its kind (None
+        for a plain ``depth`` array)."""
         try:
             loaded = np.load(sidecar, allow_pickle=False)
         except (OSError, ValueError, EOFError) as exc:
@@ -136,14 +142,16 @@ class FilesVideoGenerator:
                 "write it with numpy.savez(path, depth=array)",
             )
         with loaded:
-            if "depth" not in loaded.files:
+            if not set(DEPTH_KEYS) & set(loaded.files):
                 raise BadInputError(
-                    f"seed {seed}: depth file {sidecar} has no array 'depth' (it has {sorted(loaded.files)})",
+                    f"seed {seed}: depth file {sidecar} has no array 'depth' (nor {', '.join(DEPTH_KEYS[:-1])}; it has {sorted(loaded.files)})",
                     "write it with numpy.savez(path, depth=array)",
                 )
             try:
-                depth = np.asarray(loaded["depth"], dtype=np.float32)
-            except (ValueError, TypeError) as exc:
+                depth, kind = decode_depth(loaded)
+            except BadInputError as exc:
+                raise BadInputError(f"seed {seed}: depth file {sidecar}: {exc.message}", exc.hint) from exc
+            except (ValueError, TypeError, KeyError) as exc:
                 raise BadInputError(f"seed {seed}: depth in {sidecar} is not numeric ({exc})") from exc
         if depth.shape != shape:
             raise BadInputError(
@@ -156,7 +164,7 @@ class FilesVideoGenerator:
                 f"seed {seed}: depth in {sidecar} has negative values (min {float(depth.min()):.3g})",
                 "depth is distance in metres, >= 0, with 0 where unknown",
             )
-        return depth
+        return depth, kind
 
     def generate(
         self, task: TaskSpec, observation: Observation, seed: int, num_frames: int, fps: float
@@ -172,7 +180,7 @@ class FilesVideoGenerator:
         path = self.source_for(seed)
         frames, source_fps, source_kind = self._read(path, seed)
         sidecar = depth_sidecar(path)
-        depth = self._read_depth(sidecar, frames.shape[:3], seed) if sidecar.is_file() else None
+        depth, depth_kind = self._read_depth(sidecar, frames.shape[:3], seed) if sidecar.is_file() else (None, None)
         height, width = observation.rgb.shape[:2]
         try:
             out_frames, out_depth = standardize_video(
@@ -200,5 +208,6 @@ class FilesVideoGenerator:
             "fps": float(fps),
             "size": [int(width), int(height)],
             "depth_source": os.fspath(sidecar) if depth is not None else None,
+            "depth": None if depth is None else (depth_kind or "unmarked"),
         }
         return Video(frames=out_frames, fps=float(fps), depth=out_depth, provenance=provenance)

@@ -11,6 +11,7 @@ import cv2
 import numpy as np
 import pytest
 
+from caster_core.depthfile import save_depth
 from caster_core.errors import BadInputError, ConfigError, MissingFileError
 from caster_core.registry import Registry
 from caster_core.testing.fixtures import tiny_observation, tiny_task
@@ -78,6 +79,7 @@ def test_paths_give_one_video_per_seed_with_provenance(clips: list[Path]) -> Non
             "fps": 12.0,
             "size": [64, 48],
             "depth_source": None,
+            "depth": None,
         }
     assert not np.array_equal(videos[0].frames, videos[1].frames)
 
@@ -240,6 +242,7 @@ def test_depth_sidecar_is_loaded_and_standardized(tmp_path: Path) -> None:
     assert set(np.unique(video.depth).tolist()) <= {0.0, np.float32(0.8), 1.0}
     assert video.depth[0, 0, 0] == 0.0
     assert video.provenance["depth_source"] == str(tmp_path / "clip.depth.npz")
+    assert video.provenance["depth"] == "unmarked"  # a plain array says nothing of its kind
     # the square's depth moves with the square: at the last frame it is at the right edge
     assert np.all(video.depth[-1][:, -5:].min(axis=0) < 0.9) and np.all(video.depth[-1][:, :5].min(axis=0) == 1.0)
 
@@ -252,6 +255,19 @@ def test_depth_sidecar_of_a_frame_folder(tmp_path: Path) -> None:
     video = generate(build(paths=[str(folder)]), num_frames=4, fps=24.0)
     assert video.depth is not None
     assert [float(d.mean()) for d in video.depth] == [1.0, 2.0, 3.0, 4.0]
+
+
+@pytest.mark.parametrize("kind", ["metric", "relative"])
+def test_compact_depth_sidecars_as_caster_writes_them(tmp_path: Path, kind: str) -> None:
+    frames, depth = moving_square(20, 80, 60, seed=3)
+    write_mp4(tmp_path / "clip.mp4", frames, 10.0)
+    save_depth(tmp_path / "clip.depth.npz", depth, kind)  # e.g. caster videos generate's seed_XXX.depth.npz
+    video = generate(build(paths=[str(tmp_path / "clip.mp4")]), num_frames=20, fps=10.0)
+    assert video.depth is not None and video.depth.dtype == np.float32 and video.depth.shape == (20, 48, 64)
+    values = np.unique(video.depth)  # 0.8 m and 1.0 m, within 0.5 mm or float16 precision
+    assert len(values) == 2 and np.allclose(values, [0.8, 1.0], atol=5e-4)
+    assert video.provenance["depth"] == kind  # kept, so the run directory stores it the same way
+    assert generate(build(paths=[str(tmp_path / "clip.mp4")])).provenance["depth"] == kind
 
 
 @pytest.mark.parametrize(

@@ -17,7 +17,7 @@ scene:
     friction: 1.0
     rgba: [0.97, 0.97, 0.97, 1]
   - name: marker
-    shape: {type: cylinder, radius: 0.01, height: 0.12}
+    shape: {type: box, size: [0.02, 0.02, 0.12]}
     pose: [0.42, -0.2, 0.06, 1.0, 0.0, 0.0, 0.0]
     mass_kg: 0.015
     friction: 1.0
@@ -58,8 +58,10 @@ success:
     tip: [0.0, 0.0, -0.06]
     surface: whiteboard
     stroke:
-    - [-0.03, -0.1]
-    - [-0.03, 0.0]
+    - [-0.05, 0.0]
+    - [0.05, 0.0]
+    mean_tolerance_m: 0.02
+    coverage_tolerance_m: 0.02
   - type: max_force
     objects: [eraser]
     limit_n: 20.0

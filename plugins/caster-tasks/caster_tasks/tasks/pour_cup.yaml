@@ -9,13 +9,13 @@ scene:
     friction: 1.0
   objects:
   - name: cup
-    shape: {type: bucket, radius_top: 0.033, radius_bottom: 0.029, height: 0.09, thickness: 0.003, segments: 32}
+    shape: {type: bucket, radius_top: 0.033, radius_bottom: 0.029, height: 0.09, thickness: 0.003, segments: 16}
     pose: [0.5, -0.12, 0.045, 1.0, 0.0, 0.0, 0.0]
     mass_kg: 0.15
     friction: 1.0
     rgba: [0.85, 0.3, 0.25, 1]
   - name: bowl
-    shape: {type: bowl, radius: 0.09, height: 0.06, thickness: 0.01, segments: 32}
+    shape: {type: bowl, radius: 0.09, height: 0.06, thickness: 0.01, segments: 16}
     pose: [0.5, 0.12, 0.03, 1.0, 0.0, 0.0, 0.0]
     mass_kg: 0.4
     friction: 1.0
@@ -35,10 +35,10 @@ scene:
     look_at: [0.5, 0.0, 0.0]
   particles:
   - name: water
-    count: 20
-    radius: 0.008
-    mass_kg: 0.0021
-    friction: 0.2
+    count: 8
+    radius: 0.01
+    mass_kg: 0.0042
+    friction: 0.0
     rgba: [0.25, 0.5, 0.95, 1.0]
     inside: cup
     gap_m: 0.0005
@@ -51,5 +51,5 @@ relations:
   dimensions: [x, y, z, rotation]
 success: {type: poured_fraction, group: water, vessel: bowl, min_fraction: 0.5}
 constraints: {max_force_n: 20.0, joint_limits: true}
-clock: {num_frames: 217, fps: 24.0}
-horizon_s: 8.0
+clock: {num_frames: 169, fps: 24.0}
+horizon_s: 6.0

@@ -9,13 +9,13 @@ scene:
     friction: 1.0
   objects:
   - name: kettle
-    shape: {type: bucket, radius_top: 0.031, radius_bottom: 0.034, height: 0.12, thickness: 0.003, segments: 32}
+    shape: {type: bucket, radius_top: 0.031, radius_bottom: 0.034, height: 0.12, thickness: 0.003, segments: 16}
     pose: [0.48, -0.12, 0.06, 1.0, 0.0, 0.0, 0.0]
     mass_kg: 0.35
     friction: 1.0
     rgba: [0.75, 0.77, 0.8, 1]
   - name: mug
-    shape: {type: bucket, radius_top: 0.05, radius_bottom: 0.045, height: 0.09, thickness: 0.004, segments: 32}
+    shape: {type: bucket, radius_top: 0.05, radius_bottom: 0.045, height: 0.09, thickness: 0.004, segments: 16}
     pose: [0.48, 0.1, 0.045, 1.0, 0.0, 0.0, 0.0]
     mass_kg: 0.3
     friction: 1.0
@@ -49,10 +49,10 @@ scene:
     look_at: [0.5, 0.0, 0.0]
   particles:
   - name: water
-    count: 25
-    radius: 0.008
-    mass_kg: 0.0021
-    friction: 0.2
+    count: 10
+    radius: 0.011
+    mass_kg: 0.0056
+    friction: 0.0
     rgba: [0.25, 0.5, 0.95, 1.0]
     inside: kettle
     gap_m: 0.0005
@@ -71,5 +71,5 @@ success:
     objects: [sugar_box]
     limit_n: 20.0
 constraints: {max_force_n: 20.0, joint_limits: true}
-clock: {num_frames: 217, fps: 24.0}
-horizon_s: 8.0
+clock: {num_frames: 169, fps: 24.0}
+horizon_s: 6.0
