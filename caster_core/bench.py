@@ -26,6 +26,7 @@ import json
 import math
 import shutil
 import time
+from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -36,6 +37,7 @@ import yaml
 
 from caster_core.errors import BadInputError, CasterError, StageError, UnknownPluginError
 from caster_core.evaluation import RunOutcome, Summary, TaskAggregate, summarize, summarize_tasks
+from caster_core.failures import CATEGORIES
 from caster_core.logs import get_logger
 from caster_core.pipeline.progress import NoProgress, Progress
 from caster_core.pipeline.rundir import TEMP_PREFIX, read_json, write_json, write_text
@@ -94,6 +96,7 @@ class MethodResult:
     valid_videos: int | None
     shared_from: str | None = None
     error: str | None = None
+    failures: dict[str, int] | None = None
 
     def to_dict(self) -> dict[str, Any]:
         s = self.summary
@@ -102,7 +105,7 @@ class MethodResult:
             "num_executions": s.num_executions, "num_without_trajectory": s.num_without_trajectory,
             "duration_s": round(self.duration_s, 3), "status": self.status, "videos": self.videos,
             "valid_videos": self.valid_videos, "videos_shared_from": self.shared_from, "error": self.error,
-            "run_dir": str(self.run_dir),
+            "failures": self.failures, "run_dir": str(self.run_dir),
         }
 
 
@@ -419,10 +422,13 @@ def run_bench(
                 duration = time.perf_counter() - start
             if summary is not None:
                 result = _summary_of(summary["transfer"], task)
+                failures = summary["transfer"].get("failures")
             else:
                 result = summarize([RunOutcome(None, f"the run failed: {error}")] * resolved.spec.transfer.runs, task)
+                failures = {"no_trajectory": resolved.spec.transfer.runs}
             videos, valid = _video_counts(run_dir, resolved)
-            cells[(task, method)] = MethodResult(task, method, run_dir, result, duration, status, videos, valid, source, error)
+            cells[(task, method)] = MethodResult(task, method, run_dir, result, duration, status, videos, valid, source, error,
+                                                 failures)
             log.info("bench run finished", task=task, method=method, run=number, status=status,
                      success=f"{100 * result.mean:.1f} ± {100 * result.standard_error:.1f} %",
                      valid_videos=f"{valid}/{videos}", duration_s=round(duration, 3))
@@ -476,6 +482,16 @@ def write_results(bench: BenchResult) -> list[Path]:
     lines.append("| overall | " + " | ".join(_percent(bench.overall[m].mean, bench.overall[m].standard_error) for m in bench.methods) + " |")
     lines += ["", "Overall: every run of every task pooled. Mean of the task means: "
               + ", ".join(f"{m} {100 * bench.overall[m].mean_of_task_means:.1f}" for m in bench.methods) + "."]
+    pooled = {m: Counter() for m in bench.methods}
+    for (_, method), cell in bench.cells.items():
+        pooled[method].update(cell.failures or {})
+    stages = [c for c in (*CATEGORIES[1:], "no_trajectory") if any(pooled[m][c] for m in bench.methods)]
+    if any(cell.failures for cell in bench.cells.values()):
+        lines += ["", "Executions by the stage they failed at, every task pooled (caster_core.failures; "
+                  "no_trajectory counts runs):", "",
+                  "| method | success | " + " | ".join(stages) + " |", "|" + "---|" * (len(stages) + 2)]
+        lines += [f"| {m} | {pooled[m]['success']} | " + " | ".join(str(pooled[m][c]) for c in stages) + " |"
+                  for m in bench.methods]
     failed = [c for c in bench.cells.values() if c.status == "failed"]
     if failed:
         lines += ["", "Failed runs (every run counted as a run without trajectory):", ""]

@@ -379,6 +379,7 @@ class SeedSegment:
     carry_scale: float
     anchor_offset_m: float
     release_gap_m: float
+    move_in_s: float = 0.0
 
     def __post_init__(self) -> None:
         value = np.array(self.X_OT, dtype=np.float64)
@@ -457,11 +458,18 @@ class Seed:
         open_ = np.array([[g.open_s for g in self.grasps]])
         return gripper_command(self.times_s, close, open_, self.grasps[0].ramp_s)[0]
 
+    @property
+    def grasp_windows_s(self) -> tuple[tuple[float, float], ...]:
+        """Per segment, from when the hand starts moving in to the object until
+        :data:`LIFT_HOLD_S` after it starts moving it (s): where the grasp happens."""
+        return tuple((s.contact_s - s.move_in_s, s.contact_s + LIFT_HOLD_S) for s in self.segments)
+
     def parameterization(self, num_control_points: int, **ranges: float) -> ResidualParameterization:
-        """The :class:`~caster_core.residual.ResidualParameterization` around this seed (``ranges``:
-        ``position_range_m``, ``rotation_range_rad``, ``time_range_s``)."""
-        return ResidualParameterization(seed_path=self.tcp_path, grasps=self.grasps,
-                                        num_control_points=num_control_points, fps=self.fps, **ranges)
+        """The :class:`~caster_core.residual.ResidualParameterization` around this seed, its grasp
+        windows kept exactly (``ranges``: ``position_range_m``, ``rotation_range_rad``,
+        ``time_range_s``)."""
+        return ResidualParameterization(seed_path=self.tcp_path, grasps=self.grasps, num_control_points=num_control_points,
+                                        fps=self.fps, fixed_windows_s=self.grasp_windows_s, **ranges)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-compatible summary of the segments and the IK."""
@@ -561,6 +569,10 @@ def _prepare(track: ObjectTrack, scene: SceneSpec, name: str, fps: float, anchor
     final_pose = _at_times(poses[:, :3], poses[:, 3:], np.array([float(motion.stop)]))[0]
     return _Motion(name, motion, poses, X_WO_rest, final_pose, float(np.linalg.norm(rest[:3] - scene_pose[:3])))
 
+
+LIFT_HOLD_S = 0.3
+"""How long (s) after the hand starts moving an object the seed's path is kept exactly by the
+decision vector (:meth:`Seed.grasp_windows_s`): the grasp and the start of the lift."""
 
 PUSH_STANDOFF_M = 0.013
 """How far (m) the TCP of a pushing hand stays off the pushed face, along its normal: half the
@@ -774,7 +786,7 @@ def seed_from_tracks(
         segments.append(SeedSegment(
             object=m.name, kind=kind, grasp=grasp, grasp_rank=rank, grasps_available=len(ranked), X_OT=X_OT, motion=motion, close_s=float(close_s), open_s=float(open_s),
             contact_s=float(contact_s), end_s=float(end_s), time_shift_s=float(shift), carry_scale=float(scale),
-            anchor_offset_m=m.anchor_offset_m, release_gap_m=float(gap),
+            anchor_offset_m=m.anchor_offset_m, release_gap_m=float(gap), move_in_s=float(contact_s - (arrive - descend_s)),
         ))
         if not releases:
             break  # held to the end: nothing can follow

@@ -151,7 +151,7 @@ class SearchBox(StrictModel):
 
     position_m: float = Field(default=0.10, ge=0, description="Largest change of a control point's TCP position, per axis (m).")
     rotation_rad: float = Field(default=0.35, ge=0, description="Largest change of a control point's TCP rotation vector, per axis (rad).")
-    time_s: float = Field(default=0.5, ge=0, description="Largest shift of a grasp's closing or opening time (s).")
+    time_s: float = Field(default=0.5, ge=0, description="Largest shift of a grasp's opening time (s).")
 
 
 class TransferSpec(StrictModel):
@@ -159,7 +159,7 @@ class TransferSpec(StrictModel):
     evaluation protocol of docs/evaluation.md (video-seeded runs, selection, evaluation world)."""
 
     runs: int = Field(default=7, ge=1, description="Optimization runs; run r is seeded by the r-th retained video (fewer videos: the rest fail).")
-    control_points: int = Field(default=12, ge=2, description="Control points P of the spline that changes the seeded end-effector path (D = 6 P + 2 per grasp).")
+    control_points: int = Field(default=12, ge=2, description="Control points P of the spline that changes the seeded end-effector path (D = 6 P + 1 per grasp).")
     search_box: SearchBox = Field(default_factory=SearchBox, description="How far a searching optimizer may change the seed.")
     grasp_trials: int = Field(
         default=4, ge=1,

@@ -91,7 +91,11 @@ def test_results_files_agree_with_the_run_directories(bench: BenchResult) -> Non
         overall = results["overall"][method]
         assert overall["mean"] == pytest.approx(np.mean(scores)) and overall["mean_of_task_means"] == pytest.approx(cell["mean"])
         assert f"{100 * cell['mean']:.1f} ± {100 * cell['standard_error']:.1f}" in table
+        failures = read_json(run_dir / "summary.json")["transfer"]["failures"]
+        assert cell["failures"] == failures and failures["success"] == sum(
+            x["success"] for r in (0, 1) for x in read_json(run_dir / "optimizer" / f"run_{r:03d}.json")["executions"])
     assert table.splitlines()[4] == "| task | retarget | mimic | caster |"
+    assert "Executions by the stage they failed at" in table
     assert any(line.startswith("| overall |") for line in table.splitlines())
 
 
@@ -150,7 +154,7 @@ def test_a_failed_stage_counts_as_runs_without_trajectory(tmp_path: Path, regist
     cell = result.cell(TASK, "retarget")
     assert cell.status == "failed" and "no video passed validation" in (cell.error or "")
     assert cell.summary.run_scores == (0.0, 0.0) and cell.summary.num_without_trajectory == 2
-    assert cell.valid_videos == 0 and cell.videos == 2
+    assert cell.valid_videos == 0 and cell.videos == 2 and cell.failures == {"no_trajectory": 2}
     assert "(failed)" in (tmp_path / "out" / "results.md").read_text()
 
 

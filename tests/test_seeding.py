@@ -163,7 +163,7 @@ def test_seed_from_the_block_track_grasps_then_carries(kin):
 def test_the_zero_change_is_the_seed_exactly(kin):
     seed = seed_block(block_track(noise=0.002))
     param = seed.parameterization(12)
-    assert param.dimension == 6 * 12 + 2 and param.bounds.contains(param.zero)
+    assert param.dimension == 6 * 12 + 1 and param.bounds.contains(param.zero)
     np.testing.assert_array_equal(param.tcp_paths(param.zero[None])[0], seed.tcp_path)
     np.testing.assert_array_equal(param.gripper_commands(param.zero[None])[0], seed.gripper_command())
     plan = param.joint_targets(param.zero[None], kin, tiny_task().scene.robot.base_pose, kin.home)
@@ -175,6 +175,14 @@ def test_the_zero_change_is_the_seed_exactly(kin):
     shift = moved[:, 0] - seed.tcp_path[:, 0]
     assert 0.0 < shift.max() <= 0.05 + 1e-12 and np.all(shift >= -1e-12)
     np.testing.assert_allclose(moved[:, 1:], seed.tcp_path[:, 1:], atol=1e-12)
+    # The grasp is kept exactly whatever the change: from moving in to just after the lift.
+    anywhere = np.random.default_rng(0).uniform(param.bounds.lower, param.bounds.upper)
+    (t0, t1), = seed.grasp_windows_s
+    inside = (param.times_s >= t0) & (param.times_s <= t1)
+    assert inside.sum() > 10
+    np.testing.assert_allclose(param.tcp_paths(anywhere[None])[0][inside], seed.tcp_path[inside], atol=1e-12)
+    close, open_ = param.schedules(anywhere[None])
+    assert close[0, 0] == seed.grasp_time_s and open_[0, 0] == pytest.approx(seed.release_time_s + anywhere[-1])
 
 
 def test_an_early_motion_shifts_the_carry_and_a_late_one_is_refused():

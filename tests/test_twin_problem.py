@@ -267,21 +267,21 @@ def fake_twin_case():
     down = np.tile(np.array([0.0, 1.0, 0.0, 0.0]), (121, 1))  # TOP_DOWN_ROTVEC as a quaternion
     spline = fit_spline(np.concatenate([tool, down], axis=1), times, param.num_control_points)
     good = param.bounds.clip(param.encode(spline, GripperSchedule(close_s=1.1, open_s=3.9)))
-    closes_late = param.bounds.clip(param.encode(spline, GripperSchedule(close_s=math.inf)))
-    return problem, sim, good, closes_late
+    never_closes = param.bounds.clip(param.encode(spline, GripperSchedule(close_s=math.inf)))
+    return problem, sim, good, never_closes
 
 
 def test_the_fake_twin_rewards_carrying_the_block_like_the_video():
-    problem, sim, good, closes_late = fake_twin_case()
+    problem, sim, good, never_closes = fake_twin_case()
     before = sim.snapshot()
-    detailed = problem.evaluate_detailed(np.stack([good, closes_late]))
+    detailed = problem.evaluate_detailed(np.stack([good, never_closes]))
     ev = detailed.evaluation
     assert ev.costs[0] < 0.01 < 0.1 < ev.costs[1]
     np.testing.assert_array_equal(ev.feasible, [True, True])
     block = detailed.rollout.object_names.index("block")
     np.testing.assert_allclose(detailed.rollout.object_poses[0, -1, block, :3], [0.50, 0.15, 0.065], atol=0.01)
     assert sim.snapshot() == before
-    again = problem.evaluate(np.stack([good, closes_late]))
+    again = problem.evaluate(np.stack([good, never_closes]))
     np.testing.assert_array_equal(again.costs, ev.costs)
     assert TOP_DOWN_ROTVEC == (math.pi, 0.0, 0.0)
 
@@ -319,13 +319,13 @@ def test_a_seed_from_the_block_video_picks_the_block_up_in_the_mujoco_twin():
     param = seed.parameterization(16)
     problem = TwinProblem(parameterization=param, kinematics=kin, simulator=sim, feature_extractor=fe,
                           reference=reference, task=task)
-    closes_late = param.zero.copy()
-    closes_late[-2] = param.time_range_s  # closes 0.5 s late: the hand has left for the carry
-    detailed = problem.evaluate_detailed(np.stack([param.zero, closes_late]))
+    elsewhere = param.zero.copy()
+    elsewhere[0:6 * 16:6] = param.position_range_m  # every control point 10 cm along x: the block is set down beside the bowl
+    detailed = problem.evaluate_detailed(np.stack([param.zero, elsewhere]))
     ev = detailed.evaluation
     block = detailed.rollout.object_names.index("block")
     lifted = detailed.rollout.object_poses[0, :, block, 2].max()
     assert lifted > 0.12  # carried through the lift, not pushed
     np.testing.assert_allclose(detailed.rollout.object_poses[0, -1, block, :3], [0.50, 0.15, 0.065], atol=0.01)
     assert ev.feasible[0] and ev.costs[0] < 0.01
-    assert ev.costs[1] > 0.1
+    assert ev.costs[1] > 0.03

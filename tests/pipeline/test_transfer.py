@@ -79,7 +79,7 @@ def test_searching_optimizers_execute_feasible_rows_of_the_final_population(cem_
     for r in (0, 1):
         with np.load(folder / "run" / "optimizer" / f"run_{r:03d}.npz") as saved:
             population, costs, violations, chosen = saved["population"], saved["costs"], saved["violations"], saved["chosen"]
-            assert population.shape == (4, 6 * 6 + 2) and saved["seed_path"].shape == (72, 7)
+            assert population.shape == (4, 6 * 6 + 1) and saved["seed_path"].shape == (72, 7)
             assert saved["seed_gripper"].shape == (72,)
         executions = result.runs[r]["executions"]
         assert [x["population_row"] for x in executions] == chosen.tolist()

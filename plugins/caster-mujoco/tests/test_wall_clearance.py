@@ -116,16 +116,14 @@ def test_a_tipped_bucket_still_lands_on_its_wall(make_simulator) -> None:
 
 
 def test_a_bowl_set_in_a_bowl_comes_to_rest(make_simulator) -> None:
-    """The default cut: a small bowl set centred in a big bowl stays within a millimetre for 2 s;
-    with the uncut wall cells it rocks on them by several millimetres and never settles."""
+    """The default cut: a small bowl set centred in a big bowl stays within a millimetre for 2 s
+    (with the uncut wall cells it rocks on them by 5-9 mm on MuJoCo 4.0.1; 4.2.0 rests either way)."""
     small = ObjectSpec(name="small", shape=BowlShape(type="bowl", radius=0.055, height=0.045, thickness=0.004),
                        pose=(0.5, 0.11, 0.0275, 1, 0, 0, 0), mass_kg=0.15)
     big = ObjectSpec(name="big", shape=BowlShape(type="bowl", radius=0.095, height=0.065, thickness=0.004),
                      pose=(0.5, 0.11, 0.0325, 1, 0, 0, 0), mass_kg=0.35)
-    spread = {}
-    for clearance in (CLEARANCE, 0.0):
-        simulator = make_simulator(SceneSpec(objects=(small, big)), wall_clearance_m=clearance)
-        q = np.tile(simulator.built.robot.home, (1, 49, 1))
-        path = simulator.rollout(q, np.zeros((1, 49)), FPS).object_poses[0, 12:, 0, :3]  # after the first 0.5 s
-        spread[clearance] = float(np.max(path.max(axis=0) - path.min(axis=0)))
-    assert spread[CLEARANCE] < 0.001 and spread[0.0] > 0.003, spread
+    simulator = make_simulator(SceneSpec(objects=(small, big)))
+    assert simulator.config.wall_clearance_m == CLEARANCE
+    q = np.tile(simulator.built.robot.home, (1, 49, 1))
+    path = simulator.rollout(q, np.zeros((1, 49)), FPS).object_poses[0, 12:, 0, :3]  # after the first 0.5 s
+    assert float(np.max(path.max(axis=0) - path.min(axis=0))) < 0.001
