@@ -102,6 +102,16 @@ SUSTAIN_FRAMES = 3
 """A motion counts only when it lasts this many frames in a row (a one- or two-frame jump of
 the tracker does not)."""
 
+OUTLIER_FRAMES = 21
+"""Window (usable frames, odd) of the running median a tracked position is compared with to
+find the tracker's jumps (see :data:`OUTLIER_M`)."""
+
+OUTLIER_M = 0.05
+"""A tracked position this far (m) from the running median of :data:`OUTLIER_FRAMES` usable
+positions is a jump of the tracker, not the object: a hand-carried object's path bends by a
+centimetre or two within that second, while a tracker that latches onto the hand for a few
+frames lands 10-20 cm away."""
+
 SMOOTH_FRAMES = 5
 """Window (frames, odd) of the running median over positions and rotations that removes
 tracking spikes."""
@@ -193,15 +203,24 @@ def _smoothed(track: ObjectTrack, min_confidence: float, window: int) -> tuple[F
     """Positions ``(T, 3)`` and quaternions ``(T, 4)`` of the track with unusable frames filled
     (positions by :func:`_fill_gaps`, rotations from the nearest usable frame) and both passed through a
     running median of ``window`` frames (rotations as rotation vectors relative to the first
-    usable frame's), and the usable mask ``(T,)``."""
+    usable frame's), and the usable mask ``(T,)``. Unusable: invisible, below ``min_confidence``,
+    or more than :data:`OUTLIER_M` from the running median of :data:`OUTLIER_FRAMES` usable
+    positions (a tracker that jumps away for up to 10 frames; when that would be half the
+    frames or more, none is dropped)."""
     usable = track.visibility & (track.confidence >= min_confidence)
     if not np.any(usable):
         raise BadInputError(
             f"the track is never visible with confidence >= {min_confidence} ({track.num_frames} frames)",
             "the tracker lost the object in every frame: check the masks, or drop this video",
         )
-    index = np.arange(track.num_frames)
     good = np.flatnonzero(usable)
+    if good.size > OUTLIER_FRAMES:  # a tracker that jumps away for a few frames: those frames are not the object
+        points = track.poses_W[good, :3]
+        jumped = np.linalg.norm(points - _running_median(points, OUTLIER_FRAMES), axis=1) > OUTLIER_M
+        if jumped.sum() < 0.5 * good.size:
+            usable[good[jumped]] = False
+            good = good[~jumped]
+    index = np.arange(track.num_frames)
     positions = _fill_gaps(track.poses_W[:, :3], good)
     after = good[np.clip(np.searchsorted(good, index), 0, good.size - 1)]
     before = good[np.clip(np.searchsorted(good, index) - 1, 0, good.size - 1)]
@@ -454,9 +473,8 @@ class Seed:
 
     def gripper_command(self) -> F:
         """The gripper command ``(T,)`` in [0, 1] (1 = closed) on the clock."""
-        close = np.array([[g.close_s for g in self.grasps]])
-        open_ = np.array([[g.open_s for g in self.grasps]])
-        return gripper_command(self.times_s, close, open_, self.grasps[0].ramp_s)[0]
+        return gripper_command(self.times_s, [[g.close_s for g in self.grasps]], [[g.open_s for g in self.grasps]],
+                               self.grasps[0].ramp_s)[0]
 
     @property
     def grasp_windows_s(self) -> tuple[tuple[float, float], ...]:
@@ -784,17 +802,17 @@ def seed_from_tracks(
             cursor_pose, cursor_s = retreat_pose, leave_s + retreat_s
         schedules.append(GripperSchedule(close_s=close_s, open_s=open_s, ramp_s=ramp))
         segments.append(SeedSegment(
-            object=m.name, kind=kind, grasp=grasp, grasp_rank=rank, grasps_available=len(ranked), X_OT=X_OT, motion=motion, close_s=float(close_s), open_s=float(open_s),
-            contact_s=float(contact_s), end_s=float(end_s), time_shift_s=float(shift), carry_scale=float(scale),
-            anchor_offset_m=m.anchor_offset_m, release_gap_m=float(gap), move_in_s=float(contact_s - (arrive - descend_s)),
+            object=m.name, kind=kind, grasp=grasp, grasp_rank=rank, grasps_available=len(ranked), X_OT=X_OT, motion=motion,
+            close_s=float(close_s), open_s=float(open_s), contact_s=float(contact_s), end_s=float(end_s),
+            time_shift_s=float(shift), carry_scale=float(scale), anchor_offset_m=m.anchor_offset_m, release_gap_m=float(gap),
+            move_in_s=float(contact_s - (arrive - descend_s)),
         ))
         if not releases:
             break  # held to the end: nothing can follow
 
-    grasps_ = tuple(schedules)
-    close = np.array([[g.close_s for g in grasps_]])
-    open_ = np.array([[g.open_s for g in grasps_]])
-    plan = plan_joint_targets(path[None], gripper_command(times, close, open_, ramp), kinematics, X_WB, q0)
+    command = gripper_command(times, [[g.close_s for g in schedules]], [[g.open_s for g in schedules]], ramp)
+    plan = plan_joint_targets(path[None], command, kinematics, X_WB, q0)
     diagnostics = SeedDiagnostics(ik_success=bool(plan.ik_success[0]), ik_error_m=float(plan.ik_error_m[0]),
                                   ik_error_rad=float(plan.ik_error_rad[0]))
-    return Seed(tcp_path=path, times_s=times, grasps=grasps_, segments=tuple(segments), plan=plan, diagnostics=diagnostics)
+    return Seed(tcp_path=path, times_s=times, grasps=tuple(schedules), segments=tuple(segments), plan=plan,
+                diagnostics=diagnostics)

@@ -129,6 +129,16 @@ def test_a_track_that_never_moves_or_is_never_seen_is_refused():
     assert MOVE_THRESHOLD_M == 0.02
 
 
+def test_a_tracker_that_jumps_away_for_a_few_frames_is_not_followed():
+    clean = block_track()
+    jumped = clean.poses_W.copy()
+    jumped[100:108, :3] += [0.15, 0.0, 0.15]  # latched onto the hand for 8 frames after the block came to rest
+    track = ObjectTrack(jumped, clean.visibility, np.full(T, 0.5))
+    assert detect_motion(track, FPS).stop == detect_motion(clean, FPS).stop
+    seed = seed_block(track)
+    assert np.max(np.linalg.norm(seed.tcp_path[:, :3] - seed_block(clean).tcp_path[:, :3], axis=1)) < 0.01
+
+
 def test_seed_from_the_block_track_grasps_then_carries(kin):
     track = block_track(noise=0.002)
     seed = seed_block(track)
