@@ -39,7 +39,7 @@ was from it).
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
@@ -160,14 +160,46 @@ GAP_SPEED_FRAMES = 3
 :func:`_fill_gaps`)."""
 
 
-def _fill_gaps(points: F, good: NDArray[np.int64]) -> F:
+HiddenCarry = Callable[[F, F], float]
+"""``over(p_a, p_b)``: the height (m, W) an object's origin must pass at to be carried from
+``p_a`` to ``p_b`` ``(3,)`` over everything in between (see :func:`hidden_carry_height`)."""
+
+HIDDEN_CARRY_CLEARANCE_M = 0.04
+"""How far (m) an object carried while hidden passes above what stands between its ends, and
+above its higher end."""
+
+HIDDEN_CARRY_FRAMES = 36
+"""A gap in a track at least this long (frames: 1.5 s at 24 fps) across which the object moved by
+more than :data:`MOVE_THRESHOLD_M` was a carry hidden from the camera (by the hand, and what
+stands around the object: a small block picked from between two glasses is seen again only
+where it is put down): it is filled as a pick and place over what lies in between. A hand
+covering an object only while it grasps it hides it for less."""
+
+
+def _hidden_carry(a: F, b: F, count: int, apex: float) -> F:
+    """Positions ``(count, 3)`` from ``a`` to ``b`` (exclusive of neither) of an object picked
+    up and set down while hidden: at rest for the first and last fifth (a hand grasping and
+    letting go), lifted straight up to ``apex`` (m) and lowered straight down over the next
+    and the second-to-last 15 %, carried level in between (cosine profiles)."""
+    u = np.linspace(0.0, 1.0, count)
+    up = _profile(u, 0.2, 0.35)
+    across = _profile(u, 0.35, 0.65)
+    down = _profile(u, 0.65, 0.8)
+    out = a[None] + across[:, None] * (b - a)[None]
+    out[:, 2] = a[2] + up * (apex - a[2]) + down * (b[2] - apex)
+    return out
+
+
+def _fill_gaps(points: F, good: NDArray[np.int64], over: HiddenCarry | None = None) -> F:
     """Positions ``(T, 3)`` with the frames between usable ones (indices ``good``) filled, the
     ends held. A gap from usable frame ``a`` to ``b`` is crossed at the speed the object has on
     the faster side of it (measured over :data:`GAP_SPEED_FRAMES` usable frames): when it moves
     faster after the gap, it rests at ``p_a`` and then accelerates evenly towards ``p_b``,
     reaching ``b`` at that speed (the motion began inside the gap, as when a hand covers the
     object at the grasp); when faster before, it brakes evenly from that speed at ``a`` to rest
-    at ``p_b``; a gap too short for that is filled linearly."""
+    at ``p_b``; a gap too short for that is filled linearly. With ``over``, a long gap across
+    which the object moved (:data:`HIDDEN_CARRY_FRAMES`) is a pick and place hidden from the
+    camera instead, lifted to ``over(p_a, p_b)`` (:func:`_hidden_carry`)."""
     T = points.shape[0]
     index = np.arange(T)
     out = np.stack([np.interp(index, good, points[good, k]) for k in range(3)], axis=1)
@@ -177,16 +209,20 @@ def _fill_gaps(points: F, good: NDArray[np.int64]) -> F:
         if b - a < 2:
             continue
         length = float(np.linalg.norm(points[b] - points[a]))
+        if over is not None and b - a >= HIDDEN_CARRY_FRAMES and length > MOVE_THRESHOLD_M:
+            apex = max(over(points[a], points[b]), float(points[a, 2]), float(points[b, 2]))
+            out[a:b + 1] = _hidden_carry(points[a], points[b], b - a + 1, apex)
+            continue
         ahead = good[i + 1:i + 1 + k + 1]
         behind = good[max(i - k, 0):i + 1]
         v_after = float(np.linalg.norm(points[ahead[-1]] - points[b])) / max(int(ahead[-1]) - b, 1) if ahead.size > 1 else 0.0
         v_before = float(np.linalg.norm(points[a] - points[behind[0]])) / max(a - int(behind[0]), 1) if behind.size > 1 else 0.0
         speed = max(v_after, v_before)
-        if length < 1e-9 or speed <= 0.0:
+        if length < 1e-9:
             continue
         # Accelerating evenly from rest to that speed (or braking from it) takes twice as long
         # as crossing at the speed: s(u) = u^2 on the way in, 1 - (1 - u)^2 on the way out.
-        frames = 2.0 * length / speed
+        frames = 2.0 * length / speed if speed > 0.0 else math.inf
         if frames >= b - a:
             continue
         if v_after >= v_before:
@@ -199,7 +235,8 @@ def _fill_gaps(points: F, good: NDArray[np.int64]) -> F:
     return out
 
 
-def _smoothed(track: ObjectTrack, min_confidence: float, window: int) -> tuple[F, F, NDArray[np.bool_]]:
+def _smoothed(track: ObjectTrack, min_confidence: float, window: int,
+              over: HiddenCarry | None = None) -> tuple[F, F, NDArray[np.bool_]]:
     """Positions ``(T, 3)`` and quaternions ``(T, 4)`` of the track with unusable frames filled
     (positions by :func:`_fill_gaps`, rotations from the nearest usable frame) and both passed through a
     running median of ``window`` frames (rotations as rotation vectors relative to the first
@@ -221,7 +258,7 @@ def _smoothed(track: ObjectTrack, min_confidence: float, window: int) -> tuple[F
             usable[good[jumped]] = False
             good = good[~jumped]
     index = np.arange(track.num_frames)
-    positions = _fill_gaps(track.poses_W[:, :3], good)
+    positions = _fill_gaps(track.poses_W[:, :3], good, over)
     after = good[np.clip(np.searchsorted(good, index), 0, good.size - 1)]
     before = good[np.clip(np.searchsorted(good, index) - 1, 0, good.size - 1)]
     nearest = np.where(np.abs(before - index) <= np.abs(after - index), before, after)
@@ -287,6 +324,7 @@ def detect_motion(
     min_confidence: float = MIN_CONFIDENCE,
     sustain_frames: int = SUSTAIN_FRAMES,
     smooth_frames: int = SMOOTH_FRAMES,
+    hidden_carry: HiddenCarry | None = None,
 ) -> MotionSegment:
     """When the tracked object starts and stops moving.
 
@@ -303,14 +341,15 @@ def detect_motion(
     smooth_frames`` usable frames); when the medians of the two halves of those frames lie more
     than ``threshold_m`` apart the object is still moving at the end and the stop is the last
     frame. A track lost before the end (see :class:`MotionSegment`) stops at its last usable
-    frame. Raises :class:`BadInputError` when the track is never usable or never moves.
+    frame. ``hidden_carry`` fills a carry the camera did not see (:func:`_fill_gaps`). Raises
+    :class:`BadInputError` when the track is never usable or never moves.
     """
     if not (math.isfinite(fps) and fps > 0):
         raise BadInputError(f"detect_motion: fps must be > 0, got {fps}", "the video clock, e.g. 24 fps")
     if not (threshold_m > 0 and threshold_rad > 0 and sustain_frames >= 1 and smooth_frames >= 1):
         raise BadInputError("detect_motion: thresholds must be > 0 and frame counts >= 1",
                             f"defaults: {MOVE_THRESHOLD_M} m, {MOVE_THRESHOLD_RAD} rad, {SUSTAIN_FRAMES} and {SMOOTH_FRAMES} frames")
-    positions, quats, usable = _smoothed(track, min_confidence, smooth_frames)
+    positions, quats, usable = _smoothed(track, min_confidence, smooth_frames, hidden_carry)
     good = np.flatnonzero(usable)
     T = track.num_frames
     lost = int(good[-1]) < T - 1 - sustain_frames
@@ -561,16 +600,52 @@ class _Motion:
     anchor_offset_m: float
 
 
+def hidden_carry_height(scene: SceneSpec, name: str, base_dir: Path | None = None,
+                        clearance_m: float = HIDDEN_CARRY_CLEARANCE_M) -> HiddenCarry:
+    """``over(p_a, p_b)`` for ``name``: the height of its origin at which its lowest point clears
+    by ``clearance_m`` the tops of the objects (at their initial poses) whose footprints, grown
+    by its own horizontal half extent, the straight line from ``p_a`` to ``p_b`` crosses, and is
+    at least ``clearance_m`` above both ends."""
+    obj = scene.object(name)
+    poses = initial_poses(scene)
+    lower, upper = object_aabb(obj, poses[name], base_dir)
+    below = float(poses[name][2, 3] - lower[2])
+    reach = 0.5 * float(np.max(upper[:2] - lower[:2]))
+    skip = {name} | set(scene.all_particle_names()) | {
+        o.name for o in scene.objects if o.attached is not None and o.attached.parent == name}
+    boxes = [object_aabb(o, poses[o.name], base_dir) for o in scene.objects if o.name not in skip]
+
+    def over(a: F, b: F) -> float:
+        samples = a[None, :2] + np.linspace(0.0, 1.0, 50)[:, None] * (b - a)[None, :2]
+        height = max(float(a[2]), float(b[2])) - below
+        for low, high in boxes:
+            crossed = np.all((samples >= low[:2] - reach) & (samples <= high[:2] + reach), axis=1)
+            if crossed.any():
+                height = max(height, float(high[2]))
+        return height + clearance_m + below
+
+    return over
+
+
 def _prepare(track: ObjectTrack, scene: SceneSpec, name: str, fps: float, anchor_to_scene: bool, threshold_m: float,
-             threshold_rad: float, min_confidence: float) -> _Motion:
+             threshold_rad: float, min_confidence: float, base_dir: Path | None = None, until: int | None = None) -> _Motion:
     """The motion of ``name`` in ``track`` (:func:`detect_motion`), the track filled and
     smoothed, anchored to the scene (``X'(t) = X(t) inv(X_rest) X_scene``: its motion relative
     to its resting pose applied to the object's scene pose), at rest before the onset (the
     median of the usable positions up to it) and after the stop (the median from the stop on),
-    so the fingers close and open where it rests, not where the rest band ends."""
+    so the fingers close and open where it rests, not where the rest band ends. With ``until``
+    only the frames before it count (another object is moved from then on, and what the tracker
+    says of this one afterwards, covered by the hand at work, is not its motion); the pose is
+    held from there to the end."""
+    T = track.num_frames
+    if until is not None and 0 < until < T:
+        held = track
+        track = ObjectTrack(held.poses_W[:until], held.visibility[:until], held.confidence[:until])
     scene_pose = matrix_to_pose(initial_poses(scene)[name])
-    motion = detect_motion(track, fps, threshold_m=threshold_m, threshold_rad=threshold_rad, min_confidence=min_confidence)
-    positions, quats, usable = _smoothed(track, min_confidence, SMOOTH_FRAMES)
+    over = hidden_carry_height(scene, name, base_dir)
+    motion = detect_motion(track, fps, threshold_m=threshold_m, threshold_rad=threshold_rad, min_confidence=min_confidence,
+                           hidden_carry=over)
+    positions, quats, usable = _smoothed(track, min_confidence, SMOOTH_FRAMES, over)
     before = np.flatnonzero(usable[:motion.onset + 1])
     rest_p = np.median(positions[before], axis=0) if before.size else positions[motion.onset]
     rest = np.concatenate([rest_p, quats[motion.onset]])
@@ -584,6 +659,7 @@ def _prepare(track: ObjectTrack, scene: SceneSpec, name: str, fps: float, anchor
         poses[motion.stop:] = compose_poses(final, delta)[None] if anchor_to_scene else final[None]
     X_WO_rest = scene_pose if anchor_to_scene else rest
     poses[:motion.onset + 1] = X_WO_rest[None]
+    poses = np.concatenate([poses, np.repeat(poses[-1:], T - poses.shape[0], axis=0)])
     final_pose = _at_times(poses[:, :3], poses[:, 3:], np.array([float(motion.stop)]))[0]
     return _Motion(name, motion, poses, X_WO_rest, final_pose, float(np.linalg.norm(rest[:3] - scene_pose[:3])))
 
@@ -708,7 +784,8 @@ def seed_from_tracks(
             raise BadInputError(f"seed_from_tracks: the track of '{name}' has {tracks[name].num_frames} frames, the clock {T}",
                                 "track the video on the task clock (num_frames frames at fps)")
         try:
-            moving.append(_prepare(tracks[name], scene, name, fps, anchor_to_scene, threshold_m, threshold_rad, min_confidence))
+            moving.append(_prepare(tracks[name], scene, name, fps, anchor_to_scene, threshold_m, threshold_rad, min_confidence,
+                                   base_dir))
         except BadInputError as exc:
             if "never moves" not in exc.message:
                 raise
@@ -717,6 +794,11 @@ def seed_from_tracks(
         raise BadInputError(f"seed_from_tracks: no handled object moves in its track ({', '.join(still)})",
                             "this video shows no motion of the targets to imitate: drop it or check the tracker")
     moving.sort(key=lambda m: (m.motion.onset, m.name))
+    for k in range(len(moving) - 1):  # one hand: an object's motion ends where the next one's starts
+        cutoff = moving[k + 1].motion.onset
+        if moving[k].motion.stop >= cutoff:
+            moving[k] = _prepare(tracks[moving[k].name], scene, moving[k].name, fps, anchor_to_scene, threshold_m,
+                                 threshold_rad, min_confidence, base_dir, until=cutoff)
 
     X_WB = np.asarray(scene.robot.base_pose, dtype=np.float64)
     q0 = kinematics.home if q_start is None else np.asarray(q_start, dtype=np.float64)

@@ -270,6 +270,14 @@ def test_two_objects_are_carried_one_after_the_other_in_the_order_they_move(kin)
     between = (t > a.open_s + 0.25) & (t < b.close_s)
     assert between.any() and np.all(command[between] == 0.0)
     assert seed.diagnostics.ik_success
+    # What the tracker says of the first object once the second one moves is not its motion:
+    # a track that wanders by 1.5 cm while the hand works on the second object does not delay it.
+    wandering = second.poses_W.copy()
+    wandering[int(6.5 * FPS):, 2] += 0.015
+    again = seed_from_tracks({"block": first, "second": track_of(wandering[:, :3])}, task.scene, ["block", "second"], clock,
+                             kin)
+    assert [s.object for s in again.segments] == ["second", "block"]
+    assert again.segments[0].end_s == pytest.approx(a.end_s, abs=0.1) and again.segments[1].time_shift_s == 0.0
     # A track that never moves is left alone.
     still = track_of(np.tile([0.40, 0.10, 0.025], (241, 1)))
     only = seed_from_tracks({"block": first, "second": still}, task.scene, ["block", "second"], clock, kin)
