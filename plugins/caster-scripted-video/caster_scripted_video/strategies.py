@@ -48,6 +48,11 @@ F = NDArray[np.float64]
 Z = np.array([0.0, 0.0, 1.0])
 
 
+STROKE_LIFT_M = 0.12
+"""How high (m) a tool is held above a stroke's start before it goes down to draw, and lifted
+after it, before it moves sideways: clear of the surface by more than a drawing's contact
+distance plus what a video validator allows for tracking (1 cm + 6 cm)."""
+
 INSIDE_CLEARANCE_M = 0.01
 """How far (m) an object put inside a container keeps from its walls and from other objects
 (the evaluation world moves objects by up to 1.5 cm; a tip on the rim would leave it there)."""
@@ -534,7 +539,7 @@ class Planner:
         p0 = g.pose[name][:3]
         span = end - start
         t_down, t_draw, t_up = (start + f * span for f in (0.3, 0.4, 0.75))
-        hover = path[0] + Z * 0.05
+        hover = path[0] + Z * STROKE_LIFT_M
         apex = max(p0[2], hover[2]) + rng.uniform(0.03, 0.08)
         go = slot_progress(self.u, start, t_down)
         down = slot_progress(self.u, t_down, t_draw)
@@ -542,7 +547,7 @@ class Planner:
         ret = slot_progress(self.u, t_up, end)
         length = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
         along = np.stack([np.interp(draw * length[-1], length, path[:, k]) for k in range(3)], axis=1)
-        lifted = path[-1] + Z * 0.05
+        lifted = path[-1] + Z * STROKE_LIFT_M
         position = bezier(np.stack([p0, p0 + Z * (apex - p0[2]), hover + Z * (apex - hover[2]), hover]), go)
         position = np.where((self.u >= t_down)[:, None], hover + (path[0] - hover) * down[:, None], position)
         position = np.where((self.u >= t_draw)[:, None], along, position)

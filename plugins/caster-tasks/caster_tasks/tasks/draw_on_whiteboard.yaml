@@ -12,21 +12,21 @@ scene:
     shape:
       type: box
       size: [0.3, 0.4, 0.01]
-    pose: [0.48, 0.05, 0.005, 1.0, 0.0, 0.0, 0.0]
+    pose: [0.48, 0.08, 0.005, 1.0, 0.0, 0.0, 0.0]
     mass_kg: 1.5
     friction: 1.0
     rgba: [0.97, 0.97, 0.97, 1]
   - name: marker
-    shape: {type: box, size: [0.02, 0.02, 0.12]}
-    pose: [0.42, -0.2, 0.06, 1.0, 0.0, 0.0, 0.0]
-    mass_kg: 0.015
+    shape: {type: box, size: [0.03, 0.03, 0.15]}
+    pose: [0.42, -0.24, 0.075, 1.0, 0.0, 0.0, 0.0]
+    mass_kg: 0.03
     friction: 1.0
-    rgba: [0.1, 0.1, 0.8, 1]
+    rgba: [0.1, 0.7, 0.25, 1]
   - name: eraser
     shape:
       type: box
       size: [0.05, 0.1, 0.03]
-    pose: [0.62, 0.05, 0.025, 1.0, 0.0, 0.0, 0.0]
+    pose: [0.62, 0.08, 0.025, 1.0, 0.0, 0.0, 0.0]
     mass_kg: 0.05
     friction: 1.0
     rgba: [0.2, 0.2, 0.2, 1]
@@ -55,7 +55,7 @@ success:
   of:
   - type: trace_matches
     tool: marker
-    tip: [0.0, 0.0, -0.06]
+    tip: [0.0, 0.0, -0.075]
     surface: whiteboard
     stroke:
     - [-0.05, 0.0]
