@@ -20,8 +20,7 @@ with ``--retarget-runs`` (default 20: every video) and ``--cem-runs`` (default 3
 ``--executions`` (default 3) executions each; (r) and (a) use the worlds of ``--retarget-runs``
 runs. Every execution is judged in the development worlds (pipeline seed 0, the ones the
 pipelines use: ``evaluation_world_seed(0, run, execution)``) and again, the same trajectory, in a
-second set never used while developing (``evaluation_world_seed(--holdout-seed, run,
-execution)``, default 4099). Per task and variant: successes, the 95 % Wilson interval and
+second set never used while developing (``evaluation_world_seed(4099, run, execution)``). Per task and variant: successes, the 95 % Wilson interval and
 the failures by stage (:mod:`caster_core.failures`).
 
 Resumable: the bench runs resume, and each task's (r), (a) and world-set results are cached in
@@ -48,6 +47,7 @@ import numpy as np
 import yaml
 
 from caster_core.bench import run_bench
+from caster_core.errors import CasterError
 from caster_core.evaluation import EvaluationWorldSettings, apply_perturbation, draw_perturbation
 from caster_core.failures import CATEGORIES, classify_execution
 from caster_core.kinematics import RobotKinematics
@@ -151,7 +151,7 @@ def truth_variant(task: TaskSpec, run_dir: Path, executor: Executor, runs: int, 
                   for m, name in enumerate(truth.object_names)}
         try:
             seed = seed_from_tracks(tracks, task.scene, handled_objects(task), task.clock, kinematics)
-        except Exception:  # noqa: BLE001 - a seed that cannot be built is a run without a trajectory
+        except CasterError:  # a seed that cannot be built is a run without a trajectory
             for name in out:
                 out[name] += ["no_trajectory"] * executions
             continue
@@ -185,6 +185,9 @@ def method_variant(task: TaskSpec, run_dir: Path, executor: Executor, executions
 
 
 def markdown(results: dict[str, dict[str, Any]]) -> str:
+    """Two tables: success per task and variant (development worlds, with the 95 % Wilson
+    interval, then the holdout worlds' rate), and the failures by stage of every variant that
+    has any (development worlds)."""
     lines = ["| task | " + " | ".join(VARIANTS) + " |", "|---" * (len(VARIANTS) + 1) + "|"]
     for task, by_variant in results.items():
         cells = []
@@ -194,8 +197,16 @@ def markdown(results: dict[str, dict[str, Any]]) -> str:
                 cells.append("")
                 continue
             dev, hold = d["dev"], d["holdout"]
-            cells.append(f"{100 * dev['rate']:.0f} % ({dev['successes']}/{dev['executions']}) · {100 * hold['rate']:.0f} %")
+            low, high = dev["wilson_95"]
+            cells.append(f"{dev['successes']}/{dev['executions']} [{100 * low:.0f}, {100 * high:.0f}] · "
+                         f"{hold['successes']}/{hold['executions']}")
         lines.append(f"| {task} | " + " | ".join(cells) + " |")
+    lines += ["", "| task | variant | failures (development worlds) |", "|---|---|---|"]
+    for task, by_variant in results.items():
+        for v in VARIANTS:
+            failures = by_variant.get(v, {}).get("dev", {}).get("failures")
+            if failures:
+                lines.append(f"| {task} | {v} | " + ", ".join(f"{c} {n}" for c, n in failures.items()) + " |")
     return "\n".join(lines) + "\n"
 
 

@@ -113,15 +113,15 @@ def classify_execution(
 ) -> str:
     """The category (:data:`CATEGORIES`) of row ``row`` of ``rollout``, executed with the
     gripper commands ``gripper`` ``(T,)`` (or ``(B, T)``) and the worst IK errors of its path
-    (m, rad). Needs ``task.success``; a task without one is ``success`` unless the rollout is
-    unstable or unreachable."""
+    (m, rad): ``unstable``, else ``success`` when the task's predicate holds (so the category
+    agrees with the execution's success), else ``unreachable`` when the IK was off by more than
+    the tolerances, else the stage at which a target failed. A task without a predicate is
+    ``success`` unless the rollout is unstable or unreachable."""
     if bool(rollout.unstable[row]):
         return "unstable"
-    if ik_error_m > ik_tolerance_m or ik_error_rad > ik_tolerance_rad:
-        return "unreachable"
     predicate = task.success
     if predicate is None:
-        return "success"
+        return "unreachable" if ik_error_m > ik_tolerance_m or ik_error_rad > ik_tolerance_rad else "success"
     sub = RolloutBatch(
         object_names=rollout.object_names, object_poses=rollout.object_poses[row:row + 1],
         ee_poses=rollout.ee_poses[row:row + 1], joint_positions=rollout.joint_positions[row:row + 1],
@@ -129,7 +129,9 @@ def classify_execution(
         joint_limit_margin=rollout.joint_limit_margin[row:row + 1], unstable=rollout.unstable[row:row + 1],
     )
     if bool(evaluate_rollout(predicate, task, sub).passed[0]):
-        return "success"
+        return "success"  # what the world shows decides, however far the IK was off
+    if ik_error_m > ik_tolerance_m or ik_error_rad > ik_tolerance_rad:
+        return "unreachable"
     g = np.asarray(gripper, dtype=np.float64)
     g = g[row] if g.ndim == 2 else g
     names = rollout.object_names

@@ -635,7 +635,7 @@ def rank_grasps(
     try:
         obj = scene.object(object_name)
     except KeyError:
-        raise BadInputError(f"choose_grasp: no object named '{object_name}' in the scene",
+        raise BadInputError(f"rank_grasps: no object named '{object_name}' in the scene",
                             f"objects: {', '.join(scene.object_names())}") from None
     if X_WO_path is None:
         path = matrix_to_pose(initial_poses(scene)[object_name])[None]
@@ -644,16 +644,16 @@ def rank_grasps(
         if path.shape == (7,):
             path = path[None]
         if path.ndim != 2 or path.shape[1] != 7 or path.shape[0] < 1 or not np.all(np.isfinite(path)):
-            raise BadInputError(f"choose_grasp: X_WO_path must be finite (T, 7) poses, got shape {path.shape}",
+            raise BadInputError(f"rank_grasps: X_WO_path must be finite (T, 7) poses, got shape {path.shape}",
                                 "one object pose per frame, in W")
     if not (math.isfinite(approach_m) and approach_m >= 0):
-        raise BadInputError(f"choose_grasp: approach_m must be >= 0, got {approach_m}", "e.g. 0.1 m")
+        raise BadInputError(f"rank_grasps: approach_m must be >= 0, got {approach_m}", "e.g. 0.1 m")
     opening = gripper_max_opening_m(kinematics)
     candidates, held = _candidates_with_parts(scene, obj, path[0], opening, base_dir)
     if not candidates:
         parts = [name for name, _, _ in held[1:]]
         raise BadInputError(
-            f"choose_grasp: no grasp of '{object_name}'{' or ' + ', '.join(parts) if parts else ''} fits the gripper's "
+            f"rank_grasps: no grasp of '{object_name}'{' or ' + ', '.join(parts) if parts else ''} fits the gripper's "
             f"{opening:.3f} m opening",
             f"a grasp must be at most {opening - 2 * FINGER_CLEARANCE_M:.3f} m wide; containers are held by the rim",
         )
@@ -672,7 +672,7 @@ def rank_grasps(
     ])
     if not np.any(free):
         raise BadInputError(
-            f"choose_grasp: every one of the {N} grasps of '{object_name}' collides on the way down "
+            f"rank_grasps: every one of the {N} grasps of '{object_name}' collides on the way down "
             "(the open fingers or the palm meet the table or another object)",
             "move the neighbouring objects apart, or check the object's pose",
         )
@@ -701,7 +701,7 @@ def rank_grasps(
         wrist = quat_angle(X_WT_home[None, 3:], X_WT_grasp[:, 3:])
         if not np.any(free & reach_start):
             raise BadInputError(
-                f"choose_grasp: none of the {int(free.sum())} collision-free grasps of '{object_name}' is reachable "
+                f"rank_grasps: none of the {int(free.sum())} collision-free grasps of '{object_name}' is reachable "
                 f"at its start pose (smallest IK error {float(np.min(err_m[free])):.3f} m)",
                 "the object may be out of the arm's reach; check the robot base pose and the object's position",
             )

@@ -38,6 +38,7 @@ was from it).
 
 from __future__ import annotations
 
+import contextlib
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -76,6 +77,7 @@ __all__ = [
     "MOVE_THRESHOLD_RAD",
     "MIN_CONFIDENCE",
     "MotionSegment",
+    "StillTrackError",
     "Seed",
     "SeedDiagnostics",
     "SeedSegment",
@@ -116,14 +118,12 @@ SMOOTH_FRAMES = 5
 """Window (frames, odd) of the running median over positions and rotations that removes
 tracking spikes."""
 
-GRASP_WEIGHT = 30.0
-"""Weight of the samples around the grasp (from 0.1 s before the gripper closes to the carry's
-start) and the release (from 0.1 s before the carry ends until the gripper is open) in the
-spline fit, relative to 1 elsewhere: the fingers must close where the object is and let go
-where it should rest."""
-
 
 # --- motion ---------------------------------------------------------------------------------
+
+
+class StillTrackError(BadInputError):
+    """A track in which the object never moves (:func:`detect_motion`)."""
 
 
 @dataclass(frozen=True)
@@ -328,8 +328,8 @@ def detect_motion(
 ) -> MotionSegment:
     """When the tracked object starts and stops moving.
 
-    Unusable frames (invisible, or ``confidence < min_confidence``) are filled from their
-    neighbours and positions and rotations are median-filtered over ``smooth_frames``. The
+    Unusable frames (invisible, ``confidence < min_confidence``, or a jump: see
+    :func:`_smoothed`) are filled from their neighbours and positions and rotations are median-filtered over ``smooth_frames``. The
     resting pose at the start is the median position of the first ``smooth_frames`` usable
     frames with the first usable orientation; the object *moves* once its position leaves it by
     more than ``threshold_m`` (m) or its orientation by more than ``threshold_rad`` (rad) for
@@ -362,7 +362,7 @@ def detect_motion(
     d0, r0 = deviation(start_p, quats[good[0]])
     found = _departure(d0, r0, threshold_m, threshold_rad, sustain_frames)
     if found is None:
-        raise BadInputError(
+        raise StillTrackError(
             f"the object never moves: it stays within {threshold_m} m and {threshold_rad} rad of where it starts "
             f"(largest displacement {float(d0.max()):.4f} m)",
             "this video shows no motion of the target to imitate: drop it or check the tracker",
@@ -786,9 +786,7 @@ def seed_from_tracks(
         try:
             moving.append(_prepare(tracks[name], scene, name, fps, anchor_to_scene, threshold_m, threshold_rad, min_confidence,
                                    base_dir))
-        except BadInputError as exc:
-            if "never moves" not in exc.message:
-                raise
+        except StillTrackError:
             still.append(name)
     if not moving:
         raise BadInputError(f"seed_from_tracks: no handled object moves in its track ({', '.join(still)})",
@@ -797,7 +795,8 @@ def seed_from_tracks(
     for k in range(len(moving) - 1):  # one hand: an object's motion ends where the next one's starts
         cutoff = moving[k + 1].motion.onset
         if moving[k].motion.stop >= cutoff:
-            moving[k] = _prepare(tracks[moving[k].name], scene, moving[k].name, fps, anchor_to_scene, threshold_m,
+            with contextlib.suppress(StillTrackError):  # both start together: the whole track stands
+                moving[k] = _prepare(tracks[moving[k].name], scene, moving[k].name, fps, anchor_to_scene, threshold_m,
                                  threshold_rad, min_confidence, base_dir, until=cutoff)
 
     X_WB = np.asarray(scene.robot.base_pose, dtype=np.float64)

@@ -47,6 +47,8 @@ def carried(end: np.ndarray = ON_BOWL) -> tuple[np.ndarray, np.ndarray]:
 def test_a_carried_and_placed_block_is_a_success():
     block, tcp = carried()
     assert classify_execution(tiny_task(), rollout(block, tcp), GRIPPER) == "success"
+    # What the world shows decides: an IK error that did not spoil the place is still a success.
+    assert classify_execution(tiny_task(), rollout(block, tcp), GRIPPER, ik_error_m=0.02) == "success"
 
 
 @pytest.mark.parametrize("case, expected", [
@@ -64,7 +66,8 @@ def test_each_failure_lands_in_its_stage(case, expected):
     options = {}
     if case == "unstable":
         batch = rollout(block, tcp, unstable=True)
-    elif case == "ik":
+    elif case == "ik":  # the hand ended 2 cm off its path, and the block beside the bowl
+        block, tcp = carried(np.array([0.30, 0.15, 0.025]))
         batch, options = rollout(block, tcp), {"ik_error_m": 0.02}
     elif case == "never closed near it":
         batch = rollout(np.tile(BLOCK, (T, 1)), np.tile(BLOCK + [0.0, 0.0, 0.2], (T, 1)))

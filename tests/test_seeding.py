@@ -6,7 +6,7 @@ import pytest
 from caster_core.errors import BadInputError
 from caster_core.geometry import compose_poses, matrix_to_pose, pose_to_matrix, quat_angle, quat_from_rotvec
 from caster_core.kinematics import RobotKinematics
-from caster_core.seeding import MOVE_THRESHOLD_M, detect_motion, seed_from_tracks
+from caster_core.seeding import HIDDEN_CARRY_CLEARANCE_M, MOVE_THRESHOLD_M, detect_motion, seed_from_tracks
 from caster_core.specs import ClockSpec, TaskSpec
 from caster_core.testing.fixtures import tiny_task
 from caster_core.types import ObjectTrack
@@ -333,3 +333,37 @@ def test_seed_inputs_are_checked(kin):
         seed_from_tracks({}, task.scene, ["block"], CLOCK, kin)
     with pytest.raises(BadInputError, match="grasp 9"):
         seed_block(block_track(), grasp_rank={"block": 9})
+
+
+def test_a_carry_hidden_from_the_camera_is_lifted_over_what_stands_between():
+    # The straight line from the block's start to its place on the bowl, seen only at its ends
+    # (hidden for 2 s): a pick and place the camera did not see, lifted so that the block's
+    # bottom clears the bowl's top (0.04 m) by HIDDEN_CARRY_CLEARANCE_M.
+    straight = block_track(lift_m=0.0)
+    t = np.arange(T) / FPS
+    seen = (t < 1.5) | (t > 3.5)
+    hidden = ObjectTrack(straight.poses_W, seen, np.ones(T))
+
+    def carried_height(track):
+        seed = seed_block(track)
+        (segment,) = seed.segments
+        during = (t >= segment.contact_s) & (t <= segment.end_s)
+        return float(np.max(seed.tcp_path[during, 2] - segment.X_OT[2]))
+
+    assert carried_height(straight) < END[2] + 0.005
+    assert carried_height(hidden) == pytest.approx(0.04 + HIDDEN_CARRY_CLEARANCE_M + 0.025, abs=0.005)
+    # A shorter gap (a hand covering the block while it grasps) is filled along the line.
+    briefly = ObjectTrack(straight.poses_W, (t < 2.0) | (t > 2.5), np.ones(T))
+    assert carried_height(briefly) < END[2] + 0.005
+
+
+def test_two_objects_that_start_together_are_refused_for_lack_of_time_not_as_still(kin):
+    # One hand: the second can only be reached after the first is put down, and its motion is
+    # over by then. (Cut at the other's onset, neither track moves at all; that is not the cause.)
+    task = two_blocks_task()
+    t = np.arange(T) / FPS
+    s = np.clip((t - 1.5) / 2.0, 0.0, 1.0)[:, None]
+    first = track_of(START + s * (END - START))
+    second = track_of(np.array([0.40, 0.10, 0.025]) + s * np.array([0.0, -0.15, 0.0]))
+    with pytest.raises(BadInputError, match="leaves no time"):
+        seed_from_tracks({"block": first, "second": second}, task.scene, ["block", "second"], CLOCK, kin)

@@ -121,7 +121,7 @@ def test_a_searching_method_checks_the_grasp_in_the_twin(cem_run) -> None:
     _, result = cem_run
     trials = result.runs[0]["seed"]["grasp_trials"]
     assert trials and trials[0]["object"] == "block" and trials[0]["grasp_rank"] == 0
-    assert trials[-1]["held"] in (True, False) and len(trials) <= 4
+    assert len(trials) <= 4 and all(not t["held"] for t in trials[:-1])  # the trials stop at the first grasp held
 
 
 def test_pictures_and_the_best_rollout_video_are_written(cem_run) -> None:
