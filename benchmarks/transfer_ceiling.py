@@ -20,8 +20,11 @@ with ``--retarget-runs`` (default 20: every video) and ``--cem-runs`` (default 3
 ``--executions`` (default 3) executions each; (r) and (a) use the worlds of ``--retarget-runs``
 runs. Every execution is judged in the development worlds (pipeline seed 0, the ones the
 pipelines use: ``evaluation_world_seed(0, run, execution)``) and again, the same trajectory, in a
-second set never used while developing (``evaluation_world_seed(4099, run, execution)``). Per task and variant: successes, the 95 % Wilson interval and
-the failures by stage (:mod:`caster_core.failures`).
+second set never used while developing (``evaluation_world_seed(4099, run, execution)``).
+Per task and variant: successes, the 95 % Wilson interval and the failures by stage
+(:mod:`caster_core.failures`). Run one process per task (``--tasks``) and merge with
+``--resume``: a pipeline run holds its 20 videos and their depth in memory (~8 GB), and a
+process that ran several tasks grew past 9 GB.
 
 Resumable: the bench runs resume, and each task's (r), (a) and world-set results are cached in
 ``<out>/<task>/<variant>.json``; ``--resume`` keeps them, ``--tasks`` selects. Writes

@@ -329,11 +329,12 @@ def detect_motion(
     """When the tracked object starts and stops moving.
 
     Unusable frames (invisible, ``confidence < min_confidence``, or a jump: see
-    :func:`_smoothed`) are filled from their neighbours and positions and rotations are median-filtered over ``smooth_frames``. The
-    resting pose at the start is the median position of the first ``smooth_frames`` usable
-    frames with the first usable orientation; the object *moves* once its position leaves it by
-    more than ``threshold_m`` (m) or its orientation by more than ``threshold_rad`` (rad) for
-    ``sustain_frames`` frames in a row; the onset is the last frame before that still at rest by
+    :func:`_smoothed`) are filled from their neighbours and positions and rotations are
+    median-filtered over ``smooth_frames``. The resting pose at the start is the median
+    position of the first ``smooth_frames`` usable frames with the first usable orientation;
+    the object *moves* once its position leaves it by more than ``threshold_m`` (m) or its
+    orientation by more than ``threshold_rad`` (rad) for ``sustain_frames`` frames in a row;
+    the onset is the last frame before that still at rest by
     the measure that crossed its threshold (the position's when it did): within 3 times the
     median deviation of the frames before (the tracker's noise), at least 2 mm (0.02 rad) and at
     most half the threshold. The stop is found the same
@@ -797,7 +798,7 @@ def seed_from_tracks(
         if moving[k].motion.stop >= cutoff:
             with contextlib.suppress(StillTrackError):  # both start together: the whole track stands
                 moving[k] = _prepare(tracks[moving[k].name], scene, moving[k].name, fps, anchor_to_scene, threshold_m,
-                                 threshold_rad, min_confidence, base_dir, until=cutoff)
+                                     threshold_rad, min_confidence, base_dir, until=cutoff)
 
     X_WB = np.asarray(scene.robot.base_pose, dtype=np.float64)
     q0 = kinematics.home if q_start is None else np.asarray(q_start, dtype=np.float64)
