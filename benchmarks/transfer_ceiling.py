@@ -51,11 +51,11 @@ import yaml
 
 from caster_core.bench import run_bench
 from caster_core.errors import CasterError
-from caster_core.evaluation import EvaluationWorldSettings, apply_perturbation, draw_perturbation
+from caster_core.evaluation import EvaluationWorldSettings, perturb_scene
 from caster_core.failures import CATEGORIES, classify_execution
 from caster_core.kinematics import RobotKinematics
 from caster_core.pipeline.rundir import read_json
-from caster_core.pipeline.transfer import evaluation_world_seed, handled_objects
+from caster_core.pipeline.transfer import evaluation_world_seed, execute_in_world, handled_objects
 from caster_core.plugin import Kind
 from caster_core.registry import Registry
 from caster_core.seeding import seed_from_tracks
@@ -95,18 +95,19 @@ def tally(categories: Iterable[str]) -> dict[str, Any]:
 
 
 class Executor:
-    """Executes joint targets in a task's evaluation worlds with the pipelines' simulator block."""
+    """Executes joint targets in a task's evaluation worlds the way the pipelines do
+    (:func:`~caster_core.pipeline.transfer.execute_in_world`: a fresh simulator per world, built
+    from the pipelines' simulator block)."""
 
     def __init__(self, registry: Registry, simulator: dict[str, Any], settings: EvaluationWorldSettings) -> None:
-        self.sim = registry.create(Kind.SIMULATOR, simulator["plugin"], {k: v for k, v in simulator.items() if k != "plugin"})
+        config = {k: v for k, v in simulator.items() if k != "plugin"}
+        self.new_simulator = lambda: registry.create(Kind.SIMULATOR, simulator["plugin"], config)
         self.settings = settings
 
     def category(self, task: TaskSpec, q: np.ndarray, gripper: np.ndarray, fps: float, world_seed: int, run: int,
                  execution: int, ik_error_m: float = 0.0, ik_error_rad: float = 0.0) -> str:
-        world = apply_perturbation(task.scene, draw_perturbation(task.scene, evaluation_world_seed(world_seed, run, execution),
-                                                                 self.settings))
-        self.sim.load(world)
-        rollout = self.sim.rollout(q[None], gripper[None], fps)
+        world = perturb_scene(task.scene, evaluation_world_seed(world_seed, run, execution), self.settings)
+        rollout = execute_in_world(self.new_simulator, world, q[None], gripper[None], fps)
         return classify_execution(task, rollout, gripper, ik_error_m=ik_error_m, ik_error_rad=ik_error_rad)
 
 
@@ -218,13 +219,11 @@ def headline(results: dict[str, dict[str, Any]], worlds: str) -> dict[str, Any]:
         return {t: by[variant][worlds]["rate"] for t, by in results.items() if variant in by}
 
     out: dict[str, Any] = {}
-    for key, variant in (("reference", "reference"), ("truth_retarget", "truth_retarget"),
-                         ("perception_retarget", "perception_retarget"), ("perception_mimic", "perception_mimic"),
-                         ("perception_caster", "perception_caster")):
+    for variant in VARIANTS:
         r = rates(variant)
         if r:
-            out[f"{key}_eval_min"] = round(min(r.values()), 4)
-            out[f"{key}_eval_mean"] = round(float(np.mean(list(r.values()))), 4)
+            out[f"{variant}_eval_min"] = round(min(r.values()), 4)
+            out[f"{variant}_eval_mean"] = round(float(np.mean(list(r.values()))), 4)
     worst = {t: min(by[v][worlds]["rate"] for v in VARIANTS if v in by) for t, by in results.items()}
     out["worst_task"] = min(worst, key=worst.get) if worst else None
     return out

@@ -210,8 +210,7 @@ def _fill_gaps(points: F, good: NDArray[np.int64], over: HiddenCarry | None = No
             continue
         length = float(np.linalg.norm(points[b] - points[a]))
         if over is not None and b - a >= HIDDEN_CARRY_FRAMES and length > MOVE_THRESHOLD_M:
-            apex = max(over(points[a], points[b]), float(points[a, 2]), float(points[b, 2]))
-            out[a:b + 1] = _hidden_carry(points[a], points[b], b - a + 1, apex)
+            out[a:b + 1] = _hidden_carry(points[a], points[b], b - a + 1, over(points[a], points[b]))
             continue
         ahead = good[i + 1:i + 1 + k + 1]
         behind = good[max(i - k, 0):i + 1]
