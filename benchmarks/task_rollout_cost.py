@@ -55,7 +55,7 @@ import numpy as np
 import yaml
 
 from caster_core.kinematics import RobotKinematics
-from caster_core.pipeline.transfer import JOINT_LIMIT_TOLERANCE_RAD, handled_objects
+from caster_core.pipeline.transfer import JOINT_LIMIT_TOLERANCE_RAD
 from caster_core.plugin import Kind
 from caster_core.registry import Registry
 from caster_core.seeding import seed_from_tracks
@@ -103,7 +103,7 @@ def build_problem(registry: Registry, task: TaskSpec, simulator: Any, q_ref: np.
     reference = extractor.fit([tracks], task)
     kinematics = RobotKinematics.load(task.scene.robot.name)
     transfer = settings["transfer"]
-    seed = seed_from_tracks(tracks, task.scene, handled_objects(task), task.clock, kinematics)
+    seed = seed_from_tracks(tracks, task.scene, task.handled_objects, task.clock, kinematics)
     box = transfer.search_box
     parameterization = seed.parameterization(transfer.control_points, position_range_m=box.position_m,
                                              rotation_range_rad=box.rotation_rad, time_range_s=box.time_s)

@@ -55,7 +55,7 @@ from caster_core.evaluation import EvaluationWorldSettings, perturb_scene
 from caster_core.failures import CATEGORIES, classify_execution
 from caster_core.kinematics import RobotKinematics
 from caster_core.pipeline.rundir import read_json
-from caster_core.pipeline.transfer import evaluation_world_seed, execute_in_world, handled_objects
+from caster_core.pipeline.transfer import evaluation_world_seed, execute_in_world
 from caster_core.plugin import Kind
 from caster_core.registry import Registry
 from caster_core.seeding import seed_from_tracks
@@ -154,7 +154,7 @@ def truth_variant(task: TaskSpec, run_dir: Path, executor: Executor, runs: int, 
         tracks = {name: ObjectTrack(truth.object_poses[:, m], np.ones(T, bool), np.ones(T))
                   for m, name in enumerate(truth.object_names)}
         try:
-            seed = seed_from_tracks(tracks, task.scene, handled_objects(task), task.clock, kinematics)
+            seed = seed_from_tracks(tracks, task.scene, task.handled_objects, task.clock, kinematics)
         except CasterError:  # a seed that cannot be built is a run without a trajectory
             for name in out:
                 out[name] += ["no_trajectory"] * executions

@@ -135,9 +135,8 @@ def classify_execution(
     g = np.asarray(gripper, dtype=np.float64)
     g = g[row] if g.ndim == 2 else g
     names = rollout.object_names
-    particles = task.scene.all_particle_names()
-    for name in task.targets:
-        if name in particles or name not in names:
+    for name in task.handled_objects:
+        if name not in names:
             continue
         stage = target_stage(task, name, sub.object_poses[0, :, names.index(name)], sub.ee_poses[0], g)
         if stage is not None:

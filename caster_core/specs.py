@@ -115,6 +115,13 @@ class TaskSpec(StrictModel):
         description="When the task should be done (s on the clock); at most the clock's duration, the rest lets the scene settle.",
     )
 
+    @property
+    def handled_objects(self) -> tuple[str, ...]:
+        """The objects a robot handles: the targets that are not particles (those ride in a
+        vessel that is handled)."""
+        particles = self.scene.all_particle_names()
+        return tuple(name for name in self.targets if name not in particles)
+
     @model_validator(mode="after")
     def _roles_name_scene_objects(self) -> TaskSpec:
         known = set(self.scene.object_names())

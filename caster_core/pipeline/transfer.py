@@ -54,7 +54,7 @@ from caster_core.trajectoryfile import RobotTrajectory, write_trajectory
 from caster_core.twin_problem import TwinProblem
 from caster_core.types import FeatureReference, ObjectTrack, OptResult, RolloutBatch
 
-__all__ = ["TransferContext", "checked_in_twin", "evaluation_world_seed", "execute_in_world", "handled_objects", "run_item",
+__all__ = ["TransferContext", "checked_in_twin", "evaluation_world_seed", "execute_in_world", "run_item",
            "run_transfer"]
 
 
@@ -72,12 +72,6 @@ JOINT_LIMIT_TOLERANCE_RAD = 0.005
 """How far (rad) the twin's joints may pass a limit before a rollout counts as violating it:
 the arm's position servo overshoots targets that IK clamped to a limit by about 0.1 mrad, which
 is no violation a real controller would notice."""
-
-
-def handled_objects(task: TaskSpec) -> tuple[str, ...]:
-    """The objects a seed moves: the task's targets that are not particles."""
-    particles = task.scene.all_particle_names()
-    return tuple(name for name in task.targets if name not in particles)
 
 
 @dataclass(frozen=True, eq=False)
@@ -163,15 +157,15 @@ def run_transfer(ctx: TransferContext, optimizer: Any, index: int, folder: Path)
     """Run ``index`` (module docstring) with ``optimizer``; writes its files into ``folder``."""
     task, transfer = ctx.task, ctx.transfer
     item = run_item(index)
-    record: dict[str, Any] = {"run": index, "video_seed": None, "targets": list(handled_objects(task))}
+    record: dict[str, Any] = {"run": index, "video_seed": None, "targets": list(task.handled_objects)}
     if index >= len(ctx.videos):
         return _failed(folder, item, record, f"no retained video for run {index} ({len(ctx.videos)} retained)")
     video = ctx.videos[index]
     record["video_seed"] = video
     tracks = ctx.tracks[video]
-    objects = [name for name in handled_objects(task) if name in tracks]
+    objects = [name for name in task.handled_objects if name in tracks]
     if not objects:
-        return _failed(folder, item, record, f"the video has no track of the targets {list(handled_objects(task))}")
+        return _failed(folder, item, record, f"the video has no track of the targets {list(task.handled_objects)}")
     files: list[Path] = []
     reference = ctx.reference
     if ctx.fit_one is not None:
