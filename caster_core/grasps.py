@@ -82,7 +82,7 @@ __all__ = [
 ]
 
 F = NDArray[np.float64]
-GraspKind = Literal["top", "rim", "handle"]
+GraspKind = Literal["top", "rim", "handle", "side"]
 
 # --- the Panda hand (panda_description URDF, collision boxes), in the TCP frame -------------
 
@@ -129,6 +129,11 @@ _AROUND = 12
 
 _RIM_SITES = 8
 """Rim points tried around a round container (every 45 degrees)."""
+
+SIDE_REACH_M = 0.01
+"""How far past a vessel's axis the TCP goes for a side grasp at most (m; the pours' reference
+scripts use 10 mm), less where the palm would otherwise come closer than
+:data:`FINGER_CLEARANCE_M` to the wall."""
 
 _SCORE_WEIGHTS = (0.4, 0.4, 0.2)
 """Weights of the width, top-down and centre terms of a candidate's score."""
@@ -349,6 +354,31 @@ def _container_body_sites(shape: Any, height_above_support: float) -> list[_Site
     return [_Site(tuple(u * z), tuple(u), tuple(c), width, depth, "top", 0.0, 0.5 * width) for c in _around(u)]
 
 
+def _side_sites(shape: BucketShape, height_above_support: float) -> list[_Site]:
+    """Level sites around the wall of an upright bucket (a cup, a kettle), in its frame (z up):
+    the hand comes in horizontally from :data:`_AROUND` directions at the height of the
+    object's centre (or higher, so the palm clears the support), fingers closing horizontally
+    across the body, the TCP up to :data:`SIDE_REACH_M` past the axis. Such a grasp leaves the
+    mouth free, for a vessel that is tilted to pour."""
+    def radius_at(z: float) -> float:
+        return shape.radius_bottom + (shape.radius_top - shape.radius_bottom) * (z / shape.height + 0.5)
+
+    z = max(0.0, 0.5 * _PALM_SIZE_M[0] + TABLE_CLEARANCE_M - height_above_support)
+    band = 0.5 * _PALM_SIZE_M[0]
+    widest = max(radius_at(max(z - band, -0.5 * shape.height)), radius_at(min(z + band, 0.5 * shape.height)))
+    reach = min(SIDE_REACH_M, max(0.0, PALM_OFFSET_M - FINGER_CLEARANCE_M - widest))
+    r = radius_at(z)
+    width = 2.0 * math.sqrt(max(r**2 - reach**2, 0.0))
+    depth = 0.5 * shape.height - z
+    sites = []
+    for a in _around(_unit(2)):
+        for sign in (1.0, -1.0):  # the hand upright or upside down about its approach
+            # _tcp_rotation takes the direction against the approach as "up": here -a.
+            c = sign * np.cross(_unit(2), a)
+            sites.append(_Site(tuple(a * reach + _unit(2) * z), tuple(-a), tuple(c), width, depth, "side", reach, widest))
+    return sites
+
+
 def _bounding_box(parts: Sequence[GeomPart]) -> tuple[F, F]:
     """Centre and half extents ``(3,)`` of the parts' bounding box in O."""
     boxes = [part_aabb(part) for part in parts]
@@ -411,6 +441,8 @@ def grasp_candidates(
         sites = _box_sites(np.asarray(shape.radii, float), np.zeros(3), up_O, centre_above_support)
     elif isinstance(shape, PanShape | BowlShape | BucketShape | BasketShape | TrayShape) and up_O[2] >= math.cos(math.pi / 4):
         sites = _rim_sites(shape) + _container_body_sites(shape, centre_above_support)
+        if isinstance(shape, BucketShape):
+            sites += _side_sites(shape, centre_above_support)
     else:
         centre, half = _bounding_box(parts)
         sites = _box_sites(half, centre, up_O, centre_above_support + float((R_WO @ centre)[2]))
@@ -482,6 +514,45 @@ def _collision_depth(
     own = cache[key]
     deepest = max(deepest, penetration_depth(place_parts(at_grasp + palm_at, np.eye(4)), own))
     return float(deepest)
+
+
+def _box_corners(parts: Sequence[GeomPart]) -> F:
+    """The corners ``(8 * len(parts), 3)`` of boxes given in one frame."""
+    signs = np.array([[x, y, z] for x in (-0.5, 0.5) for y in (-0.5, 0.5) for z in (-0.5, 0.5)])
+    out = []
+    for part in parts:
+        R = quat_to_matrix(np.asarray(part.X_OP[3:], float))
+        out.append(np.asarray(part.X_OP[:3], float) + (signs * np.asarray(part.size, float)) @ R.T)
+    return np.concatenate(out)
+
+
+def _carried_depth(scene: SceneSpec, held: set[str], X_WT: F, width_m: float, cache: dict[Any, Any]) -> float:
+    """Deepest overlap (m) of the closed hand (fingers ``width_m`` apart and the palm) at the
+    TCP poses ``X_WT`` ``(S, 7)`` of a carry with the table and the objects not in ``held``
+    at their initial poses (particles left out: they move with what holds them); 0 = the
+    hand carries the object clear of everything else."""
+    if len(X_WT) == 0:
+        return 0.0
+    if "others" not in cache:
+        particles = {name for group in scene.particles for name in group.names()}
+        names = [name for name in cache["placed"] if name not in particles]
+        boxes = np.array([[np.min([p.lower for p in cache["placed"][name]], axis=0),
+                           np.max([p.upper for p in cache["placed"][name]], axis=0)] for name in names]).reshape(-1, 2, 3)
+        cache["others"] = (names, boxes)
+    names, boxes = cache["others"]
+    fingers, palm = _gripper_boxes(np.array([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]), 0.0, width_m, 0.0)
+    corners_T = _box_corners(fingers + palm)  # (24, 3) in the TCP frame
+    corners_W = X_WT[:, None, :3] + np.einsum("sij,kj->ski", quat_to_matrix(X_WT[:, 3:]), corners_T)
+    lower, upper = corners_W.min(axis=1), corners_W.max(axis=1)  # (S, 3) the hand's box at each pose
+    deepest = max(0.0, float(cache["table"][0].upper[2] - lower[:, 2].min()))
+    for k, name in enumerate(names):
+        if name in held:
+            continue
+        overlapping = np.nonzero(np.all((lower <= boxes[k, 1]) & (upper >= boxes[k, 0]), axis=1))[0]
+        for s in overlapping:
+            fingers, palm = _gripper_boxes(X_WT[s], 0.0, width_m, 0.0)
+            deepest = max(deepest, penetration_depth(place_parts(fingers + palm, np.eye(4)), cache["placed"][name]))
+    return deepest
 
 
 # --- the choice -----------------------------------------------------------------------------
@@ -588,6 +659,39 @@ def _candidates_with_parts(
     return [out[k] for k in order], held
 
 
+def _over_mouth(scene: SceneSpec, obj: ObjectSpec, X_OT: F, base_dir: Path | None) -> NDArray[np.bool_]:
+    """``bool (N,)``: the hand of each grasp ``X_OT`` ``(N, 7)`` would sit over the mouth of
+    ``obj``, a container that holds a particle group (its palm above the object's top, inside
+    its outline); all ``False`` for an object that holds nothing. Such a hand is in the way of
+    whatever is poured out, and a finger on the rim dips into the contents."""
+    if not any(group.inside == obj.name for group in scene.particles):
+        return np.zeros(len(X_OT), dtype=bool)
+    centre, half = _bounding_box(object_parts(obj, base_dir))
+    approach_O = quat_to_matrix(X_OT[:, 3:])[:, :, 2]
+    palm_O = X_OT[:, :3] - approach_O * (PALM_OFFSET_M + 0.5 * _PALM_SIZE_M[2])
+    offset = palm_O - centre
+    return (offset[:, 2] > half[2]) & np.all(np.abs(offset[:, :2]) < half[:2], axis=1)
+
+
+def _hand_below_pour(scene: SceneSpec, obj: ObjectSpec, samples: F, X_WT: F) -> F:
+    """``(N,)``: how far (cm, rounded; lower is better) each grasp's palm is below the highest
+    any grasp reaches, above the centre of ``obj``, a container holding a particle group, at
+    its most tilted pose along the path; ``samples`` ``(S, 7)`` object poses, ``X_WT``
+    ``(N, S, 7)`` the grasps' TCP poses there. A hand above a pouring vessel is out of the
+    stream and clear of what it pours into. All zeros when the object holds nothing or is
+    never tilted past 45 degrees."""
+    N = X_WT.shape[0]
+    if not any(group.inside == obj.name for group in scene.particles):
+        return np.zeros(N)
+    up = quat_to_matrix(samples[:, 3:])[:, 2, 2]  # z in W of the object's z axis
+    s = int(np.argmin(up))
+    if up[s] > math.cos(math.pi / 4):
+        return np.zeros(N)
+    approach = quat_to_matrix(X_WT[:, s, 3:])[:, :, 2]
+    palm_height = X_WT[:, s, 2] - approach[:, 2] * (PALM_OFFSET_M + 0.5 * _PALM_SIZE_M[2]) - samples[s, 2]
+    return np.round(100.0 * (palm_height.max() - palm_height))
+
+
 def choose_grasp(
     scene: SceneSpec,
     object_name: str,
@@ -608,7 +712,7 @@ def rank_grasps(
     parameterization: TrajectoryParameterization | None = None,
     q_start: ArrayLike | None = None,
     approach_m: float = 0.10,
-    path_samples: int = 12,
+    path_samples: int = 40,
     collision_margin_m: float = 0.003,
     ik_tolerance_m: float = 1e-3,
     ik_tolerance_rad: float = 1e-2,
@@ -705,13 +809,25 @@ def rank_grasps(
                 f"at its start pose (smallest IK error {float(np.min(err_m[free])):.3f} m)",
                 "the object may be out of the arm's reach; check the robot base pose and the object's position",
             )
-    rank = np.array([c.score for c in candidates]) - 0.1 * wrist / math.pi
+    # A hand that comes in towards the robot's base has the arm reach around the object.
+    to_base = np.asarray(scene.robot.base_pose[:2], float) - path[0, :2]
+    to_base /= max(float(np.linalg.norm(to_base)), 1e-9)
+    around = np.maximum(0.0, approach_W[:, :2] @ to_base)
+    rank = np.array([c.score for c in candidates]) - 0.1 * wrist / math.pi - 0.2 * around
+    over_mouth = _over_mouth(scene, obj, X_OT, base_dir)
+    below_pour = _hand_below_pour(scene, obj, samples, X_WT_path)
+    carried_hits = np.array([bool(free[n]) and (reach_start is None or bool(reach_start[n]))
+                             and _carried_depth(scene, set(by_name), X_WT_path[n, 1:], c.width_m, cache) > 0.0
+                             for n, c in enumerate(candidates)])
     keys = []
     for n in range(N):
         qualified = bool(free[n]) and (reach_start is None or bool(reach_start[n]))
         keys.append((not qualified,
+                     bool(over_mouth[n]),
+                     bool(carried_hits[n]),
                      reach_path is not None and not bool(reach_path[n]),
                      within is not None and not bool(within[n]),
+                     float(below_pour[n]),
                      -float(rank[n]), n))
     def choice(n: int) -> GraspChoice:
         return GraspChoice(

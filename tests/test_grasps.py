@@ -24,6 +24,7 @@ from caster_core.scene import (
     MeshShape,
     ObjectSpec,
     PanShape,
+    ParticleGroup,
     SceneSpec,
     SphereShape,
 )
@@ -198,11 +199,60 @@ def test_a_cup_is_held_from_outside_because_its_rim_leaves_no_room_for_the_inner
     cup = obj("cup", BucketShape(type="bucket", radius_top=0.033, radius_bottom=0.029, height=0.09, thickness=0.003),
               (0.5, -0.12, 0.045))
     kinds = {c.kind for c in grasp_candidates(cup)}
-    assert kinds == {"rim", "top"}
+    assert kinds == {"rim", "top", "side"}
     choice = choose_grasp(SceneSpec(objects=(cup,)), "cup", None, kin)
     assert choice.candidate.kind == "top"
     assert choice.candidate.width_m == pytest.approx(0.066)  # the rim, the widest the fingers pass
     np.testing.assert_allclose(choice.X_WT_grasp[:3], [0.5, -0.12, 0.09 - 0.025], atol=1e-9)
+
+
+def full_cup_scene(cup_xy=(0.5, -0.12)):
+    cup = obj("cup", BucketShape(type="bucket", radius_top=0.033, radius_bottom=0.029, height=0.09, thickness=0.003),
+              (*cup_xy, 0.045))
+    return SceneSpec(objects=(cup,), particles=(ParticleGroup(name="water", count=4, radius=0.01, inside="cup"),))
+
+
+def test_a_cup_holding_water_is_held_from_the_side_with_its_mouth_free(kin):
+    choice = choose_grasp(full_cup_scene(), "cup", None, kin)
+    assert choice.candidate.kind == "side"
+    axes = quat_to_matrix(choice.X_WT_grasp[3:])
+    assert abs(axes[2, 2]) < 1e-9 and abs(axes[2, 1]) < 1e-9  # level approach, fingers closing level
+    assert choice.X_WT_grasp[2] == pytest.approx(0.045)  # at the cup's centre
+    # The TCP is just past the axis, the palm clear of the wall, the pads across the widest chord.
+    assert 0.0 < float(np.linalg.norm(choice.X_OT[:2])) <= 0.01
+    assert choice.candidate.width_m == pytest.approx(2 * 0.031, abs=1e-3)
+
+
+def test_a_pour_is_held_so_the_hand_is_above_the_tilted_vessel(kin):
+    """Tilting the cup by 2 rad towards +y: the hand comes in along +y, from the side away
+    from where it pours, and ends above the cup, out of the stream."""
+    scene = full_cup_scene()
+    start = np.array([0.5, -0.12, 0.045, 1.0, 0.0, 0.0, 0.0])
+    path = np.repeat(start[None], 30, axis=0)
+    path[:, 2] += np.linspace(0.0, 0.12, 30)
+    angles = np.clip(np.linspace(-1.0, 2.0, 30), 0.0, 2.0)
+    path[:, 3:] = quat_from_rotvec(np.outer(angles, [-1.0, 0.0, 0.0]))  # about -x: the mouth turns to +y
+    choice = choose_grasp(scene, "cup", path, kin)
+    assert choice.candidate.kind == "side" and choice.reachable_along_path
+    approach = choice.candidate.approach_W
+    assert approach[1] > 0.85  # along +y, the direction of the pour
+    tilted_tcp = compose_poses(path[-1], choice.X_OT)
+    assert quat_to_matrix(tilted_tcp[3:])[2, 2] < -0.8  # at full tilt the approach points down: the hand is on top
+
+
+def test_the_hand_carried_along_the_path_keeps_clear_of_other_objects(kin):
+    """A block slid up to a wall: fingers closing towards the wall would go through it at the
+    end, so the grasp closes along the wall instead (without the wall it closes the other way,
+    with no turn of the wrist)."""
+    block = obj("block", BoxShape(type="box", size=(0.04, 0.04, 0.04)), (0.5, -0.1, 0.02))
+    wall = obj("wall", BoxShape(type="box", size=(0.3, 0.02, 0.03)), (0.5, 0.07, 0.015))  # below the palm
+    path = np.repeat(np.array([[0.5, -0.1, 0.02, 1.0, 0.0, 0.0, 0.0]]), 20, axis=0)
+    path[:, 1] = np.linspace(-0.1, 0.035, 20)
+    path[1:-1, 2] += 0.05 * np.sin(np.linspace(0.0, math.pi, 20))[1:-1]
+    free = choose_grasp(SceneSpec(objects=(block,)), "block", path, kin)
+    assert abs(tcp_axes_W(path[0], free.X_OT)[1, 1]) > 0.99  # on its own: closing along y
+    beside = choose_grasp(SceneSpec(objects=(block, wall)), "block", path, kin)
+    assert abs(tcp_axes_W(path[0], beside.X_OT)[0, 1]) > 0.99  # by the wall: closing along x
 
 
 def test_a_lid_too_wide_to_hold_is_picked_by_its_knob(kin):

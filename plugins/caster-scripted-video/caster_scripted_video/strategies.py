@@ -38,6 +38,7 @@ from caster_core.geometry import (
     pose_to_matrix,
     quat_from_rotvec,
     quat_multiply,
+    quat_to_matrix,
     transform_points,
 )
 from caster_core.scene import hinge_transform, initial_poses
@@ -52,6 +53,10 @@ STROKE_LIFT_M = 0.12
 """How high (m) a tool is held above a stroke's start before it goes down to draw, and lifted
 after it, before it moves sideways: clear of the surface by more than a drawing's contact
 distance plus what a video validator allows for tracking (1 cm + 6 cm)."""
+
+POUR_DROP_M = 0.03
+"""How far (m) a vessel is lowered while it tilts to pour (and raised while it tilts back):
+it arrives upright that much above its pour pose, clear of the container's rim."""
 
 INSIDE_CLEARANCE_M = 0.01
 """How far (m) an object put inside a container keeps from its walls and from other objects
@@ -477,37 +482,54 @@ class Planner:
 
     def pour(self, name: str, target_xy: F, target_top: float, particles: list[str], start: float, end: float,
              rng: np.random.Generator, landing: Callable[[np.random.Generator], F]) -> Move:
-        """Carry the vessel beside ``target_xy``, tilt its mouth over it, hold, tilt back and put
-        it back; ``landing(rng)`` gives where each particle comes to rest (m, W)."""
+        """Carry the vessel upright to just above where it pours, tilt its mouth over the
+        container at ``target_xy`` (rim at ``target_top``) while lowering it those
+        :data:`POUR_DROP_M`, hold, tilt back and put it back; ``landing(rng)`` gives where each
+        particle comes to rest (m, W).
+
+        At full tilt the lip (the vessel's inner rim towards the container, its lowest point)
+        is 1-2.5 cm above the container's rim and 2-4 cm short of its axis, as a careful pour
+        is: from higher up, particles that slide out of a vessel tipped past level leave it
+        fast enough to fly over the container."""
         g = self.geometry
         p0 = g.pose[name][:3]
         away = p0[:2] - target_xy
         d = -away / (np.linalg.norm(away) + 1e-9)  # horizontal direction vessel -> container
-        height = 2.0 * g.below(name)
-        tilt = rng.uniform(1.7, 2.1)
-        stand_off = 0.5 * height * np.sin(tilt) * 0.8 + g.half_xy(name).max() * 0.3
-        pour_p = np.array([*(target_xy - d * stand_off), target_top + g.below(name) + rng.uniform(0.04, 0.09)])
+        d3 = np.array([*d, 0.0])
+        axis = np.cross(Z, d3)
+        axis /= np.linalg.norm(axis)
+        tilt = rng.uniform(1.9, 2.1)
+        cavity = container_cavity(self.scene.object(name))
+        lip_r = float(cavity.radius_at(np.array(cavity.rim_z))) if cavity.round else float(
+            0.5 * np.min(cavity.rects[:, 1::2] - cavity.rects[:, ::2]))
+        R_tilt = quat_to_matrix(quat_from_rotvec(axis * tilt))
+        lip = np.array([*(target_xy - d * rng.uniform(0.02, 0.04)), target_top + rng.uniform(0.01, 0.025)])
+        pour_p = lip - R_tilt @ (lip_r * d3 + cavity.rim_z * Z)
+        above = pour_p + Z * POUR_DROP_M
         back = p0 + np.array([*rng.uniform(-0.02, 0.02, 2), 0.0])
         span = end - start
-        t_at, t_tilt, t_hold, t_back = (start + f * span for f in (0.35, 0.55, 0.7, 0.8))
+        t_at, t_tilt, t_hold, t_back = (start + f * span for f in (0.3, 0.55, 0.68, 0.8))
         power = float(np.clip(np.exp(rng.normal(0.0, 0.2)), 0.7, 1.4))
         go = slot_progress(self.u, start, t_at, power)
         ret = slot_progress(self.u, t_back, end, power)
-        apex = max(p0[2], pour_p[2]) + rng.uniform(0.03, 0.1)
+        tipped = slot_progress(self.u, t_at, t_tilt) - slot_progress(self.u, t_hold, t_back)
+        apex = max(p0[2], above[2]) + rng.uniform(0.03, 0.1)
 
         def arc(a: F, b: F, s: F) -> F:
             return bezier(np.stack([a, a + Z * (apex - a[2]), b + Z * (apex - b[2]), b]), s)
 
-        position = np.where((self.u <= t_back)[:, None], arc(p0, pour_p, go), arc(pour_p, back, ret))
-        angle = tilt * (slot_progress(self.u, t_at, t_tilt) - slot_progress(self.u, t_hold, t_back))
-        axis = np.cross(Z, [*d, 0.0])
-        axis /= np.linalg.norm(axis)
+        position = np.where((self.u <= t_back)[:, None], arc(p0, above, go) - np.outer(tipped, Z) * POUR_DROP_M,
+                            arc(above, back, ret))
+        angle = tilt * tipped
         poses = np.empty((self.T, 7))
         poses[:, :3] = position
         poses[:, 3:] = quat_multiply(quat_from_rotvec(np.outer(angle, axis)), g.pose[name][3:])
-        riders = self._pour_particles(name, poses, particles, angle / tilt, t_tilt, t_hold, rng, landing)
+        riders = self._pour_particles(name, poses, particles, tipped, t_tilt, t_hold, rng, landing)
         carry = np.clip(np.sin(np.pi * go) + np.sin(np.pi * ret) + (self.u > t_at) * (self.u < t_back), 0.0, 1.0)
-        return Move(name, "pour", start, end, poses, self._top_grasp(name) * np.array([1.0, 1.0, 0.6]), carry, t_hold,
+        # The hand holds the vessel's side, away from the container (its mouth stays free).
+        side_W = g.centre(name) - d3 * (g.half_xy(name).max() + 0.015)
+        side_O = transform_points(invert_pose(g.pose[name]), side_W[None])[0]
+        return Move(name, "pour", start, end, poses, side_O, carry, t_hold,
                     riders=riders, goal={"pour_position": pour_p.tolist(), "tilt_rad": tilt})
 
     def _pour_particles(self, vessel: str, poses: F, particles: list[str], tilt_fraction: F, t_tilt: float,

@@ -18,8 +18,8 @@ EXPECTED = [
     ("plate_orange", "orange", "top", None, 0.005),
     ("draw_on_whiteboard", "marker", "top", None, 0.005),
     ("toast_bread", "bread", "top", None, 0.005),             # across the slice's thickness
-    ("pour_cup", "cup", "top", None, 0.005),                  # narrow enough: around its body
-    ("pour_kettle", "kettle", "top", None, 0.005),
+    ("pour_cup", "cup", "side", None, 0.005),                 # holds water: from the side, its mouth free
+    ("pour_kettle", "kettle", "side", None, 0.005),
     ("stack_bowl", "small_bowl", "rim", None, 0.06),          # wider than the gripper opens: by its rim
     ("cover_bucket", "lid", "top", "knob", 0.005),            # a lid too wide to hold: by its knob
 ]
