@@ -59,5 +59,5 @@ def twin_registry():  # noqa: ANN201 - a caster_core.registry.Registry
     registry = Registry.discover().merged(Registry.from_specs(fake_specs()))
     for kind, name in (("simulator", "mujoco"), ("optimizer", "cem"), ("optimizer", "replay")):
         if name not in registry.names(kind):
-            pytest.skip(f"needs the {kind} plugin '{name}' (pip install -r requirements-dev.txt)")
+            pytest.skip(f"needs the {kind} plugin '{name}' (the light set-up of the README installs it)")
     return registry

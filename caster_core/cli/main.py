@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import typer
 
-import caster_core
+from caster_core.environment import version_lines
 from caster_core.errors import CasterError
 from caster_core.logs import configure
 from caster_core.registry import Registry
@@ -36,6 +36,17 @@ def state(ctx: typer.Context) -> CliState:
     return ctx.find_root().obj
 
 
+def _print_versions() -> None:
+    for line in version_lines():
+        typer.echo(line)
+
+
+def _version_option(value: bool) -> None:
+    if value:
+        _print_versions()
+        raise typer.Exit(0)
+
+
 def build_app() -> typer.Typer:
     from caster_core.cli import bench, pipeline, plugins, tasks, videos
     from caster_core.hooks import plugin_manager
@@ -52,14 +63,16 @@ def build_app() -> typer.Typer:
     def _root(
         log_level: str = typer.Option("info", "--log-level", envvar="CASTER_LOG_LEVEL", help="debug, info, warning or error."),
         log_json: bool | None = typer.Option(None, "--log-json/--log-console", help="Log format; default: console on a terminal, JSON otherwise."),
+        _version: bool = typer.Option(False, "--version", callback=_version_option, is_eager=True,
+                                      help="Print the versions of caster-core, its engines and Python, and exit."),
     ) -> None:
         """caster: video-to-trajectory transfer by constrained optimization in a digital twin."""
         configure(log_level, json=log_json)
 
     @app.command()
     def version() -> None:
-        """Print the caster-core version."""
-        typer.echo(f"caster-core {caster_core.__version__}")
+        """Print the versions of caster-core, its engines and Python."""
+        _print_versions()
 
     app.add_typer(pipeline.app, name="pipeline")
     app.add_typer(plugins.app, name="plugins")

@@ -5,7 +5,8 @@ Run directory::
 
     spec.yaml            the resolved spec (defaults filled, paths absolute)
     task.yaml            the resolved task
-    manifest.json        plugins (name, distribution, version), seed, core version, stage status
+    manifest.json        plugins (name, distribution, version), seed, core version, stage status,
+                         environment (engine versions, CPU, threads, MUJOCO_GL; :mod:`caster_core.environment`)
     observation.npz/png  what the robot sees (``observation`` stage)
     <stage>/             each stage's artifacts, one item per video seed (seed_000, ...), with
                          ``<item>.record.json`` cache records (see :mod:`.rundir`)
@@ -31,7 +32,9 @@ import yaml
 
 import caster_core
 from caster_core.depthfile import load_depth, save_depth
+from caster_core.environment import environment_report, warn_untested
 from caster_core.errors import BadInputError, CasterError, SpecError, StageError
+from caster_core.logs import get_logger
 from caster_core.pipeline import artifacts
 from caster_core.pipeline.progress import NoProgress, Progress
 from caster_core.pipeline.rundir import (
@@ -212,6 +215,8 @@ class _Run:
     def execute(self) -> RunResult:
         spec = self.spec
         started = time.perf_counter()
+        environment = environment_report()
+        warn_untested(get_logger(run=self.run_dir.name), environment["versions"])
         self.manifest = {
             "pipeline": spec.name,
             "seed": spec.seed,
@@ -219,6 +224,7 @@ class _Run:
             "python": platform.python_version(),
             "platform": platform.platform(),
             "plugins": {plan.key: self._plugin_info(plan) for plan in self.resolved.stages},
+            "environment": environment,
         }
         write_text(self.run_dir / "spec.yaml", yaml.safe_dump(self.resolved.to_data(), sort_keys=False))
         self._write_manifest("running")
