@@ -29,11 +29,13 @@ OPTIONAL: frozenset[str] = frozenset({"torch"})
 
 TESTED_RANGES: dict[str, tuple[str, str]] = {
     "mujoco": ("4.0.1", "4.3"),
-    "pybullet": ("3.2.6", "3.3"),
-    "pin": ("3.0", "5"),
-    "numpy": ("1.26", "3"),
+    "pybullet": ("3.2.7", "3.3"),
+    "pin": ("4.1", "4.2"),
+    "numpy": ("2.4", "2.5"),
 }
-"""Engine versions the project is tested with: ``(lowest, highest_exclusive)``."""
+"""Engine versions the project is tested with, ``(lowest, highest_exclusive)``: the locks' pins
+(requirements/*.txt) and the newest releases ``tools/drift.py`` passed with (mujoco 4.2.0 on
+2026-12-20; docs/reproducibility.md). Move a range only with the figures re-measured."""
 
 THREAD_VARIABLES: tuple[str, ...] = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
 

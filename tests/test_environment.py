@@ -90,16 +90,16 @@ def test_untested_versions_flags_below_and_above_only() -> None:
     messages = untested_versions({"mujoco": "4.0.0", "pybullet": "3.3.0", "numpy": "2.4.6", "pin": None, "torch": "9.0"})
     assert messages == [
         "mujoco 4.0.0 is outside the tested range >=4.0.1,<4.3; physics results may differ from the documented figures",
-        "pybullet 3.3.0 is outside the tested range >=3.2.6,<3.3; physics results may differ from the documented figures",
+        "pybullet 3.3.0 is outside the tested range >=3.2.7,<3.3; physics results may differ from the documented figures",
     ]
-    assert untested_versions({"mujoco": "4.0.1", "pybullet": "3.2.99", "numpy": "1.26.0"}) == []
+    assert untested_versions({"mujoco": "4.0.1", "pybullet": "3.2.99", "numpy": "2.4.6"}) == []
     assert untested_versions({"numpy": "dev"}) == [
-        "numpy dev is outside the tested range >=1.26,<3; physics results may differ from the documented figures"]
+        "numpy dev is outside the tested range >=2.4,<2.5; physics results may differ from the documented figures"]
 
 
 def test_an_untested_version_is_warned_once_per_process(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(environment, "_WARNED", set())
-    versions = {"mujoco": "4.3.0", "numpy": "2.0.0"}
+    versions = {"mujoco": "4.3.0", "numpy": "2.4.1"}
     with capture_logs() as logs:
         first = warn_untested(get_logger(), versions)
         second = warn_untested(get_logger(), versions)
