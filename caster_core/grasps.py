@@ -6,20 +6,23 @@ the TCP's z axis points along the approach, out of the hand towards the object (
 TCP has z along -z of ``W``, :data:`~caster_core.trajectory.TOP_DOWN_ROTVEC`), the fingers
 close along its y axis, and the TCP sits between the finger pads, about at their centre.
 
-:func:`grasp_candidates` lists top-down grasps of one object: it finds the object axis that
+:func:`grasp_candidates` lists the grasps of one object, mostly top-down: it finds the object axis that
 points up at the object's pose and closes the fingers across a horizontal dimension that fits
 the gripper's opening (boxes, ellipsoids and meshes across their bounding box axes; standing
 cylinders, capsules and spheres in 12 directions around the axis; lying cylinders and
 capsules across and along the axis), with the TCP :data:`GRASP_DEPTH_M` below the top (never
 so deep that the palm reaches the top, nor so low that the pads reach the table); open
 containers (pan, bowl, bucket, basket, tray) by their rim, from outside when they are narrow
-enough (a cup), and a pan by its handle. Each candidate has a width and a score in [0, 1]
-(see :func:`grasp_candidates`).
+enough (a cup), and a pan by its handle; an upright bucket (a cup, a kettle) also from the side,
+level, at its centre. Each candidate has a width and a score in [0, 1] (see
+:func:`grasp_candidates`).
 
 :func:`rank_grasps` (and :func:`choose_grasp`, its first) keeps the candidates whose approach from above is collision-plausible
-(the open fingers swept down from the pre-grasp, and the palm at the grasp, clear of the
+(the open fingers swept in from the pre-grasp, and the palm at the grasp, clear of the
 table and the other objects) and which inverse kinematics reaches at the start pose, preferring
-those reachable all along the object's path and inside a parameterization's rotation bounds.
+those that leave a filled container's mouth free, whose hand stays clear of everything else
+along the object's path, that are reachable all along it and inside a parameterization's
+rotation bounds.
 It also tries the objects hinged to the one it grasps (a knob on a lid), whose grasps carry
 the object along.
 """
@@ -731,9 +734,14 @@ def rank_grasps(
     along pre-grasp, grasp and ``path_samples`` evenly spaced path poses carried through the
     grasp; the base pose from ``scene.robot``; a waypoint counts as reached within
     ``ik_tolerance_m`` and ``ik_tolerance_rad``) must reach pre-grasp and grasp. Among those the
-    order is: reachable along the whole path, then inside ``parameterization``'s bounds (when
-    given), then the candidate's score minus ``0.1 * angle / pi`` of the turn from the home TCP
-    orientation to the grasp (the wrist's work); ties keep the candidates' order. Raises
+    order is: the palm not over the mouth of a container that holds particles, then the closed
+    hand carried along the path clear of the table and the other objects, then reachable along
+    the whole path, then inside ``parameterization``'s bounds (when given), then, for a
+    container holding particles that the path tilts past 45 degrees, the palm highest above it
+    at its most tilted pose (out of the stream), then the candidate's score minus ``0.1 * angle
+    / pi`` of the turn from the home TCP orientation to the grasp (the wrist's work) and minus
+    ``0.2`` times how much the approach points towards the robot's base (the arm would reach
+    around the object); ties keep the candidates' order. Raises
     :class:`BadInputError` naming the reason when no candidate qualifies.
     """
     try:
