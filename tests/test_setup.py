@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import importlib.util
+import json
+import subprocess
 import sys
 from pathlib import Path
 
@@ -65,3 +67,28 @@ def test_the_locks_pin_every_package_with_hashes_and_no_first_party_one(lock):
 def test_torch_in_the_full_set_up_is_the_cpu_build():
     torch = pytest.importorskip("torch", reason="the full set-up installs torch (requirements/full.txt)")
     assert torch.version.cuda is None
+
+
+drift = load_tool("drift")
+
+
+@pytest.mark.parametrize("pytest_rc, install_rc, expected", [(0, 0, 0), (1, 0, 1), (0, 1, 1)])
+def test_the_drift_check_fails_when_the_install_or_a_test_fails(monkeypatch, tmp_path, capsys, pytest_rc, install_rc, expected):
+    """The drift script's verdict, with its commands answered here instead of run: a fresh
+    venv, the newest install, the freeze (mujoco moved on), pytest."""
+    def fake_run(command, **kwargs):
+        if "freeze" in command:
+            return subprocess.CompletedProcess(command, 0, stdout="mujoco==9.9.9\nnumpy==2.4.6\n", stderr="")
+        if "pytest" in command:
+            return subprocess.CompletedProcess(command, pytest_rc, stdout="1 passed in 0.1s\n", stderr="")
+        if "install" in command:
+            return subprocess.CompletedProcess(command, install_rc)
+        (tmp_path / "venv").mkdir(exist_ok=True)
+        return subprocess.CompletedProcess(command, 0)
+
+    monkeypatch.setattr(drift, "run", fake_run)
+    assert drift.main(["--venv", str(tmp_path / "venv")]) == expected
+    report = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert report["changed"]["mujoco"] == ["4.0.1", "9.9.9"] and "numpy" not in report["changed"]
+    assert report["tests_passed"] is (expected == 0)
+    assert not (tmp_path / "venv").exists()  # removed afterwards unless --keep

@@ -35,12 +35,12 @@ def run(command: list[str], **kwargs) -> subprocess.CompletedProcess[str]:
     return subprocess.run(command, text=True, **kwargs)
 
 
-def main() -> int:
+def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--venv", type=Path, default=Path("/tmp/caster-drift"), help="where to build the environment")
     parser.add_argument("--keep", action="store_true", help="keep the environment afterwards")
     parser.add_argument("pytest_args", nargs="*", help="after --: arguments for pytest (default: the README's run)")
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
     if args.venv.exists():
         shutil.rmtree(args.venv)
     python = str(args.venv / "bin" / "python")
