@@ -47,8 +47,8 @@ def _video(frames: int = 5, width: int = 64, height: int = 48) -> Video:
 
 @pytest.fixture
 def estimator_factory(tmp_path):
-    pytest.importorskip("torch")
-    pytest.importorskip("transformers")
+    pytest.importorskip("torch", reason="needs caster-depth-anything[models]: the full set-up (requirements/full.txt)")
+    pytest.importorskip("transformers", reason="needs caster-depth-anything[models]: the full set-up (requirements/full.txt)")
     from caster_depth_anything.tiny import save_tiny_model
 
     def build(kind: str = "relative", **overrides):
@@ -59,8 +59,8 @@ def estimator_factory(tmp_path):
 
 
 def test_contracts(tmp_path):
-    pytest.importorskip("torch")
-    pytest.importorskip("transformers")
+    pytest.importorskip("torch", reason="needs caster-depth-anything[models]: the full set-up (requirements/full.txt)")
+    pytest.importorskip("transformers", reason="needs caster-depth-anything[models]: the full set-up (requirements/full.txt)")
     from caster_core.testing import check_plugin
 
     report = check_plugin(DEPTH_ANYTHING)
@@ -91,7 +91,7 @@ def test_metric_model_returns_its_metres(estimator_factory):
 
 
 def test_missing_and_wrong_folders_are_named(tmp_path):
-    pytest.importorskip("torch")
+    pytest.importorskip("torch", reason="needs caster-depth-anything[models]: the full set-up (requirements/full.txt)")
     missing = tmp_path / "Depth-Anything-V2-Small-hf"
     with pytest.raises(MissingFileError) as info:
         DEPTH_ANYTHING.create({"model_path": str(missing), "device": "cpu"})

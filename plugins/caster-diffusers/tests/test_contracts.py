@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import pytest
 
-pytest.importorskip("diffusers")
-pytest.importorskip("torch")
+pytest.importorskip("diffusers", reason="needs caster-diffusers[models]: the full set-up (requirements/full.txt)")
+pytest.importorskip("torch", reason="needs caster-diffusers[models]: the full set-up (requirements/full.txt)")
 
 from caster_core.testing import parametrize_with_contracts  # noqa: E402
 from caster_diffusers.specs import COGVIDEOX, HUNYUANVIDEO15, LTX, LTX2, WAN22  # noqa: E402

@@ -10,8 +10,8 @@ import sys
 import numpy as np
 import pytest
 
-pytest.importorskip("diffusers")
-torch = pytest.importorskip("torch")
+pytest.importorskip("diffusers", reason="needs caster-diffusers[models]: the full set-up (requirements/full.txt)")
+torch = pytest.importorskip("torch", reason="needs caster-diffusers[models]: the full set-up (requirements/full.txt)")
 
 from caster_core.errors import ConfigError, MissingFileError  # noqa: E402
 from caster_core.registry import Registry  # noqa: E402
