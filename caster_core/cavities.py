@@ -61,6 +61,14 @@ class Cavity:
         assert self.profile_z is not None and self.profile_r is not None
         return np.interp(z, self.profile_z, self.profile_r)
 
+    def half_width_at(self, z: float) -> float:
+        """The section's inner half width (m) at height ``z``: the wall's radius of a round
+        cavity, half the narrowest side of a rectangular one's rectangles."""
+        if self.round:
+            return float(self.radius_at(np.array(z)))
+        assert self.rects is not None
+        return float(0.5 * np.min(self.rects[:, 1::2] - self.rects[:, ::2]))
+
     def horizontal_excess(self, p_O: F, clearance: float = 0.0) -> F:
         """How far (m) points ``(..., 3)`` lie outside the cavity's section at their height,
         shrunk by ``clearance``; negative = inside by that much."""

@@ -127,6 +127,9 @@ _FINGER_LENGTH_M = 0.0545
 _PALM_SIZE_M = (0.065, 0.21, 0.065)
 """The hand's box (m): x, y (the closing direction, the full width of the hand) and height."""
 
+_PALM_CENTRE_M = PALM_OFFSET_M + 0.5 * _PALM_SIZE_M[2]
+"""Distance (m) from the TCP back to the centre of the hand's box, along the approach."""
+
 _AROUND = 12
 """Closing directions tried around a round object's axis (every 30 degrees)."""
 
@@ -487,7 +490,7 @@ def _gripper_boxes(X_WT_grasp: F, approach_m: float, opening_m: float, margin_m:
         centre = p + R @ np.array([0.0, y, centre_z])
         size = (_PAD_SIZE_X_M + 2 * margin_m, _FINGER_THICKNESS_M + 2 * margin_m, length + 2 * margin_m)
         fingers.append(GeomPart("box", size, (*centre, *q)))
-    palm_centre = p - z * (PALM_OFFSET_M + 0.5 * _PALM_SIZE_M[2])
+    palm_centre = p - z * _PALM_CENTRE_M
     palm = [GeomPart("box", tuple(s + 2 * margin_m for s in _PALM_SIZE_M), (*palm_centre, *q))]
     return fingers, palm
 
@@ -662,36 +665,35 @@ def _candidates_with_parts(
     return [out[k] for k in order], held
 
 
-def _over_mouth(scene: SceneSpec, obj: ObjectSpec, X_OT: F, base_dir: Path | None) -> NDArray[np.bool_]:
-    """``bool (N,)``: the hand of each grasp ``X_OT`` ``(N, 7)`` would sit over the mouth of
-    ``obj``, a container that holds a particle group (its palm above the object's top, inside
-    its outline); all ``False`` for an object that holds nothing. Such a hand is in the way of
-    whatever is poured out, and a finger on the rim dips into the contents."""
-    if not any(group.inside == obj.name for group in scene.particles):
-        return np.zeros(len(X_OT), dtype=bool)
+def _holds_particles(scene: SceneSpec, obj: ObjectSpec) -> bool:
+    """``obj`` is a container a particle group starts in (a cup of water)."""
+    return any(group.inside == obj.name for group in scene.particles)
+
+
+def _over_mouth(obj: ObjectSpec, X_OT: F, base_dir: Path | None) -> NDArray[np.bool_]:
+    """``bool (N,)``: the hand of each grasp ``X_OT`` ``(N, 7)`` sits over the mouth of the
+    container ``obj`` (its palm above the object's top, inside its outline). Such a hand is in
+    the way of whatever is poured out, and a finger on the rim dips into the contents."""
     centre, half = _bounding_box(object_parts(obj, base_dir))
     approach_O = quat_to_matrix(X_OT[:, 3:])[:, :, 2]
-    palm_O = X_OT[:, :3] - approach_O * (PALM_OFFSET_M + 0.5 * _PALM_SIZE_M[2])
+    palm_O = X_OT[:, :3] - approach_O * _PALM_CENTRE_M
     offset = palm_O - centre
     return (offset[:, 2] > half[2]) & np.all(np.abs(offset[:, :2]) < half[:2], axis=1)
 
 
-def _hand_below_pour(scene: SceneSpec, obj: ObjectSpec, samples: F, X_WT: F) -> F:
+def _hand_below_pour(samples: F, X_WT: F) -> F:
     """``(N,)``: how far (cm, rounded; lower is better) each grasp's palm is below the highest
-    any grasp reaches, above the centre of ``obj``, a container holding a particle group, at
-    its most tilted pose along the path; ``samples`` ``(S, 7)`` object poses, ``X_WT``
-    ``(N, S, 7)`` the grasps' TCP poses there. A hand above a pouring vessel is out of the
-    stream and clear of what it pours into. All zeros when the object holds nothing or is
-    never tilted past 45 degrees."""
+    any grasp reaches, above the vessel's centre, at its most tilted pose along the path;
+    ``samples`` ``(S, 7)`` the vessel's poses, ``X_WT`` ``(N, S, 7)`` the grasps' TCP poses
+    there. A hand above a pouring vessel is out of the stream and clear of what it pours into.
+    All zeros when the vessel is never tilted past 45 degrees."""
     N = X_WT.shape[0]
-    if not any(group.inside == obj.name for group in scene.particles):
-        return np.zeros(N)
     up = quat_to_matrix(samples[:, 3:])[:, 2, 2]  # z in W of the object's z axis
     s = int(np.argmin(up))
     if up[s] > math.cos(math.pi / 4):
         return np.zeros(N)
     approach = quat_to_matrix(X_WT[:, s, 3:])[:, :, 2]
-    palm_height = X_WT[:, s, 2] - approach[:, 2] * (PALM_OFFSET_M + 0.5 * _PALM_SIZE_M[2]) - samples[s, 2]
+    palm_height = X_WT[:, s, 2] - approach[:, 2] * _PALM_CENTRE_M - samples[s, 2]
     return np.round(100.0 * (palm_height.max() - palm_height))
 
 
@@ -822,15 +824,17 @@ def rank_grasps(
     to_base /= max(float(np.linalg.norm(to_base)), 1e-9)
     around = np.maximum(0.0, approach_W[:, :2] @ to_base)
     rank = np.array([c.score for c in candidates]) - 0.1 * wrist / math.pi - 0.2 * around
-    over_mouth = _over_mouth(scene, obj, X_OT, base_dir)
-    below_pour = _hand_below_pour(scene, obj, samples, X_WT_path)
-    carried_hits = np.array([bool(free[n]) and (reach_start is None or bool(reach_start[n]))
-                             and _carried_depth(scene, set(by_name), X_WT_path[n, 1:], c.width_m, cache) > 0.0
+    qualified = free if reach_start is None else free & reach_start
+    if _holds_particles(scene, obj):
+        over_mouth, below_pour = _over_mouth(obj, X_OT, base_dir), _hand_below_pour(samples, X_WT_path)
+    else:
+        over_mouth, below_pour = np.zeros(N, dtype=bool), np.zeros(N)
+    held_names = set(by_name)
+    carried_hits = np.array([bool(qualified[n]) and _carried_depth(scene, held_names, X_WT_path[n, 1:], c.width_m, cache) > 0.0
                              for n, c in enumerate(candidates)])
     keys = []
     for n in range(N):
-        qualified = bool(free[n]) and (reach_start is None or bool(reach_start[n]))
-        keys.append((not qualified,
+        keys.append((not bool(qualified[n]),
                      bool(over_mouth[n]),
                      bool(carried_hits[n]),
                      reach_path is not None and not bool(reach_path[n]),

@@ -25,7 +25,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from check_lock import canonical, read_pins  # noqa: E402
+from check_lock import INSTALLERS, read_pins  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -54,7 +54,7 @@ def main(argv: list[str] | None = None) -> int:
     newest = read_pins(freeze)
     locked = read_pins((ROOT / "requirements" / "light.txt").read_text())
     changed = {name: [locked.get(name), version] for name, version in sorted(newest.items())
-               if locked.get(name) != version and canonical(name) not in {"pip", "setuptools", "wheel"}}
+               if locked.get(name) != version and name not in INSTALLERS}
     for name, (old, new) in changed.items():
         print(f"{name}: lock {old or '-'} -> newest {new}")
     passed, summary, tests_s = False, "not run: the install failed", 0.0

@@ -177,8 +177,7 @@ def _plan(task: TaskSpec, T: int, rng: dict[str, np.random.Generator], wrong: bo
             floor_W = transform_points(g.pose[container], np.array([[0.0, 0.0, cavity.floor_z]]))[0]
             centre, top = floor_W[:2], g.top(container)
             # Spheres land on the cavity's floor, within half of what its section leaves them.
-            section = float(cavity.radius_at(np.array(cavity.floor_z))) if cavity.round else float(
-                0.5 * np.min(cavity.rects[:, 1::2] - cavity.rects[:, ::2]))
+            section = cavity.half_width_at(cavity.floor_z)
             room = 0.5 * max(section - group.radius, 0.0)
             surface = floor_W[2] + group.radius
             if w:

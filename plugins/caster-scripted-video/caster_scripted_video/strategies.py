@@ -500,8 +500,7 @@ class Planner:
         axis /= np.linalg.norm(axis)
         tilt = rng.uniform(1.9, 2.1)
         cavity = container_cavity(self.scene.object(name))
-        lip_r = float(cavity.radius_at(np.array(cavity.rim_z))) if cavity.round else float(
-            0.5 * np.min(cavity.rects[:, 1::2] - cavity.rects[:, ::2]))
+        lip_r = cavity.half_width_at(cavity.rim_z)
         R_tilt = quat_to_matrix(quat_from_rotvec(axis * tilt))
         lip = np.array([*(target_xy - d * rng.uniform(0.02, 0.04)), target_top + rng.uniform(0.01, 0.025)])
         pour_p = lip - R_tilt @ (lip_r * d3 + cavity.rim_z * Z)
