@@ -234,12 +234,12 @@ def _load(pipelines_dir: Path, method: str, task: str, registry: Registry, profi
 def _shared_stages(first: ResolvedPipeline, other: ResolvedPipeline, methods: tuple[str, str]) -> tuple[str, ...]:
     """The stages ``other`` can take from ``first``: each of :data:`SHARED_STAGES` configured
     alike in both, as long as every earlier one is too. The video generator and what its cache
-    key depends on (task, clock, number of videos, observation or the twin that renders it)
+    key depends on (task, clock, the video seeds, observation or the twin that renders it)
     must agree, or the methods would not see the same videos."""
     a, b = first.to_data(), other.to_data()
     if a["stages"].get("video_generator") is None:
         return ()
-    for key in ("task", "num_videos", "clock", "observation"):
+    for key in ("task", "num_videos", "first_video_seed", "clock", "observation"):
         if a.get(key) != b.get(key):
             raise BadInputError(f"methods {methods[0]} and {methods[1]} would not see the same videos: their pipelines differ in {key}",
                                 "the methods of a bench share the videos of each task; make their pipelines agree")
@@ -319,12 +319,14 @@ def _video_counts(run_dir: Path, resolved: ResolvedPipeline) -> tuple[int | None
     stats = _stage_stats(run_dir)
     if stats.get("video_generator", {}).get("status") != "finished":
         return None, None
-    total = resolved.spec.num_videos
+    spec = resolved.spec
+    total = spec.num_videos
     if resolved.stage("validator") is None:
         return total, total
     if stats.get("validator", {}).get("status") != "finished":
         return total, None
-    return total, sum(load_verdict(run_dir / "validator", seed_item(s)).passed for s in range(total))
+    seeds = range(spec.first_video_seed, spec.first_video_seed + total)
+    return total, sum(load_verdict(run_dir / "validator", seed_item(s)).passed for s in seeds)
 
 
 def _summary_of(transfer: dict[str, Any], task: str) -> Summary:

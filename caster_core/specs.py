@@ -187,13 +187,17 @@ class PipelineSpec(StrictModel):
     format: Literal[1] = Field(default=FORMAT_VERSION, description="Pipeline format version.")
     name: str = Field(min_length=1, description="Pipeline name, used in logs and the manifest.")
     seed: int = Field(
-        default=0, ge=0, description="Base seed of the optimization stages; video seeds are always 0..num_videos-1."
+        default=0, ge=0, description="Base seed of the optimization stages (video seeds: first_video_seed and num_videos)."
     )
     task: str | Path = Field(description="A task by name from an installed suite, or a path to a task YAML.")
     observation: Path | None = Field(
         default=None, description="Observation file (.npz with rgb, depth, K, X_WC); null = render the twin."
     )
-    num_videos: int = Field(default=20, ge=1, description="Videos to generate; their seeds are 0..N-1.")
+    num_videos: int = Field(default=20, ge=1, description="Videos to generate; their seeds are first_video_seed .. first_video_seed + N - 1.")
+    first_video_seed: int = Field(
+        default=0, ge=0,
+        description="Seed of the first video. The bench scores seeds 0..N-1; settings are chosen on others (e.g. 100..119).",
+    )
     clock: ClockSpec | None = Field(default=None, description="The video clock; null = the task's clock.")
     transfer: TransferSpec = Field(
         default_factory=TransferSpec, description="Runs, selection and evaluation world of the optimizer stage."

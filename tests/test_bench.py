@@ -147,6 +147,14 @@ def test_methods_that_would_not_share_videos_are_refused(tmp_path: Path, registr
     assert not (tmp_path / "out").exists()  # refused before anything ran
 
 
+def test_methods_on_other_video_seeds_are_refused(tmp_path: Path, registry: Registry) -> None:
+    pipelines = write_pipelines(tmp_path / "pipelines")
+    data = yaml.safe_load((pipelines / "caster.yaml").read_text())
+    (pipelines / "caster.yaml").write_text(yaml.safe_dump({**data, "first_video_seed": 100}))
+    with pytest.raises(BadInputError, match="first_video_seed"):
+        run_bench(METHODS, [TASK], tmp_path / "out", registry=registry, pipelines_dir=pipelines)
+
+
 def test_a_failed_stage_counts_as_runs_without_trajectory(tmp_path: Path, registry: Registry) -> None:
     no_video_passes = {"validator": {"plugin": "fake_validator", "square_rgb": [1, 2, 3], "tolerance": 0}}
     pipelines = write_pipelines(tmp_path / "pipelines", retarget=no_video_passes)

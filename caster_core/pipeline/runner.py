@@ -242,7 +242,7 @@ class _Run:
             observation, observation_hash = self._segment(plan, task, observation, observation_hash)
         result = RunResult(run_dir=self.run_dir, task=task, observation=observation)
 
-        seeds = list(range(spec.num_videos))
+        seeds = list(range(spec.first_video_seed, spec.first_video_seed + spec.num_videos))
         items = [seed_item(s) for s in seeds]
         seed_of = dict(zip(items, seeds, strict=True))
         video_plan = self.resolved.stage("video_generator")

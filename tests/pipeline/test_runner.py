@@ -98,6 +98,17 @@ def test_run_writes_a_complete_run_directory(tmp_path, registry):
     assert yaml.safe_load((run / "spec.yaml").read_text())["stages"]["validator"]["threshold"] == 0.5
 
 
+def test_first_video_seed_moves_the_seeds_the_run_generates(tmp_path, registry):
+    spec = yaml.safe_load(write_spec(tmp_path, num_videos=3).read_text())
+    spec["first_video_seed"] = 100
+    (tmp_path / "spec.yaml").write_text(yaml.safe_dump(spec))
+    result = run_pipeline(load_pipeline(tmp_path / "spec.yaml", registry), registry, tmp_path / "run")
+    assert sorted(result.videos) == [100, 101, 102]
+    assert [v.provenance["seed"] for _, v in sorted(result.videos.items())] == [100, 101, 102]
+    assert sorted(p.name for p in (tmp_path / "run" / "video_generator").glob("seed_*.mp4")) == [
+        "seed_100.mp4", "seed_101.mp4", "seed_102.mp4"]
+
+
 def test_same_spec_same_artifacts_and_resume_computes_nothing(tmp_path, registry):
     resolved = load_pipeline(write_spec(tmp_path), registry)
     run_pipeline(resolved, registry, tmp_path / "a")
