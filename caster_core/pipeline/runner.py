@@ -31,6 +31,7 @@ import numpy as np
 import yaml
 
 import caster_core
+from caster_core import trackmemo
 from caster_core.depthfile import load_depth, save_depth
 from caster_core.environment import environment_report, warn_untested
 from caster_core.errors import BadInputError, CasterError, SpecError, StageError
@@ -308,7 +309,8 @@ class _Run:
             if (plan := self.resolved.stage("tracker")) is not None:
                 tracks = self._stage(
                     plan, kept, lambda item: (inputs[item], observation_hash, task_hash),
-                    lambda tracker, item: artifacts.save_tracks(self.run_dir / plan.key, item, tracker.track(videos[item], observation, task)),
+                    lambda tracker, item: artifacts.save_tracks(self.run_dir / plan.key, item, trackmemo.track(
+                        tracker, plan.spec.name, plan.config, videos[item], observation, task)),
                     artifacts.load_tracks,
                 )
                 result.tracks = {seed_of[i]: t for i, t in tracks.items()}

@@ -25,6 +25,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 from numpy.typing import NDArray
 
+from caster_core import trackmemo
 from caster_core.errors import BadInputError, CasterError
 from caster_core.geometry import matrix_to_pose
 from caster_core.plugin import Kind
@@ -87,7 +88,9 @@ class PredicateValidator:
 
     def __init__(self, config: PredicateConfig) -> None:
         self.config = config
-        self._tracker = Registry.discover().create(Kind.TRACKER, config.tracker, config.tracker_config)
+        registry = Registry.discover()
+        self._tracker = registry.create(Kind.TRACKER, config.tracker, config.tracker_config)
+        self._tracker_config = registry.get(Kind.TRACKER, config.tracker).config.model_validate(config.tracker_config)
 
     def validate(self, video: Video, task: TaskSpec, observation: Observation) -> Verdict:
         if task.success is None:
@@ -95,7 +98,8 @@ class PredicateValidator:
                 f"validator 'predicate': task '{task.name}' has no success predicate",
                 "give the task a `success:` predicate (docs/tasks.md), or use another validator",
             )
-        tracks = self._tracker.track(video, observation, task)
+        # through the memo: the pipeline's tracker stage asks again for the videos kept
+        tracks = trackmemo.track(self._tracker, self.config.tracker, self._tracker_config, video, observation, task)
         return self.judge(tracks, task, video.num_frames, video.fps, video=video, observation=observation)
 
     def judge(self, tracks: Mapping[str, ObjectTrack], task: TaskSpec, num_frames: int, fps: float,
