@@ -30,13 +30,15 @@ Per task it reports:
 The projection of a full ``caster bench`` (3 methods x 12 tasks, ``transfer`` and ``optimizer``
 blocks of ``pipelines/caster.yaml``): per task ``2 x (runs x (iterations x population +
 executions)) x s_per_row`` for the two searching methods, ``runs x executions x s_per_row`` for
-Retarget, plus ``--perception-s`` once per task (videos, validation, tracking; shared by the
-methods).
+Retarget, plus the task's perception once (videos, validation, tracking; shared by the
+methods): ``--perception-videos`` videos generated and validated with the pipeline's plugins,
+scaled to its ``num_videos``. ``--budget PxI`` projects another CEM budget.
 
 Prints readable lines, then as its last line one JSON object.
 
     .venv/bin/python benchmarks/task_rollout_cost.py [--tasks pour_cup,close_lid] [--rows 8]
         [--repeats 1] [--no-profile] [--no-physics] [--sleep on|off|pipeline] [--sim FIELD=VALUE]
+        [--perception-videos 2] [--budget 16x8]
 """
 
 from __future__ import annotations
@@ -75,6 +77,9 @@ def pipeline_settings(path: Path) -> dict[str, Any]:
     opt = stages["optimizer"]
     return {
         "simulator": sim,
+        "num_videos": int(data.get("num_videos", 20)),
+        "video_generator": stages["video_generator"],
+        "validator": stages["validator"],
         "transfer": TransferSpec.model_validate(data.get("transfer", {})),
         "population": int(opt["population"]),
         "iterations": int(opt["iterations"]),
@@ -190,6 +195,28 @@ def physics_split(simulator: Any, problem: TwinProblem, x: np.ndarray) -> dict[s
     }
 
 
+def measure_perception(registry: Registry, task: TaskSpec, settings: dict[str, Any], videos: int) -> float:
+    """Seconds per task of the pipeline's perception: ``videos`` videos generated (seeds 100..)
+    and validated with the pipeline's plugins, scaled to its ``num_videos``. The tracker stage
+    costs nothing more: it gets the validator's tracks of the kept videos (caster_core.trackmemo)."""
+    def plugin(kind: Kind, block: dict[str, Any]) -> Any:
+        return registry.create(kind, block["plugin"], {k: v for k, v in block.items() if k != "plugin"})
+
+    simulator = registry.create(Kind.SIMULATOR, "mujoco", settings["simulator"])
+    try:
+        simulator.load(task.scene)
+        observation = simulator.render(task.scene.cameras[0].name)
+    finally:
+        simulator.close()
+    generator = plugin(Kind.VIDEO_GENERATOR, settings["video_generator"])
+    validator = plugin(Kind.VALIDATOR, settings["validator"])
+    start = time.perf_counter()
+    for seed in range(100, 100 + videos):
+        video = generator.generate(task, observation, seed, task.clock.num_frames, task.clock.fps)
+        validator.validate(video, task, observation)
+    return (time.perf_counter() - start) / videos * settings["num_videos"]
+
+
 def measure_task(registry: Registry, suite: Any, name: str, settings: dict[str, Any], args: argparse.Namespace) -> dict[str, Any]:
     task = suite.load(name)
     q_ref, g_ref = (np.asarray(a, float) for a in suite.reference(name))
@@ -244,13 +271,20 @@ def main() -> None:
                         help="the simulator's sleep setting (default: as pipelines/caster.yaml)")
     parser.add_argument("--sim", action="append", default=[], metavar="FIELD=VALUE",
                         help="override a simulator config field (YAML value), e.g. --sim wall_clearance_m=0.0005")
-    parser.add_argument("--perception-s", type=float, default=55.0,
-                        help="seconds per task of videos, validation and tracking, shared by the methods")
+    parser.add_argument("--perception-videos", type=int, default=2,
+                        help="videos per task generated and validated to measure perception (scaled to the pipeline's "
+                             "num_videos); 0 = take --perception-s")
+    parser.add_argument("--perception-s", type=float, default=120.0,
+                        help="with --perception-videos 0: seconds per task of videos, validation and tracking")
+    parser.add_argument("--budget", default="", metavar="PxI",
+                        help="CEM population x iterations to project (default: the pipeline's), e.g. 16x8")
     parser.add_argument("--no-profile", dest="profile", action="store_false", help="skip the cProfile split")
     parser.add_argument("--no-physics", dest="physics", action="store_false", help="skip the MuJoCo timer split")
     args = parser.parse_args()
 
     settings = pipeline_settings(PIPELINE)
+    if args.budget:
+        settings["population"], settings["iterations"] = (int(v) for v in args.budget.lower().split("x"))
     if args.sleep != "pipeline":
         settings["simulator"] = {**settings["simulator"], "sleep": args.sleep == "on"}
     for item in args.sim:
@@ -266,10 +300,12 @@ def main() -> None:
     results = []
     for name in names:
         r = measure_task(registry, suite, name, settings, args)
-        r["bench_s"] = round((2 * per_search + per_replay) * r["s_per_row"] + args.perception_s, 1)
+        r["perception_s"] = round(measure_perception(registry, suite.load(name), settings, args.perception_videos)
+                                  if args.perception_videos > 0 else args.perception_s, 1)
+        r["bench_s"] = round((2 * per_search + per_replay) * r["s_per_row"] + r["perception_s"], 1)
         results.append(r)
         line = (f"{name:24s} {r['s_per_row']:8.4f} s/row (ik {r['ik_s_per_row']:.4f})  "
-                f"bench {r['bench_s'] / 60:7.1f} min")
+                f"perception {r['perception_s']:6.1f} s  bench {r['bench_s'] / 60:7.1f} min")
         if "split" in r:
             line += "  " + " ".join(f"{k}={v:.2f}" for k, v in r["split"].items() if k != "profiled_s")
         if "physics" in r:
@@ -288,7 +324,7 @@ def main() -> None:
         "rollouts_per_replay_method_and_task": per_replay,
         "tasks": results,
         "settings": {"rows": args.rows, "repeats": args.repeats, "simulator": settings["simulator"],
-                     "perception_s_per_task": args.perception_s, "population": settings["population"],
+                     "perception_videos": args.perception_videos, "population": settings["population"],
                      "iterations": settings["iterations"], "runs": transfer.runs, "executions": transfer.executions},
         "machine": {"cpus": os.cpu_count(), "processor": platform.processor() or platform.machine(),
                     "python": platform.python_version()},
