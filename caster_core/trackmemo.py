@@ -12,6 +12,7 @@ would compute.
 
 from __future__ import annotations
 
+import json
 import threading
 import weakref
 from collections import OrderedDict
@@ -35,8 +36,6 @@ _lock = threading.Lock()
 def _config_json(config: PluginConfig | Mapping[str, Any] | None) -> str:
     if isinstance(config, PluginConfig):
         return config.model_dump_json()
-    import json
-
     return json.dumps(dict(config or {}), sort_keys=True, default=str)
 
 
