@@ -10,8 +10,8 @@ measured alike: for each budget ``PxI`` the shipped method files are copied with
 continues an interrupted study).
 
 Per task, method and budget it reports the success rate over ``runs x executions``
-evaluation-world executions, the mean best cost of the runs (``best_cost`` of
-``optimizer/run_XXX.json``, the feature cost the CEM reached in the twin) and the optimizer
+evaluation-world executions, the mean best cost of the runs (``best_cost`` in each run's
+``optimizer/run_<index>.json``, the feature cost the CEM reached in the twin) and the optimizer
 stage's seconds. The last line is one JSON object: per method and budget the mean success over
 the tasks, the mean best cost, the candidates per run and the optimizer seconds in all.
 

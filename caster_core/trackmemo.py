@@ -12,7 +12,6 @@ would compute.
 
 from __future__ import annotations
 
-import json
 import threading
 import weakref
 from collections import OrderedDict
@@ -33,17 +32,11 @@ _memo: OrderedDict[_Key, tuple[weakref.ref[Video], weakref.ref[Observation], Map
 _lock = threading.Lock()
 
 
-def _config_json(config: PluginConfig | Mapping[str, Any] | None) -> str:
-    if isinstance(config, PluginConfig):
-        return config.model_dump_json()
-    return json.dumps(dict(config or {}), sort_keys=True, default=str)
-
-
-def track(tracker: Any, name: str, config: PluginConfig | Mapping[str, Any] | None, video: Video,
+def track(tracker: Any, name: str, config: PluginConfig, video: Video,
           observation: Observation, task: TaskSpec) -> Mapping[str, ObjectTrack]:
     """``tracker.track(video, observation, task)``, or the tracks an earlier call with the same
     plugin ``name``, validated ``config``, video, observation and task returned."""
-    key = (name, _config_json(config), id(video), id(observation), task.model_dump_json())
+    key = (name, config.model_dump_json(), id(video), id(observation), task.model_dump_json())
     with _lock:
         hit = _memo.get(key)
         if hit is not None and hit[0]() is video and hit[1]() is observation:
