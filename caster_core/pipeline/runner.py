@@ -22,7 +22,7 @@ from __future__ import annotations
 import platform
 import re
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -63,7 +63,7 @@ class RunResult:
     run_dir: Path
     task: TaskSpec
     observation: Observation
-    videos: dict[int, Video] = field(default_factory=dict)
+    videos: Mapping[int, Video] = field(default_factory=dict)  # read from the run directory on first access
     verdicts: dict[int, Verdict] = field(default_factory=dict)
     kept: list[int] = field(default_factory=list)
     tracks: dict[int, dict[str, ObjectTrack]] = field(default_factory=dict)
@@ -74,6 +74,37 @@ class RunResult:
 
 def seed_item(seed: int) -> Item:
     return f"seed_{seed:03d}"
+
+
+class LazyItems(Mapping[Item, Any]):
+    """A stage's items, each read back from the run directory on first access and kept.
+
+    A later stage whose own items are all cached never touches its inputs, so a run that
+    resumes from another's videos (the bench's second and third methods) does not decode them.
+    """
+
+    def __init__(self, items: Sequence[Item], load: Callable[[Item], Any]) -> None:
+        self._items = list(items)
+        self._load = load
+        self._loaded: dict[Item, Any] = {}
+
+    def __getitem__(self, item: Item) -> Any:
+        if item not in self._loaded:
+            if item not in self._items:
+                raise KeyError(item)
+            self._loaded[item] = self._load(item)
+        return self._loaded[item]
+
+    def __iter__(self) -> Iterator[Item]:
+        return iter(self._items)
+
+    def __len__(self) -> int:
+        return len(self._items)
+
+    def replace(self, loaded: Mapping[Item, Any]) -> None:
+        """Use ``loaded`` for its items (already read back)."""
+        assert set(loaded) <= set(self._items)
+        self._loaded.update(loaded)
 
 
 class _Run:
@@ -124,11 +155,13 @@ class _Run:
         key_inputs: Callable[[Item], Any],
         compute: Callable[[Any, Item], list[Path]],
         load: Callable[[Path, Item], Any],
-    ) -> dict[Item, Any]:
+        lazy: bool = False,
+    ) -> LazyItems:
         """Run ``compute(plugin, item)`` for every item not already done, then load every item.
 
         ``key_inputs(item)`` gives the content hashes the item depends on; ``compute`` writes
-        the item's files into the stage folder and returns them.
+        the item's files into the stage folder and returns them. ``lazy`` loads an item only
+        when it is first looked up (:class:`LazyItems`).
         """
         folder = self.run_dir / plan.key
         folder.mkdir(parents=True, exist_ok=True)
@@ -140,7 +173,7 @@ class _Run:
         self._write_manifest("running")
         start = time.perf_counter()
         cached = computed = 0
-        results: dict[Item, Any] = {}
+        results = LazyItems(items, lambda item: load(folder, item))
         with self.progress.track(f"{plan.key} ({name})", total=len(items)) as advance:
             for item in items:
                 key = content_hash(fingerprint, item, key_inputs(item))
@@ -158,7 +191,8 @@ class _Run:
                         raise error from exc
                     records.mark_done(item, key, files)
                     computed += 1
-                results[item] = load(folder, item)
+                if not lazy:
+                    results[item]  # read back now, within the stage's time
                 advance()
         duration = time.perf_counter() - start
         self.stage_stats[plan.key].update(status="finished", cached=cached, computed=computed, duration_s=round(duration, 3))
@@ -268,9 +302,9 @@ class _Run:
                 return files
 
             videos = self._stage(
-                video_plan, items, lambda item: (task_hash, observation_hash, clock), generate, artifacts.load_video
+                video_plan, items, lambda item: (task_hash, observation_hash, clock), generate, artifacts.load_video, lazy=True
             )
-            result.videos = {seed_of[i]: v for i, v in videos.items()}
+            result.videos = LazyItems([seed_of[i] for i in items], lambda seed: videos[seed_item(seed)])
             kept = list(items)
             inputs: dict[Item, Any] = {i: self._item_hashes(video_plan.key, i) for i in items}
 
@@ -302,7 +336,7 @@ class _Run:
                     depth = load_depth(folder / f"{item}.depth.npz")
                     return Video(frames=video.frames, fps=video.fps, depth=depth, provenance=video.provenance)
 
-                videos.update(self._stage(plan, without, lambda item: inputs[item], estimate, with_depth))
+                videos.replace(self._stage(plan, without, lambda item: inputs[item], estimate, with_depth))
                 for item in without:
                     inputs[item] = (inputs[item], self._item_hashes(plan.key, item))
 

@@ -119,6 +119,22 @@ def test_same_spec_same_artifacts_and_resume_computes_nothing(tmp_path, registry
     assert artifact_hashes(tmp_path / "a") == artifact_hashes(tmp_path / "b")
 
 
+def test_a_resumed_run_decodes_a_video_only_when_a_stage_needs_it(tmp_path, registry, monkeypatch):
+    from caster_core.pipeline import artifacts
+
+    resolved = load_pipeline(write_spec(tmp_path), registry)
+    run_pipeline(resolved, registry, tmp_path / "run")
+    decoded = []
+    real_load = artifacts.load_video
+    monkeypatch.setattr(artifacts, "load_video", lambda folder, stem: decoded.append(stem) or real_load(folder, stem))
+    again = run_pipeline(resolved, registry, tmp_path / "run", resume=True)
+    assert decoded == []  # every stage after the videos was cached
+    assert again.videos[0].num_frames == 24 and decoded == ["seed_000"]
+    (tmp_path / "run" / "tracker" / "seed_001.record.json").unlink()
+    run_pipeline(resolved, registry, tmp_path / "run", resume=True)
+    assert decoded[1:] == ["seed_001"]  # the tracker recomputes that one video, from its file
+
+
 def test_existing_run_directory_needs_resume(tmp_path, registry):
     resolved = load_pipeline(write_spec(tmp_path), registry)
     run_pipeline(resolved, registry, tmp_path / "run")
