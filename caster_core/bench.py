@@ -97,6 +97,7 @@ class MethodResult:
     shared_from: str | None = None
     error: str | None = None
     failures: dict[str, int] | None = None
+    stage_s: dict[str, float] | None = None  # seconds per pipeline stage, from the run's summary.json
 
     def to_dict(self) -> dict[str, Any]:
         s = self.summary
@@ -105,7 +106,7 @@ class MethodResult:
             "num_executions": s.num_executions, "num_without_trajectory": s.num_without_trajectory,
             "duration_s": round(self.duration_s, 3), "status": self.status, "videos": self.videos,
             "valid_videos": self.valid_videos, "videos_shared_from": self.shared_from, "error": self.error,
-            "failures": self.failures, "run_dir": str(self.run_dir),
+            "failures": self.failures, "stage_s": self.stage_s, "run_dir": str(self.run_dir),
         }
 
 
@@ -422,15 +423,17 @@ def run_bench(
                 if source is not None:
                     _check_reused(run_dir, copied, task, method, source)
                 duration = time.perf_counter() - start
+            stage_s = None
             if summary is not None:
                 result = _summary_of(summary["transfer"], task)
                 failures = summary["transfer"].get("failures")
+                stage_s = {k: float(v.get("duration_s") or 0.0) for k, v in (summary.get("stages") or {}).items()}
             else:
                 result = summarize([RunOutcome(None, f"the run failed: {error}")] * resolved.spec.transfer.runs, task)
                 failures = {"no_trajectory": resolved.spec.transfer.runs}
             videos, valid = _video_counts(run_dir, resolved)
             cells[(task, method)] = MethodResult(task, method, run_dir, result, duration, status, videos, valid, source, error,
-                                                 failures)
+                                                 failures, stage_s)
             log.info("bench run finished", task=task, method=method, run=number, status=status,
                      success=f"{100 * result.mean:.1f} ± {100 * result.standard_error:.1f} %",
                      valid_videos=f"{valid}/{videos}", duration_s=round(duration, 3))
@@ -452,6 +455,24 @@ def _csv(rows: Sequence[Sequence[Any]]) -> str:
     buffer = io.StringIO()
     csv.writer(buffer, lineterminator="\n").writerows(rows)
     return buffer.getvalue()
+
+
+def _time_table(bench: BenchResult) -> list[str]:
+    """results.md's time section: minutes per task and method, and per stage over the methods."""
+    stages = [k for k in ("video_generator", "validator", "depth_estimator", "tracker", "feature_extractor", "optimizer")
+              if any((c.stage_s or {}).get(k) for c in bench.cells.values())]
+    total = sum(c.duration_s for c in bench.cells.values())
+    lines = [f"Time: {total / 60:.1f} min in all. Each run's own time; a run read back with --resume counts the "
+             "time of the run that made it, so a bench run in pieces sums them. The stage columns add up the "
+             "methods' stages (a stage a method took from the first method's run costs it nothing).", "",
+             "| task | " + " | ".join(bench.methods) + " | " + " | ".join(stages) + " |",
+             "|" + "---|" * (1 + len(bench.methods) + len(stages))]
+    for task in (*bench.tasks, None):
+        cells = [c for c in bench.cells.values() if task is None or c.task == task]
+        per_method = [sum(c.duration_s for c in cells if c.method == m) for m in bench.methods]
+        per_stage = [sum((c.stage_s or {}).get(k, 0.0) for c in cells) for k in stages]
+        lines.append(f"| {task or 'all'} | " + " | ".join(f"{s / 60:.1f}" for s in per_method + per_stage) + " |")
+    return lines
 
 
 def write_results(bench: BenchResult) -> list[Path]:
@@ -494,6 +515,7 @@ def write_results(bench: BenchResult) -> list[Path]:
                   "| method | success | " + " | ".join(stages) + " |", "|" + "---|" * (len(stages) + 2)]
         lines += [f"| {m} | {pooled[m]['success']} | " + " | ".join(str(pooled[m][c]) for c in stages) + " |"
                   for m in bench.methods]
+    lines += ["", *_time_table(bench)]
     failed = [c for c in bench.cells.values() if c.status == "failed"]
     if failed:
         lines += ["", "Failed runs (every run counted as a run without trajectory):", ""]

@@ -97,6 +97,13 @@ def test_results_files_agree_with_the_run_directories(bench: BenchResult) -> Non
     assert table.splitlines()[4] == "| task | retarget | mimic | caster |"
     assert "Executions by the stage they failed at" in table
     assert any(line.startswith("| overall |") for line in table.splitlines())
+    total_min = sum(results["results"][TASK][m]["duration_s"] for m in METHODS) / 60
+    assert f"Time: {total_min:.1f} min in all." in table
+    stage_s = {m: results["results"][TASK][m]["stage_s"] for m in METHODS}
+    assert stage_s["retarget"]["video_generator"] > 0 and stage_s["caster"]["optimizer"] > 0
+    assert stage_s["caster"] == {k: v["duration_s"] for k, v in read_json(out / TASK / "caster" / "summary.json")["stages"].items()}
+    time_rows = [line for line in table.splitlines() if line.startswith(f"| {TASK} |") or line.startswith("| all |")]
+    assert len(time_rows) == 3  # the success row, the task's time row and the total
 
 
 def test_every_method_sees_the_same_videos(bench: BenchResult) -> None:
