@@ -404,20 +404,22 @@ def line_chart(
     size: tuple[int, int] = (800, 450),
     bands: Mapping[str, tuple[ArrayLike, ArrayLike, ArrayLike]] | None = None,
     log_y: bool = False,
+    y_include: Sequence[float] = (),
 ) -> Image:
     """A line chart, ``uint8 (H, W, 3)`` RGB with ``(W, H) = size``.
 
     ``series`` is a list of ``(name, x (N,), y (N,))`` (or a mapping name -> ``(x, y)``); each
     gets the next :data:`PALETTE` colour and a legend row. NaN (and, with ``log_y``, values
     <= 0) leave gaps. ``bands`` maps a series name to ``(x (N,), low (N,), high (N,))``, shaded
-    under that series' line in its colour. Raises :class:`BadInputError` on mismatched lengths.
+    under that series' line in its colour. ``y_include``: values the linear y axis must span (for
+    example ``(0, 1)`` for a rate). Raises :class:`BadInputError` on mismatched lengths.
     """
     entries = _series(series)
     band = _bands(bands, [name for name, _, _ in entries])
     lines = tuple(_Line(name, x, y, PALETTE[i % len(PALETTE)], band.get(name)) for i, (name, x, y) in enumerate(entries))
     xs = _linear_scale([ln.x for ln in lines] + [b[0] for b in band.values()])
     y_values = [ln.y for ln in lines] + [v for b in band.values() for v in b[1:]]
-    ys = _log_scale(y_values) if log_y else _linear_scale(y_values)
+    ys = _log_scale(y_values) if log_y else _linear_scale(y_values, include=y_include)
     return _figure(size, [_Panel(lines, xs, ys, title, x_label, y_label)], [1.0])
 
 

@@ -148,3 +148,11 @@ def test_bad_input_raises_clear_errors():
         bar_chart(["t1", "t2"], ["a", "b", "c"], np.zeros((3, 2)), title="t", y_label="y")
     with pytest.raises(BadInputError, match="errors must be"):
         bar_chart(["t1"], ["a"], [[0.5]], [[0.1, 0.2]], title="t", y_label="y")
+
+
+def test_y_include_widens_the_axis_to_span_those_values():
+    x = np.arange(10.0)
+    flat = line_chart([("rate", x, np.full(10, 0.9))], **LABELS)
+    spanned = line_chart([("rate", x, np.full(10, 0.9))], y_include=(0.0, 1.0), **LABELS)
+    row = lambda img: np.median(np.nonzero(colour_mask(img, PALETTE[0]))[0])  # noqa: E731
+    assert row(spanned) < row(flat) - 50  # 0.9 of 0..1 sits near the top, not mid-axis
