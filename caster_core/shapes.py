@@ -15,6 +15,7 @@ Pinocchio's collision library) that the scene checks use.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -213,13 +214,17 @@ def object_aabb(obj: ObjectSpec, X_WO: F | None = None, base_dir: Path | None = 
 
 @dataclass(frozen=True, eq=False)
 class PlacedPart:
-    """A part at its pose in ``W``, ready for distance queries."""
+    """A part at its pose in ``W``, ready for distance queries (its collision geometry is
+    built on the first query that gets past the boxes)."""
 
     part: GeomPart
     X_WP: F
     lower: F
     upper: F
-    geometry: Any = field(repr=False)
+
+    @functools.cached_property
+    def geometry(self) -> Any:
+        return _coal_geometry(self.part)
 
     def transform(self) -> Any:
         import coal
@@ -252,7 +257,7 @@ def place_parts(parts: tuple[GeomPart, ...] | list[GeomPart], X_WO: F) -> list[P
     for part in parts:
         X_WP = np.asarray(X_WO, float) @ pose_to_matrix(np.asarray(part.X_OP, float))
         lower, upper = part_aabb(part, X_WO)
-        placed.append(PlacedPart(part, X_WP, lower, upper, _coal_geometry(part)))
+        placed.append(PlacedPart(part, X_WP, lower, upper))
     return placed
 
 
@@ -272,12 +277,15 @@ def signed_distance(a: PlacedPart, b: PlacedPart) -> float:
 def penetration_depth(a: list[PlacedPart], b: list[PlacedPart], margin: float = 0.0) -> float:
     """The deepest interpenetration (m) of any part of ``a`` with any part of ``b``; 0 when
     no two parts overlap. Part pairs whose boxes are ``margin`` apart are skipped."""
+    if not a or not b:
+        return 0.0
+    lower_a, upper_a = np.array([p.lower for p in a]), np.array([p.upper for p in a])
+    lower_b, upper_b = np.array([p.lower for p in b]), np.array([p.upper for p in b])
+    apart = (np.any(lower_a[:, None] > upper_b[None] + margin, axis=2)
+             | np.any(lower_b[None] > upper_a[:, None] + margin, axis=2))
     deepest = 0.0
-    for pa in a:
-        for pb in b:
-            if np.any(pa.lower > pb.upper + margin) or np.any(pb.lower > pa.upper + margin):
-                continue
-            deepest = max(deepest, -signed_distance(pa, pb))
+    for i, j in zip(*np.nonzero(~apart), strict=True):
+        deepest = max(deepest, -signed_distance(a[i], b[j]))
     return deepest
 
 
