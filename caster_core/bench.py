@@ -515,6 +515,12 @@ def write_results(bench: BenchResult) -> list[Path]:
                   "| method | success | " + " | ".join(stages) + " |", "|" + "---|" * (len(stages) + 2)]
         lines += [f"| {m} | {pooled[m]['success']} | " + " | ".join(str(pooled[m][c]) for c in stages) + " |"
                   for m in bench.methods]
+        lines += ["", "The same per task:", "", "| task | method | success | " + " | ".join(stages) + " |",
+                  "|" + "---|" * (len(stages) + 3)]
+        for task in bench.tasks:
+            for m in bench.methods:
+                counts = Counter(bench.cell(task, m).failures or {})
+                lines.append(f"| {task} | {m} | {counts['success']} | " + " | ".join(str(counts[c]) for c in stages) + " |")
     lines += ["", *_time_table(bench)]
     failed = [c for c in bench.cells.values() if c.status == "failed"]
     if failed:

@@ -102,8 +102,11 @@ def test_results_files_agree_with_the_run_directories(bench: BenchResult) -> Non
     stage_s = {m: results["results"][TASK][m]["stage_s"] for m in METHODS}
     assert stage_s["retarget"]["video_generator"] > 0 and stage_s["caster"]["optimizer"] > 0
     assert stage_s["caster"] == {k: v["duration_s"] for k, v in read_json(out / TASK / "caster" / "summary.json")["stages"].items()}
-    time_rows = [line for line in table.splitlines() if line.startswith(f"| {TASK} |") or line.startswith("| all |")]
-    assert len(time_rows) == 3  # the success row, the task's time row and the total
+    time_section = table[table.index("Time: "):].splitlines()
+    assert sum(line.startswith(f"| {TASK} |") or line.startswith("| all |") for line in time_section) == 2
+    for method in METHODS:  # executions by failure stage, per task
+        failures = results["results"][TASK][method]["failures"]
+        assert any(line.startswith(f"| {TASK} | {method} | {failures['success']} |") for line in table.splitlines())
 
 
 def test_every_method_sees_the_same_videos(bench: BenchResult) -> None:
