@@ -42,6 +42,11 @@ DIMENSIONS = ("x", "y", "z", "rotation")
 
 
 def _frozen(array: Any, dtype: Any | None = None) -> NDArray[Any]:
+    """A read-only copy of ``array``; an array that is already read-only and owns its memory
+    (a producer handing over frames it will not touch again) is taken as it is."""
+    if (isinstance(array, np.ndarray) and not array.flags.writeable and array.flags.owndata
+            and (dtype is None or array.dtype == np.dtype(dtype))):
+        return array
     out = np.array(array, dtype=dtype, copy=True)
     out.setflags(write=False)
     return out

@@ -28,6 +28,21 @@ def test_video_checks_shapes_and_freezes_arrays():
         Video(frames=frames, fps=0.0)
 
 
+def test_video_copies_what_its_maker_may_still_change_and_takes_what_was_handed_over():
+    frames = np.zeros((5, 4, 6, 3), dtype=np.uint8)
+    copied = Video(frames=frames, fps=10.0)
+    frames[0] = 7  # the maker's array is still writable: the video kept its own copy
+    assert not np.shares_memory(copied.frames, frames) and copied.frames.max() == 0
+    view = frames[:, ::-1]
+    view.setflags(write=False)  # read-only, but a view of memory the maker can still write
+    assert not np.shares_memory(Video(frames=view, fps=10.0).frames, frames)
+    frames.setflags(write=False)  # handed over: read-only and owning its memory
+    assert Video(frames=frames, fps=10.0).frames is frames
+    depth = np.ones((5, 4, 6), dtype=np.float64)
+    depth.setflags(write=False)
+    assert Video(frames=frames, fps=10.0, depth=depth).depth.dtype == np.float32  # another dtype is still converted
+
+
 def test_track_requires_unit_quaternions():
     poses = np.tile([0, 0, 0, 1.0, 0, 0, 0], (3, 1))
     ObjectTrack(poses_W=poses, visibility=np.ones(3, bool), confidence=np.ones(3))

@@ -98,6 +98,9 @@ def load_video(folder: Path, stem: str) -> Video:
     frames, _ = read_video(folder / f"{stem}.mp4")
     depth_path = folder / f"{stem}.depth.npz"
     depth = load_depth(depth_path) if depth_path.is_file() else None
+    for array in (frames, depth):  # freshly read: the Video takes them without a copy
+        if array is not None:
+            array.setflags(write=False)
     return Video(frames=frames, fps=meta["fps"], depth=depth, provenance=meta["provenance"])
 
 

@@ -138,6 +138,9 @@ class ScriptedVideoGenerator:
             "num_frames": int(num_frames),
             "fps": float(fps),
         }
+        for array in (frames, depth):  # handed over: the Video takes them without a copy
+            if array is not None:
+                array.setflags(write=False)
         video = Video(frames=frames, fps=float(fps), depth=depth, provenance=json.loads(json.dumps(provenance)))
         flags = dict(script.flags)
         truth = GroundTruth(
