@@ -13,4 +13,4 @@ stages:
   validator: {plugin: predicate}
   tracker: {plugin: rigid_flow}
   feature_extractor: {plugin: caster}
-  optimizer: {plugin: cem, population: 32, iterations: 8, init_std: 0.03}   # a local search around the video seed
+  optimizer: {plugin: cem, population: 16, iterations: 4, init_std: 0.03}   # a local search around the video seed; the budget: docs/bench.md, "Choosing the CEM budget"
