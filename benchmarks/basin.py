@@ -21,7 +21,7 @@ second moment ``sigma^2``, ``P[seeded in basin] >= 1 - sigma^2 / rho^2``. This b
 4. The x axis is the *measured* feature error: the reference's RMS distance (m, weighted by the
    reference's own weights) from the reference fitted on the unperturbed tracks. ``rho``: where a
    non-increasing fit of success versus that error (all kinds pooled) falls to half its value at
-   zero error.
+   zero error; ``rho_m_by_kind`` the same per kind (with the unperturbed cell).
 
 With ``--bench DIR`` (a finished ``caster bench`` folder) every bench run's feature error is
 measured the same way against its videos' error-free motion (``nominal_poses`` of the truth
@@ -333,9 +333,18 @@ def bench_errors(method: Method, run_dir: Path) -> list[dict[str, Any]]:
 
 def summarize(cells: Mapping[str, Any], bench: Sequence[Mapping[str, Any]] | None) -> dict[str, Any]:
     """rho from the sweep's runs; with ``bench``, sigma, the bound and the bench's success."""
-    runs = [x for cell in cells.values() for x in cell["runs"]]
-    rho = estimate_rho([x["feature_error_m"] for x in runs], [x["success_rate"] for x in runs], [x["executions"] or 1 for x in runs])
-    out: dict[str, Any] = {"rho_m": rho, "success_at_zero": cells["none_0mm"]["success"] if "none_0mm" in cells else None}
+    def rho_of(chosen: list[Mapping[str, Any]]) -> float | None:
+        runs = [x for cell in chosen for x in cell["runs"]]
+        return estimate_rho([x["feature_error_m"] for x in runs], [x["success_rate"] for x in runs],
+                            [x["executions"] or 1 for x in runs])
+
+    rho = rho_of(list(cells.values()))
+    kinds = sorted({c["kind"] for c in cells.values()} - {"none"})
+    out: dict[str, Any] = {
+        "rho_m": rho, "success_at_zero": cells["none_0mm"]["success"] if "none_0mm" in cells else None,
+        # the kinds apart: a time warp that keeps the goal costs less than an offset of the same size
+        "rho_m_by_kind": {k: rho_of([c for c in cells.values() if c["kind"] in (k, "none")]) for k in kinds},
+    }
     if bench:
         sigma2 = float(np.mean([x["feature_error_m"] ** 2 for x in bench]))
         out.update(sigma_m=float(np.sqrt(sigma2)),
