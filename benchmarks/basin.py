@@ -18,15 +18,20 @@ second moment ``sigma^2``, ``P[seeded in basin] >= 1 - sigma^2 / rho^2``. This b
 3. The method runs on the perturbed tracks as its pipeline would: Mimic fits its reference on
    run ``r``'s video alone, CASTER on all the videos; run ``r`` is seeded from video ``r``; the
    CEM budget, transfer settings and evaluation worlds are the method file's.
-4. The x axis is the *measured* feature error: the reference's RMS distance (m, weighted by the
-   reference's own weights) from the reference fitted on the unperturbed tracks. ``rho``: where a
-   non-increasing fit of success versus that error (all kinds pooled) falls to half its value at
-   zero error; ``rho_m_by_kind`` the same per kind (with the unperturbed cell).
+4. The x axis is the *measured* feature error of the video a run is seeded from
+   (``seed_error_m``): the method's features of that one video against the same on its
+   unperturbed tracks, RMS over frames (m). The run's seed comes from that video, and the CEM is
+   a local search around it, so this is what puts a run in the basin or not. Each run also
+   records ``reference_error_m``, the error of the reference its cost is scored against
+   (weighted by the reference's own weights): the same for Mimic; for CASTER the aggregate's,
+   which is small where the videos disagree because those frames weigh little. ``rho``: where
+   a non-increasing fit of success versus the seed error (all kinds pooled) falls to half its
+   value at zero error; ``rho_m_by_kind`` the same per kind (with the unperturbed cell).
 
-With ``--bench DIR`` (a finished ``caster bench`` folder) every bench run's feature error is
-measured the same way against its videos' error-free motion (``nominal_poses`` of the truth
-sidecars: video error and tracking error together; a CASTER run's is its aggregated reference's)
-and placed on the same figure, with ``sigma``, the bound and the bench's success.
+With ``--bench DIR`` (a finished ``caster bench`` folder) every bench run's seed and reference
+errors are measured the same way against its videos' error-free motion (``nominal_poses`` of
+the truth sidecars: video error and tracking error together) and placed on the same figure,
+with ``sigma`` (of the seed errors), the bound and the bench's success.
 
 Writes ``OUT/<task>/basin.json`` and ``basin.png`` (cached; ``--resume`` keeps finished runs),
 prints a table, and as its last line one JSON object.
@@ -264,10 +269,10 @@ def run_cell(method: Method, tracks: Sequence[Tracks], truths: Sequence[Tracks],
     folder.mkdir(parents=True, exist_ok=True)
     task, spec = method.task, method.resolved.spec
     extractor = method.create("feature_extractor")
+    references = [method.fit(extractor, [t]) for t in tracks]
+    seed_errors = [feature_error_m(ref, method.fit(extractor, [truth])) for ref, truth in zip(references, truths, strict=True)]
     if method.single_video:
-        references = [method.fit(extractor, [t]) for t in tracks]
-        errors = [feature_error_m(ref, method.fit(extractor, [truth])) for ref, truth in zip(references, truths, strict=True)]
-        shared = references[0]  # unused: each run fits its own
+        shared, errors = references[0], seed_errors  # each run fits its own reference: its seed's video
     else:
         shared = method.fit(extractor, tracks)
         errors = [feature_error_m(shared, method.fit(extractor, truths))] * len(tracks)
@@ -288,11 +293,12 @@ def run_cell(method: Method, tracks: Sequence[Tracks], truths: Sequence[Tracks],
     runs = []
     for r, error in enumerate(errors):
         record = read_json(folder / f"{tr.run_item(r)}.json")
-        runs.append({"run": r, "feature_error_m": error, "success_rate": float(record["success_rate"]),
+        runs.append({"run": r, "seed_error_m": seed_errors[r], "reference_error_m": error,
+                     "success_rate": float(record["success_rate"]),
                      "executions": len(record["executions"]), "status": record["status"],
                      "failures": [x["failure"] for x in record["executions"]]})
     return {"runs": runs, "success": float(np.mean([x["success_rate"] for x in runs])),
-            "feature_error_m": float(np.mean(errors))}
+            "seed_error_m": float(np.mean(seed_errors)), "reference_error_m": float(np.mean(errors))}
 
 
 def bench_errors(method: Method, run_dir: Path) -> list[dict[str, Any]]:
@@ -311,6 +317,8 @@ def bench_errors(method: Method, run_dir: Path) -> list[dict[str, Any]]:
         return truth_tracks(truth.nominal_poses, truth.object_names)
 
     records = [read_json(p) for p in sorted((run_dir / "optimizer").glob("run_[0-9][0-9][0-9].json"))]
+    from caster_core.pipeline.artifacts import load_tracks
+
     shared = None
     if not method.single_video:
         kept = read_json(run_dir / "summary.json")["kept"]
@@ -321,12 +329,13 @@ def bench_errors(method: Method, run_dir: Path) -> list[dict[str, Any]]:
         video = record.get("video_seed")
         if video is None:
             continue
+        truth = method.fit(extractor, [nominal(video)])
+        seed = feature_error_m(method.fit(extractor, [load_tracks(run_dir / "tracker", f"seed_{video:03d}")]), truth)
         if shared is None:
-            reference = load_reference(run_dir / "optimizer", f"run_{record['run']:03d}.reference")
-            error = feature_error_m(reference, method.fit(extractor, [nominal(video)]))
+            error = feature_error_m(load_reference(run_dir / "optimizer", f"run_{record['run']:03d}.reference"), truth)
         else:
             error = shared
-        out.append({"run": record["run"], "video_seed": video, "feature_error_m": error,
+        out.append({"run": record["run"], "video_seed": video, "seed_error_m": seed, "reference_error_m": error,
                     "success_rate": float(record.get("success_rate", 0.0))})
     return out
 
@@ -335,7 +344,7 @@ def summarize(cells: Mapping[str, Any], bench: Sequence[Mapping[str, Any]] | Non
     """rho from the sweep's runs; with ``bench``, sigma, the bound and the bench's success."""
     def rho_of(chosen: list[Mapping[str, Any]]) -> float | None:
         runs = [x for cell in chosen for x in cell["runs"]]
-        return estimate_rho([x["feature_error_m"] for x in runs], [x["success_rate"] for x in runs],
+        return estimate_rho([x["seed_error_m"] for x in runs], [x["success_rate"] for x in runs],
                             [x["executions"] or 1 for x in runs])
 
     rho = rho_of(list(cells.values()))
@@ -346,10 +355,10 @@ def summarize(cells: Mapping[str, Any], bench: Sequence[Mapping[str, Any]] | Non
         "rho_m_by_kind": {k: rho_of([c for c in cells.values() if c["kind"] in (k, "none")]) for k in kinds},
     }
     if bench:
-        sigma2 = float(np.mean([x["feature_error_m"] ** 2 for x in bench]))
+        sigma2 = float(np.mean([x["seed_error_m"] ** 2 for x in bench]))
         out.update(sigma_m=float(np.sqrt(sigma2)),
                    bound=(max(0.0, 1 - sigma2 / rho**2) if rho else None),
-                   share_within_rho=(float(np.mean([x["feature_error_m"] <= rho for x in bench])) if rho else None),
+                   share_within_rho=(float(np.mean([x["seed_error_m"] <= rho for x in bench])) if rho else None),
                    bench_success=float(np.mean([x["success_rate"] for x in bench])), bench_runs=len(bench))
     return out
 
@@ -360,21 +369,21 @@ def figure(task: str, results: Mapping[str, Any], path: Path) -> None:
     from caster_core import plots
 
     series = []
-    top = max([c["feature_error_m"] for r in results.values() for c in r["cells"].values()]
-              + [x["feature_error_m"] for r in results.values() for x in r.get("bench") or []] + [0.01])
+    top = max([c["seed_error_m"] for r in results.values() for c in r["cells"].values()]
+              + [x["seed_error_m"] for r in results.values() for x in r.get("bench") or []] + [0.01])
     for name, result in results.items():
-        cells = sorted(result["cells"].values(), key=lambda c: c["feature_error_m"])
-        series.append((f"{name}: sweep success", [100 * c["feature_error_m"] for c in cells], [c["success"] for c in cells]))
+        cells = sorted(result["cells"].values(), key=lambda c: c["seed_error_m"])
+        series.append((f"{name}: sweep success", [100 * c["seed_error_m"] for c in cells], [c["success"] for c in cells]))
         rho = result["summary"]["rho_m"]
         if rho is not None:
             series.append((f"{name}: rho = {100 * rho:.1f} cm", [100 * rho, 100 * rho], [0.0, 1.0]))
         bench = result.get("bench")
         if bench:
             edges = np.linspace(0, top, 11)
-            counts, _ = np.histogram([x["feature_error_m"] for x in bench], bins=edges)
+            counts, _ = np.histogram([x["seed_error_m"] for x in bench], bins=edges)
             centres = 100 * 0.5 * (edges[1:] + edges[:-1])
             series.append((f"{name}: bench runs per bin (share)", centres, counts / max(1, len(bench))))
-    image = plots.line_chart(series, title=f"{task}: success versus feature error", x_label="feature error (cm)",
+    image = plots.line_chart(series, title=f"{task}: success versus the seed video's feature error", x_label="feature error (cm)",
                              y_label="success / share", size=(1000, 560), y_include=(0.0, 1.0))
     plots.save_png(path, image)
 
@@ -429,7 +438,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                                          np.random.default_rng([KINDS.index(kind) + 1 if kind in KINDS else 0, round(1e6 * error), s]),
                                          MOVE_THRESHOLD_M) for t, s in zip(truths, seeds, strict=True)]
                 cells[key] = {"kind": kind, "injected_m": error, **run_cell(method, tracks, truths, folder / name / key, args.resume)}
-                print(f"{task:22s} {name:8s} {key:14s} error {100 * cells[key]['feature_error_m']:6.2f} cm  "
+                print(f"{task:22s} {name:8s} {key:14s} seed error {100 * cells[key]['seed_error_m']:6.2f} cm  "
+                      f"reference error {100 * cells[key]['reference_error_m']:6.2f} cm  "
                       f"success {100 * cells[key]['success']:5.1f} %", flush=True)
             bench = bench_errors(method, args.bench / task / name) if args.bench is not None else None
             results[name] = {"cells": cells, "bench": bench, "summary": summarize(cells, bench)}

@@ -89,12 +89,12 @@ def test_bad_arguments_are_one_line_errors(tmp_path: Path) -> None:
 
 def test_summary_gives_rho_pooled_and_per_kind() -> None:
     def cell(kind: str, error: float, success: float) -> dict:
-        return {"kind": kind, "success": success, "feature_error_m": error,
-                "runs": [{"feature_error_m": error, "success_rate": success, "executions": 3}]}
+        return {"kind": kind, "success": success, "seed_error_m": error,
+                "runs": [{"seed_error_m": error, "success_rate": success, "executions": 3}]}
 
     cells = {"none_0mm": cell("none", 0.0, 1.0), "offset_40mm": cell("offset", 0.04, 1.0), "offset_80mm": cell("offset", 0.08, 0.0),
              "warp_80mm": cell("warp", 0.08, 1.0), "warp_160mm": cell("warp", 0.16, 1.0)}
-    summary = basin.summarize(cells, [{"feature_error_m": 0.03, "success_rate": 1.0}, {"feature_error_m": 0.05, "success_rate": 0.0}])
+    summary = basin.summarize(cells, [{"seed_error_m": 0.03, "success_rate": 1.0}, {"seed_error_m": 0.05, "success_rate": 0.0}])
     assert summary["rho_m_by_kind"]["offset"] == pytest.approx(0.06)
     assert summary["rho_m_by_kind"]["warp"] is None  # success never halves under a warp
     assert summary["sigma_m"] == pytest.approx(np.sqrt((0.03**2 + 0.05**2) / 2))
