@@ -364,25 +364,24 @@ def summarize(cells: Mapping[str, Any], bench: Sequence[Mapping[str, Any]] | Non
 
 
 def figure(task: str, results: Mapping[str, Any], path: Path) -> None:
-    """Success versus measured feature error per method: the sweep's cells, rho, and the share of
-    bench runs per error bin."""
+    """Success versus the seed video's measured feature error, one line per method and kind, and
+    the share of the bench's runs per error bin."""
     from caster_core import plots
 
     series = []
     top = max([c["seed_error_m"] for r in results.values() for c in r["cells"].values()]
               + [x["seed_error_m"] for r in results.values() for x in r.get("bench") or []] + [0.01])
     for name, result in results.items():
-        cells = sorted(result["cells"].values(), key=lambda c: c["seed_error_m"])
-        series.append((f"{name}: sweep success", [100 * c["seed_error_m"] for c in cells], [c["success"] for c in cells]))
-        rho = result["summary"]["rho_m"]
-        if rho is not None:
-            series.append((f"{name}: rho = {100 * rho:.1f} cm", [100 * rho, 100 * rho], [0.0, 1.0]))
+        zero = [c for c in result["cells"].values() if c["kind"] == "none"]
+        for kind in sorted({c["kind"] for c in result["cells"].values()} - {"none"}):
+            cells = sorted(zero + [c for c in result["cells"].values() if c["kind"] == kind], key=lambda c: c["seed_error_m"])
+            series.append((f"{name} {kind}", [100 * c["seed_error_m"] for c in cells], [c["success"] for c in cells]))
         bench = result.get("bench")
         if bench:
             edges = np.linspace(0, top, 11)
             counts, _ = np.histogram([x["seed_error_m"] for x in bench], bins=edges)
             centres = 100 * 0.5 * (edges[1:] + edges[:-1])
-            series.append((f"{name}: bench runs per bin (share)", centres, counts / max(1, len(bench))))
+            series.append((f"{name} bench runs", centres, counts / max(1, len(bench))))
     image = plots.line_chart(series, title=f"{task}: success versus the seed video's feature error", x_label="feature error (cm)",
                              y_label="success / share", size=(1000, 560), y_include=(0.0, 1.0))
     plots.save_png(path, image)
