@@ -264,10 +264,17 @@ def run_cell(method: Method, tracks: Sequence[Tracks], truths: Sequence[Tracks],
     """Every run of ``method`` on the perturbed ``tracks`` (one per video); per run its success
     rate and the measured feature error against the unperturbed ``truths``."""
     from caster_core.pipeline import transfer as tr
-    from caster_core.pipeline.rundir import read_json
+    from caster_core.pipeline.rundir import content_hash, read_json
 
     folder.mkdir(parents=True, exist_ok=True)
     task, spec = method.task, method.resolved.spec
+    # what the cached runs were made from: a --resume with other tracks or settings starts afresh
+    key = content_hash(method.resolved.to_data(), [{n: t.poses_W.tolist() for n, t in v.items()} for v in tracks])
+    key_file = folder / "cell.key"
+    if not (resume and key_file.is_file() and key_file.read_text() == key):
+        for old in folder.glob("run_*"):
+            old.unlink()
+        key_file.write_text(key)
     extractor = method.create("feature_extractor")
     references = [method.fit(extractor, [t]) for t in tracks]
     seed_errors = [feature_error_m(ref, method.fit(extractor, [truth])) for ref, truth in zip(references, truths, strict=True)]

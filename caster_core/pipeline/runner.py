@@ -85,12 +85,13 @@ class LazyItems(Mapping[Item, Any]):
 
     def __init__(self, items: Sequence[Item], load: Callable[[Item], Any]) -> None:
         self._items = list(items)
+        self._known = set(self._items)
         self._load = load
         self._loaded: dict[Item, Any] = {}
 
     def __getitem__(self, item: Item) -> Any:
         if item not in self._loaded:
-            if item not in self._items:
+            if item not in self._known:
                 raise KeyError(item)
             self._loaded[item] = self._load(item)
         return self._loaded[item]
@@ -103,7 +104,7 @@ class LazyItems(Mapping[Item, Any]):
 
     def replace(self, loaded: Mapping[Item, Any]) -> None:
         """Use ``loaded`` for its items (already read back)."""
-        assert set(loaded) <= set(self._items)
+        assert set(loaded) <= self._known
         self._loaded.update(loaded)
 
 
