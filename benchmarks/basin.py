@@ -33,7 +33,8 @@ errors are measured the same way against its videos' error-free motion (``nomina
 the truth sidecars: video error and tracking error together) and placed on the same figure,
 with ``sigma`` (of the seed errors), the bound and the bench's success.
 
-Writes ``OUT/<task>/basin.json`` and ``basin.png`` (cached; ``--resume`` keeps finished runs),
+Writes ``OUT/<task>/basin.json`` and ``basin.png`` (``--resume`` keeps a cell's finished runs
+when its ``cell.key``, a hash of the method spec and the cell's tracks, still matches),
 prints a table, and as its last line one JSON object.
 
     MUJOCO_GL=egl .venv/bin/python benchmarks/basin.py --tasks banana_in_pan [--methods mimic,caster]
