@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import csv
 import difflib
+import gc
 import io
 import json
 import math
@@ -35,6 +36,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from caster_core import logs
 from caster_core.errors import BadInputError, CasterError, StageError, UnknownPluginError
 from caster_core.evaluation import RunOutcome, Summary, TaskAggregate, summarize, summarize_tasks
 from caster_core.failures import CATEGORIES
@@ -121,6 +123,8 @@ class BenchResult:
     quick: bool
     cells: dict[tuple[str, str], MethodResult]
     overall: dict[str, TaskAggregate]
+    wall_s: float = 0.0  # this invocation's wall-clock time (runs read back cost it nothing)
+    jobs: int = 1  # tasks run at once
     files: tuple[Path, ...] = ()
 
     def cell(self, task: str, method: str) -> MethodResult:
@@ -129,7 +133,7 @@ class BenchResult:
     def to_dict(self) -> dict[str, Any]:
         return {
             "format": 1, "tasks": list(self.tasks), "methods": list(self.methods), "profile": self.profile,
-            "quick": self.quick,
+            "quick": self.quick, "wall_s": round(self.wall_s, 3), "jobs": self.jobs,
             "results": {t: {m: self.cells[(t, m)].to_dict() for m in self.methods} for t in self.tasks},
             "overall": {m: {k: v for k, v in agg.to_dict().items() if k != "tasks"} for m, agg in self.overall.items()},
         }
@@ -368,6 +372,88 @@ def _check_out(out: Path, tasks: Sequence[str], methods: Sequence[str], resume: 
                 raise BadInputError(f"{run_dir} already holds a run", "pass --resume to continue the bench, or choose another --out")
 
 
+@dataclass(frozen=True)
+class _TaskJob:
+    """One task's methods, in order, as a worker process receives them (all plain data)."""
+
+    task: str
+    methods: tuple[str, ...]
+    out: Path
+    pipelines_dir: Path
+    profile: str | None
+    quick: bool
+    resume: bool
+    first_number: int  # cells before this task's, for the "run i/n" of the log
+    total: int
+    log_settings: tuple[str, bool | None] | None
+
+
+def _shared_plans(plans: dict[tuple[str, str], ResolvedPipeline], task: str,
+                  methods: Sequence[str]) -> dict[str, tuple[str, ...]]:
+    """Method -> the stages it takes from the task's first method (checked to agree)."""
+    first = plans[(task, methods[0])]
+    return {m: _shared_stages(first, plans[(task, m)], (methods[0], m)) for m in methods[1:]}
+
+
+def _run_task(job: _TaskJob, registry: Registry | None = None, progress: Progress | None = None,
+              plans: dict[tuple[str, str], ResolvedPipeline] | None = None) -> list[MethodResult]:
+    """Every method of ``job.task`` in order; in a worker process (no ``registry``) the plugins
+    are discovered, logging configured like the parent's and the specs loaded again."""
+    from caster_core.pipeline.runner import run_pipeline
+
+    if registry is None:
+        if job.log_settings is not None:
+            logs.configure(*job.log_settings)
+        registry = Registry.discover()
+    if plans is None:
+        plans = {(job.task, m): _load(job.pipelines_dir, m, job.task, registry, job.profile, job.quick) for m in job.methods}
+    shared = _shared_plans(plans, job.task, job.methods)
+    progress = progress or NoProgress()
+    log = get_logger(bench=job.out.name)
+    task, methods, out, resume = job.task, job.methods, job.out, job.resume
+    cells: list[MethodResult] = []
+    for m_index, method in enumerate(methods):
+        number = f"{job.first_number + m_index + 1}/{job.total}"
+        resolved, run_dir = plans[(task, method)], out / task / method
+        source = methods[0] if m_index else None
+        log.info("bench run started", task=task, method=method, run=number)
+        start = time.perf_counter()
+        error = None
+        summary = _finished(run_dir, resolved) if resume else None
+        if summary is not None:
+            status, duration = "read back", float(summary.get("duration_s") or 0.0)
+        else:
+            copied: list[str] = []
+            if source is not None:
+                copied = _copy_shared(out / task / source, run_dir, shared[method])
+            try:
+                summary = run_pipeline(resolved, registry, run_dir, resume=resume or source is not None,
+                                       progress=progress).summary
+                status = "finished"
+            except StageError as exc:
+                status, error = "failed", exc.message
+                log.warning("bench run failed", task=task, method=method, error=exc.message)
+            gc.collect()  # the run's videos (gigabytes) go now, not whenever a collection happens to run
+            if source is not None:
+                _check_reused(run_dir, copied, task, method, source)
+            duration = time.perf_counter() - start
+        stage_s = None
+        if summary is not None:
+            result = _summary_of(summary["transfer"], task)
+            failures = summary["transfer"].get("failures")
+            stage_s = {k: float(v.get("duration_s") or 0.0) for k, v in (summary.get("stages") or {}).items()}
+        else:
+            result = summarize([RunOutcome(None, f"the run failed: {error}")] * resolved.spec.transfer.runs, task)
+            failures = {"no_trajectory": resolved.spec.transfer.runs}
+        videos, valid = _video_counts(run_dir, resolved)
+        cells.append(MethodResult(task, method, run_dir, result, duration, status, videos, valid, source, error,
+                                  failures, stage_s))
+        log.info("bench run finished", task=task, method=method, run=number, status=status,
+                 success=f"{100 * result.mean:.1f} ± {100 * result.standard_error:.1f} %",
+                 valid_videos=f"{valid}/{videos}", duration_s=round(duration, 3))
+    return cells
+
+
 def run_bench(
     methods: Sequence[str] = DEFAULT_METHODS,
     tasks: Sequence[str] = (),
@@ -379,69 +465,45 @@ def run_bench(
     registry: Registry,
     progress: Progress | None = None,
     pipelines_dir: Path = Path("pipelines"),
+    jobs: int = 1,
 ) -> BenchResult:
     """Run every method on every task into ``out/<task>/<method>/`` (module docstring) and write
     ``out/results.json/.csv/.md/.png``. ``tasks`` empty: :func:`default_tasks`. With
     ``resume``, a finished run directory of the same spec is read back and an interrupted one
     continued. A stage that fails counts every run of that method on that task as a run without
-    trajectory; bad input and Ctrl-C stop the bench."""
-    from caster_core.pipeline.runner import run_pipeline
+    trajectory; bad input and Ctrl-C stop the bench.
 
+    ``jobs`` > 1 runs that many tasks at once, each in a worker process of the ``local``
+    executor (a task's methods stay in order: they share its videos). Workers find their
+    plugins as ``caster`` does (:meth:`Registry.discover`), log as this process is configured
+    to, and show no progress bars. Every task's result is the same as with ``jobs=1``."""
+    if jobs < 1:
+        raise BadInputError(f"--jobs {jobs} is not a number of worker processes", "use 1 (in this process) or more")
     methods, tasks, pipelines_dir = _inputs(methods, tasks, pipelines_dir, registry)
     out = Path(out)
     _check_out(out, tasks, methods, resume)
     # Every spec is validated, and the methods checked to share videos, before anything runs.
     plans = {(t, m): _load(pipelines_dir, m, t, registry, profile, quick) for t in tasks for m in methods}
-    shared = {(t, m): _shared_stages(plans[(t, methods[0])], plans[(t, m)], (methods[0], m)) for t in tasks for m in methods[1:]}
+    for t in tasks:
+        _shared_plans(plans, t, methods)
 
-    log = get_logger(bench=out.name)
     progress = progress or NoProgress()
-    cells: dict[tuple[str, str], MethodResult] = {}
-    total = len(tasks) * len(methods)
-    for t_index, task in enumerate(tasks):
-        for m_index, method in enumerate(methods):
-            number = f"{t_index * len(methods) + m_index + 1}/{total}"
-            resolved, run_dir = plans[(task, method)], out / task / method
-            source = methods[0] if m_index else None
-            log.info("bench run started", task=task, method=method, run=number)
-            start = time.perf_counter()
-            error = None
-            summary = _finished(run_dir, resolved) if resume else None
-            if summary is not None:
-                status, duration = "read back", float(summary.get("duration_s") or 0.0)
-            else:
-                copied: list[str] = []
-                if source is not None:
-                    copied = _copy_shared(out / task / source, run_dir, shared[(task, method)])
-                try:
-                    summary = run_pipeline(resolved, registry, run_dir, resume=resume or source is not None,
-                                           progress=progress).summary
-                    status = "finished"
-                except StageError as exc:
-                    status, error = "failed", exc.message
-                    log.warning("bench run failed", task=task, method=method, error=exc.message)
-                if source is not None:
-                    _check_reused(run_dir, copied, task, method, source)
-                duration = time.perf_counter() - start
-            stage_s = None
-            if summary is not None:
-                result = _summary_of(summary["transfer"], task)
-                failures = summary["transfer"].get("failures")
-                stage_s = {k: float(v.get("duration_s") or 0.0) for k, v in (summary.get("stages") or {}).items()}
-            else:
-                result = summarize([RunOutcome(None, f"the run failed: {error}")] * resolved.spec.transfer.runs, task)
-                failures = {"no_trajectory": resolved.spec.transfer.runs}
-            videos, valid = _video_counts(run_dir, resolved)
-            cells[(task, method)] = MethodResult(task, method, run_dir, result, duration, status, videos, valid, source, error,
-                                                 failures, stage_s)
-            log.info("bench run finished", task=task, method=method, run=number, status=status,
-                     success=f"{100 * result.mean:.1f} ± {100 * result.standard_error:.1f} %",
-                     valid_videos=f"{valid}/{videos}", duration_s=round(duration, 3))
+    jobs_list = [_TaskJob(task, methods, out, pipelines_dir, profile, quick, resume, t_index * len(methods), len(tasks) * len(methods),
+                          logs.current_settings())
+                 for t_index, task in enumerate(tasks)]
+    started = time.perf_counter()
+    if jobs <= 1:
+        per_task = [_run_task(job, registry, progress, {k: v for k, v in plans.items() if k[0] == job.task}) for job in jobs_list]
+    else:
+        executor = registry.create(Kind.EXECUTOR, "local", {"max_workers": jobs})
+        per_task = executor.map(_run_task, jobs_list)
+    wall_s = time.perf_counter() - started
+    cells = {(c.task, c.method): c for task_cells in per_task for c in task_cells}
     overall = {m: summarize_tasks([cells[(t, m)].summary for t in tasks]) for m in methods}
-    bench = BenchResult(out, tasks, methods, profile, quick, cells, overall)
+    bench = BenchResult(out, tasks, methods, profile, quick, cells, overall, wall_s=wall_s, jobs=jobs)
     files = write_results(bench)
-    log.info("bench finished", out=str(out), results=str(out / "results.md"))
-    return BenchResult(out, tasks, methods, profile, quick, cells, overall, tuple(files))
+    get_logger(bench=out.name).info("bench finished", out=str(out), results=str(out / "results.md"), wall_s=round(wall_s, 3))
+    return BenchResult(out, tasks, methods, profile, quick, cells, overall, wall_s, jobs, tuple(files))
 
 
 # --- results ---------------------------------------------------------------------------------
@@ -462,8 +524,12 @@ def _time_table(bench: BenchResult) -> list[str]:
     stages = [k for k in ("video_generator", "validator", "depth_estimator", "tracker", "feature_extractor", "optimizer")
               if any((c.stage_s or {}).get(k) for c in bench.cells.values())]
     total = sum(c.duration_s for c in bench.cells.values())
-    lines = [f"Time: {total / 60:.1f} min in all. Each run's own time; a run read back with --resume counts the "
-             "time of the run that made it, so a bench run in pieces sums them. The stage columns add up the "
+    read_back = sum(c.duration_s for c in bench.cells.values() if c.status == "read back")
+    lines = [f"Wall clock: {bench.wall_s / 60:.1f} min for this invocation with {bench.jobs} "
+             f"job{'s' if bench.jobs > 1 else ''}, plus {read_back / 60:.1f} min that the runs it read back took when "
+             "they ran (a bench run in pieces sums its pieces).", "",
+             f"Run time: {total / 60:.1f} min in all. Each run's own time, so with several jobs the runs overlap and "
+             "add up to more than the wall clock. The stage columns add up the "
              "methods' stages (a stage a method took from the first method's run costs it nothing).", "",
              "| task | " + " | ".join(bench.methods) + " | " + " | ".join(stages) + " |",
              "|" + "---|" * (1 + len(bench.methods) + len(stages))]
@@ -551,8 +617,9 @@ def run_profiles(
     registry: Registry,
     progress: Progress | None = None,
     pipelines_dir: Path = Path("pipelines"),
+    jobs: int = 1,
 ) -> ProfileStudy:
-    """The Table II analog: :func:`run_bench` once per video-generator profile, into
+    """The Table II analog: :func:`run_bench` (with ``jobs``) once per video-generator profile, into
     ``out/profiles/<profile>/``, then ``out/profiles.json/.csv/.md``: per profile the videos the
     validator kept out of those generated, and each method's success over the tasks."""
     profiles = tuple(dict.fromkeys(profiles))
@@ -564,7 +631,7 @@ def run_profiles(
         for m in methods:
             _load(pipelines_dir, m, tasks[0], registry, p, quick)
     benches = {p: run_bench(methods, tasks, Path(out) / "profiles" / p, profile=p, quick=quick, resume=resume,
-                            registry=registry, progress=progress, pipelines_dir=pipelines_dir) for p in profiles}
+                            registry=registry, progress=progress, pipelines_dir=pipelines_dir, jobs=jobs) for p in profiles}
     study = ProfileStudy(Path(out), profiles, benches)
     files = write_profiles(study)
     return ProfileStudy(Path(out), profiles, benches, tuple(files))

@@ -31,11 +31,22 @@ class _CurrentStderr:
         return sys.stderr.isatty()
 
 
+_settings: tuple[str, bool | None] | None = None
+
+
+def current_settings() -> tuple[str, bool | None] | None:
+    """The ``(level, json)`` of the last :func:`configure` to stderr, for a worker process to
+    repeat; None when logging was not configured (or goes to another stream)."""
+    return _settings
+
+
 def configure(level: str = "info", json: bool | None = None, stream: TextIO | None = None) -> None:
     """Send logs to ``stream`` (stderr): JSON lines unless ``stream`` is a TTY or ``json`` is False."""
     levels = ("debug", "info", "warning", "error")
     if level.lower() not in levels:
         raise BadInputError(f"log level {level!r} is not a level", f"use one of {', '.join(levels)} (--log-level or CASTER_LOG_LEVEL)")
+    global _settings
+    _settings = (level, json) if stream is None else None
     stream = stream or _CurrentStderr()  # type: ignore[assignment]
     use_json = (not stream.isatty()) if json is None else json
     renderer: Any = structlog.processors.JSONRenderer() if use_json else structlog.dev.ConsoleRenderer(colors=stream.isatty())

@@ -98,15 +98,33 @@ def test_results_files_agree_with_the_run_directories(bench: BenchResult) -> Non
     assert "Executions by the stage they failed at" in table
     assert any(line.startswith("| overall |") for line in table.splitlines())
     total_min = sum(results["results"][TASK][m]["duration_s"] for m in METHODS) / 60
-    assert f"Time: {total_min:.1f} min in all." in table
+    assert f"Run time: {total_min:.1f} min in all." in table
+    assert results["jobs"] == 1 and 0 < results["wall_s"] and f"Wall clock: {results['wall_s'] / 60:.1f} min" in table
     stage_s = {m: results["results"][TASK][m]["stage_s"] for m in METHODS}
     assert stage_s["retarget"]["video_generator"] > 0 and stage_s["caster"]["optimizer"] > 0
     assert stage_s["caster"] == {k: v["duration_s"] for k, v in read_json(out / TASK / "caster" / "summary.json")["stages"].items()}
-    time_section = table[table.index("Time: "):].splitlines()
+    time_section = table[table.index("Run time: "):].splitlines()
     assert sum(line.startswith(f"| {TASK} |") or line.startswith("| all |") for line in time_section) == 2
     for method in METHODS:  # executions by failure stage, per task
         failures = results["results"][TASK][method]["failures"]
         assert any(line.startswith(f"| {TASK} | {method} | {failures['success']} |") for line in table.splitlines())
+
+
+def test_jobs_run_tasks_in_worker_processes_with_the_same_results(
+        bench: BenchResult, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # the workers find the fakes as any process would: through CASTER_PLUGINS
+    monkeypatch.setenv("CASTER_PLUGINS", "caster_core.testing.fakes:fake_specs")
+    registry = Registry.discover()
+    pipelines = write_pipelines(tmp_path / "pipelines")
+    parallel = run_bench(METHODS, [TASK, "plate_orange"], tmp_path / "out", registry=registry, pipelines_dir=pipelines, jobs=2)
+    for method in METHODS:
+        alone, together = bench.cell(TASK, method), parallel.cell(TASK, method)
+        assert together.status == "finished" and together.summary == alone.summary and together.failures == alone.failures
+        assert parallel.cell("plate_orange", method).status == "finished"
+    results = read_json(tmp_path / "out" / "results.json")
+    assert results["jobs"] == 2 and results["tasks"] == [TASK, "plate_orange"]
+    with pytest.raises(BadInputError, match="--jobs 0"):
+        run_bench(METHODS, [TASK], tmp_path / "other", registry=registry, pipelines_dir=pipelines, jobs=0)
 
 
 def test_every_method_sees_the_same_videos(bench: BenchResult) -> None:

@@ -30,6 +30,8 @@ def bench(
     resume: bool = typer.Option(False, "--resume", help="Read back finished runs and continue interrupted ones."),
     out: Path = typer.Option(Path("bench"), "--out", help="Bench folder: <task>/<method>/ run directories and results.*."),
     pipelines: Path | None = typer.Option(None, "--pipelines", help="Folder of the method files (default: ./pipelines)."),
+    jobs: int = typer.Option(1, "--jobs", help="Tasks run at once, each in its own worker process (its methods in order). "
+                             "The results are the same; each job may hold several GB of video."),
     eval_world: str | None = typer.Option(
         None, "--eval-world",
         help="Also execute every trajectory in this simulator plugin (e.g. pybullet), in the same evaluation worlds; "
@@ -61,12 +63,12 @@ def bench(
     progress = RichProgress() if sys.stderr.isatty() else NoProgress()
     if profiles is not None:
         study = run_profiles(_names(profiles, "--profiles"), chosen_methods, chosen_tasks, out, quick=quick, resume=resume,
-                             registry=registry, progress=progress, pipelines_dir=pipelines)
+                             registry=registry, progress=progress, pipelines_dir=pipelines, jobs=jobs)
         typer.echo((out / "profiles.md").read_text(encoding="utf-8"), nl=False)
         typer.echo(f"results: {', '.join(str(f) for f in study.files)}")
         return
     result = run_bench(chosen_methods, chosen_tasks, out, profile=profile, quick=quick, resume=resume,
-                       registry=registry, progress=progress, pipelines_dir=pipelines)
+                       registry=registry, progress=progress, pipelines_dir=pipelines, jobs=jobs)
     typer.echo((out / "results.md").read_text(encoding="utf-8"), nl=False)
     typer.echo(f"results: {', '.join(str(f) for f in result.files)}")
     if eval_world is not None:

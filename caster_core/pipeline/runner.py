@@ -19,10 +19,11 @@ the same result as an uninterrupted one.
 
 from __future__ import annotations
 
+import contextlib
 import platform
 import re
 import time
-from collections.abc import Callable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -77,7 +78,8 @@ def seed_item(seed: int) -> Item:
 
 
 class LazyItems(Mapping[Item, Any]):
-    """A stage's items, each read back from the run directory on first access and kept.
+    """A stage's items, each read back from the run directory on first access and kept until
+    :meth:`forget`.
 
     A later stage whose own items are all cached never touches its inputs, so a run that
     resumes from another's videos (the bench's second and third methods) does not decode them.
@@ -106,6 +108,98 @@ class LazyItems(Mapping[Item, Any]):
         """Use ``loaded`` for its items (already read back)."""
         assert set(loaded) <= self._known
         self._loaded.update(loaded)
+
+    def add(self, item: Item) -> None:
+        """One more item, read back when first asked for."""
+        if item not in self._known:
+            self._items.append(item)
+            self._known.add(item)
+
+    def forget(self, item: Item) -> None:
+        """Drop what was read of ``item`` (a video's gigabytes); the next access reads it again."""
+        self._loaded.pop(item, None)
+
+
+@contextlib.contextmanager
+def _all(stages: Iterable[_StageRun]) -> Iterator[None]:
+    """Enter ``stages`` in order and leave them in the same order (hooks in pipeline order)."""
+    entered = []
+    try:
+        for stage in stages:
+            entered.append(stage.__enter__())
+        yield
+    except BaseException as exc:
+        for stage in entered:
+            stage.__exit__(type(exc), exc, exc.__traceback__)
+        raise
+    for stage in entered:
+        stage.__exit__(None, None, None)
+
+
+class _StageRun:
+    """One stage's items computed, or read back from their cache records, one at a time
+    (:meth:`run`), and reported as one stage: its hooks, manifest entry, counts and time (the
+    sum of its items' times). A context manager; :attr:`results` holds the items run so far."""
+
+    def __init__(self, run: _Run, plan: StagePlan, key_inputs: Callable[[Item], Any],
+                 compute: Callable[[Any, Item], list[Path]], load: Callable[[Path, Item], Any]) -> None:
+        self._run, self._plan = run, plan
+        self._key_inputs, self._compute = key_inputs, compute
+        self._folder = run.run_dir / plan.key
+        self._records = ItemRecords(self._folder)
+        self._fingerprint = run._fingerprint(plan)
+        self.results = LazyItems([], lambda item: load(self._folder, item))
+        self.cached = self.computed = 0
+        self.duration_s = 0.0
+
+    @property
+    def _stats(self) -> dict[str, Any]:
+        return self._run.stage_stats[self._plan.key]
+
+    def __enter__(self) -> _StageRun:
+        self._folder.mkdir(parents=True, exist_ok=True)
+        name = self._plan.spec.name
+        self._run.hooks.hook.caster_stage_started(run_dir=self._run.run_dir, stage=self._plan.key, plugin=name)
+        self._run.stage_stats[self._plan.key] = {"plugin": name, "status": "running", "items": 0}
+        self._run._write_manifest("running")
+        return self
+
+    def run(self, item: Item, read_back: bool = True) -> None:
+        """Compute ``item`` unless its record matches (with ``resume``); then, with
+        ``read_back``, read it back within the stage's time."""
+        start = time.perf_counter()
+        self.results.add(item)
+        self._stats["items"] += 1
+        key = content_hash(self._fingerprint, item, self._key_inputs(item))
+        if self._run.resume and self._records.is_done(item, key):
+            self.cached += 1
+        else:
+            try:
+                files = self._compute(self._run._plugin(self._plan), item)
+            except KeyboardInterrupt:
+                self._stats["status"] = "interrupted"
+                raise
+            except Exception as exc:  # noqa: BLE001 - reported with stage and plugin
+                error = StageError(self._plan.key, self._plan.spec.name, exc)
+                self._stats.update(status="failed", error=error.message, failed_item=item)
+                raise error from exc
+            self._records.mark_done(item, key, files)
+            self.computed += 1
+        if read_back:
+            self.results[item]
+        self.duration_s += time.perf_counter() - start
+
+    def __exit__(self, kind: type[BaseException] | None, *_: object) -> None:
+        if kind is not None:
+            if self._stats["status"] == "running":  # another stage of its chain failed or was interrupted
+                self._stats["status"] = "stopped"
+            return
+        self._stats.update(status="finished", cached=self.cached, computed=self.computed, duration_s=round(self.duration_s, 3))
+        self._run._write_manifest("running")
+        self._run.hooks.hook.caster_stage_finished(
+            run_dir=self._run.run_dir, stage=self._plan.key, plugin=self._plan.spec.name, duration_s=self.duration_s,
+            cached=self.cached, computed=self.computed,
+        )
 
 
 class _Run:
@@ -164,44 +258,12 @@ class _Run:
         the item's files into the stage folder and returns them. ``lazy`` loads an item only
         when it is first looked up (:class:`LazyItems`).
         """
-        folder = self.run_dir / plan.key
-        folder.mkdir(parents=True, exist_ok=True)
-        records = ItemRecords(folder)
-        fingerprint = self._fingerprint(plan)
-        name = plan.spec.name
-        self.hooks.hook.caster_stage_started(run_dir=self.run_dir, stage=plan.key, plugin=name)
-        self.stage_stats[plan.key] = {"plugin": name, "status": "running", "items": len(items)}
-        self._write_manifest("running")
-        start = time.perf_counter()
-        cached = computed = 0
-        results = LazyItems(items, lambda item: load(folder, item))
-        with self.progress.track(f"{plan.key} ({name})", total=len(items)) as advance:
+        with _StageRun(self, plan, key_inputs, compute, load) as stage, \
+                self.progress.track(f"{plan.key} ({plan.spec.name})", total=len(items)) as advance:
             for item in items:
-                key = content_hash(fingerprint, item, key_inputs(item))
-                if self.resume and records.is_done(item, key):
-                    cached += 1
-                else:
-                    try:
-                        files = compute(self._plugin(plan), item)
-                    except KeyboardInterrupt:
-                        self.stage_stats[plan.key]["status"] = "interrupted"
-                        raise
-                    except Exception as exc:  # noqa: BLE001 - reported with stage and plugin
-                        error = StageError(plan.key, name, exc)
-                        self.stage_stats[plan.key].update(status="failed", error=error.message, failed_item=item)
-                        raise error from exc
-                    records.mark_done(item, key, files)
-                    computed += 1
-                if not lazy:
-                    results[item]  # read back now, within the stage's time
+                stage.run(item, read_back=not lazy)
                 advance()
-        duration = time.perf_counter() - start
-        self.stage_stats[plan.key].update(status="finished", cached=cached, computed=computed, duration_s=round(duration, 3))
-        self._write_manifest("running")
-        self.hooks.hook.caster_stage_finished(
-            run_dir=self.run_dir, stage=plan.key, plugin=name, duration_s=duration, cached=cached, computed=computed
-        )
-        return results
+        return stage.results
 
     def _item_hashes(self, stage: str, item: Item) -> dict[str, str]:
         return read_json(self.run_dir / stage / f"{item}.record.json")["files"]
@@ -309,45 +371,62 @@ class _Run:
             kept = list(items)
             inputs: dict[Item, Any] = {i: self._item_hashes(video_plan.key, i) for i in items}
 
-            if (plan := self.resolved.stage("validator")) is not None:
-                verdicts = self._stage(
-                    plan, items, lambda item: (inputs[item], task_hash),
-                    lambda validator, item: artifacts.save_verdict(self.run_dir / plan.key, item, validator.validate(videos[item], task, observation)),
-                    artifacts.load_verdict,
-                )
-                result.verdicts = {seed_of[i]: v for i, v in verdicts.items()}
-                kept = [i for i in items if verdicts[i].passed]
+            validator_plan, depth_plan, tracker_plan = (self.resolved.stage(k) for k in ("validator", "depth_estimator", "tracker"))
+
+            def validate(validator: Any, item: Item) -> list[Path]:
+                return artifacts.save_verdict(self.run_dir / "validator", item, validator.validate(videos[item], task, observation))
+
+            def estimate(estimator: Any, item: Item) -> list[Path]:
+                video = videos[item]
+                depth = np.asarray(estimator.estimate(video), dtype=np.float32)
+                if depth.shape != video.frames.shape[:3]:
+                    raise CasterError(f"depth must be {video.frames.shape[:3]}, got {depth.shape}")
+                path = self.run_dir / "depth_estimator" / f"{item}.depth.npz"
+                # uint16 mm only when the estimator says its depth is metric, else float16
+                save_depth(path, depth, "metric" if getattr(estimator, "depth_kind", None) == "metric" else "relative")
+                return [path]
+
+            def with_depth(folder: Path, item: Item) -> Video:
+                video = videos[item]
+                depth = load_depth(folder / f"{item}.depth.npz")
+                return Video(frames=video.frames, fps=video.fps, depth=depth, provenance=video.provenance)
+
+            def track(tracker: Any, item: Item) -> list[Path]:
+                assert tracker_plan is not None
+                return artifacts.save_tracks(self.run_dir / "tracker", item, trackmemo.track(
+                    tracker, tracker_plan.spec.name, tracker_plan.config, videos[item], observation, task))
+
+            # One video at a time through the validator, the depth estimator and the tracker, then
+            # dropped: a run holds one decoded video (up to 0.7 GB), not all of them, and the
+            # tracker asks for the same Video object the validator just tracked (trackmemo).
+            chain = [(plan, stage) for plan, stage in (
+                (validator_plan, lambda p: _StageRun(self, p, lambda item: (inputs[item], task_hash), validate, artifacts.load_verdict)),
+                (depth_plan, lambda p: _StageRun(self, p, lambda item: inputs[item], estimate, with_depth)),
+                (tracker_plan, lambda p: _StageRun(self, p, lambda item: (inputs[item], observation_hash, task_hash), track,
+                                                   artifacts.load_tracks)),
+            ) if plan is not None]
+            runs = {plan.key: make(plan) for plan, make in chain}
+            label = " -> ".join(f"{plan.key} ({plan.spec.name})" for plan, _ in chain)
+            with _all(runs.values()), self.progress.track(label, total=len(items)) if chain else contextlib.nullcontext(None) as advance:
+                for item in items if chain else ():
+                    if "validator" in runs:
+                        runs["validator"].run(item)
+                        if not runs["validator"].results[item].passed:
+                            kept.remove(item)
+                    if item in kept and "depth_estimator" in runs and videos[item].depth is None:
+                        runs["depth_estimator"].run(item)
+                        videos.replace({item: runs["depth_estimator"].results[item]})
+                        inputs[item] = (inputs[item], self._item_hashes("depth_estimator", item))
+                    if item in kept and "tracker" in runs:
+                        runs["tracker"].run(item)
+                    videos.forget(item)
+                    advance()
+            if "validator" in runs:
+                result.verdicts = {seed_of[i]: v for i, v in runs["validator"].results.items()}
             result.kept = [seed_of[i] for i in kept]
 
-            if (plan := self.resolved.stage("depth_estimator")) is not None:
-                without = [i for i in kept if videos[i].depth is None]
-
-                def estimate(estimator: Any, item: Item) -> list[Path]:
-                    video = videos[item]
-                    depth = np.asarray(estimator.estimate(video), dtype=np.float32)
-                    if depth.shape != video.frames.shape[:3]:
-                        raise CasterError(f"depth must be {video.frames.shape[:3]}, got {depth.shape}")
-                    path = self.run_dir / plan.key / f"{item}.depth.npz"
-                    # uint16 mm only when the estimator says its depth is metric, else float16
-                    save_depth(path, depth, "metric" if getattr(estimator, "depth_kind", None) == "metric" else "relative")
-                    return [path]
-
-                def with_depth(folder: Path, item: Item) -> Video:
-                    video = videos[item]
-                    depth = load_depth(folder / f"{item}.depth.npz")
-                    return Video(frames=video.frames, fps=video.fps, depth=depth, provenance=video.provenance)
-
-                videos.replace(self._stage(plan, without, lambda item: inputs[item], estimate, with_depth))
-                for item in without:
-                    inputs[item] = (inputs[item], self._item_hashes(plan.key, item))
-
-            if (plan := self.resolved.stage("tracker")) is not None:
-                tracks = self._stage(
-                    plan, kept, lambda item: (inputs[item], observation_hash, task_hash),
-                    lambda tracker, item: artifacts.save_tracks(self.run_dir / plan.key, item, trackmemo.track(
-                        tracker, plan.spec.name, plan.config, videos[item], observation, task)),
-                    artifacts.load_tracks,
-                )
+            if "tracker" in runs:
+                tracks = runs["tracker"].results
                 result.tracks = {seed_of[i]: t for i, t in tracks.items()}
 
                 if (plan := self.resolved.stage("feature_extractor")) is not None:
@@ -366,11 +445,11 @@ class _Run:
                     )["reference"]
 
                     if (plan := self.resolved.stage("optimizer")) is not None:
-                        videos = tuple(seed_of[i] for i in kept)
+                        kept_seeds = tuple(seed_of[i] for i in kept)
                         run_tracks = {seed_of[i]: tracks[i] for i in kept}
                         reference_hash = self._item_hashes("feature_extractor", "reference")
                         on_clock = task.model_copy(update={"clock": clock_spec, "horizon_s": min(task.horizon_s, clock_spec.duration_s)})
-                        result.runs = self._transfer(plan, on_clock, videos, run_tracks, result.reference,
+                        result.runs = self._transfer(plan, on_clock, kept_seeds, run_tracks, result.reference,
                                                      {seed_of[i]: self._item_hashes("tracker", i) for i in kept},
                                                      (reference_hash, task_hash))
 

@@ -171,10 +171,15 @@ def test_stage_error_names_stage_and_plugin_and_keeps_finished_work(tmp_path, re
     assert manifest["stages"]["tracker"]["status"] == "failed"
     assert manifest["stages"]["video_generator"]["status"] == "finished"
     assert (tmp_path / "run" / "tracker" / "seed_000.record.json").is_file()
+    # the chain validator -> tracker stopped at the failing video: the later ones were not validated
+    assert manifest["stages"]["validator"]["status"] == "stopped"
+    validated = manifest["stages"]["validator"]["items"]
+    assert 1 <= validated < 4
     # Finished work is intact: a resume with a working tracker computes only what is missing.
     fixed = load_pipeline(write_spec(tmp_path), registry)
     stages = run_pipeline(fixed, registry, tmp_path / "run", resume=True).summary["stages"]
-    assert stages["video_generator"]["computed"] == 0 and stages["validator"]["computed"] == 0
+    assert stages["video_generator"]["computed"] == 0
+    assert stages["validator"]["cached"] == validated and stages["validator"]["computed"] == 4 - validated
 
 
 def test_observers_see_every_stage(tmp_path, registry):
