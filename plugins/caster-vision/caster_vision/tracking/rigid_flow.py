@@ -458,12 +458,15 @@ class ShapeSearch:
         self.coarse = model.every(3)
         self.reference_score = 1.0  # frame 0's score of X_WO0, set by the tracker
         self._angles: list[float] = []
+        self._grid: tuple[F, F] | None = None
 
     def _angle_of(self, X_WO: F) -> float:
         """The hinge angle whose pose turns least from ``X_WO`` (search over the range)."""
-        grid = np.linspace(self.low, self.high, 91)
-        poses = np.stack([self.pose_at(a) for a in grid])  # type: ignore[operator]
-        cos = (np.einsum("kij,ij->k", poses[:, :3, :3], X_WO[:3, :3]) - 1.0) / 2.0
+        if self._grid is None:  # the same 91 poses every frame: made once
+            angles = np.linspace(self.low, self.high, 91)
+            self._grid = angles, np.stack([self.pose_at(a) for a in angles])[:, :3, :3]  # type: ignore[operator]
+        grid, rotations = self._grid
+        cos = (np.einsum("kij,ij->k", rotations, X_WO[:3, :3]) - 1.0) / 2.0
         return float(grid[int(np.argmax(cos))])
 
     def step(self, rgb: NDArray[np.uint8], depth_t: NDArray[np.float32], X: F, motions: list[F],
