@@ -123,17 +123,21 @@ class BenchResult:
     quick: bool
     cells: dict[tuple[str, str], MethodResult]
     overall: dict[str, TaskAggregate]
-    wall_s: float = 0.0  # this invocation's wall-clock time (runs read back cost it nothing)
-    jobs: int = 1  # tasks run at once
+    pieces: tuple[dict[str, Any], ...] = ()  # the invocations that ran something here: wall_s, jobs, runs
     files: tuple[Path, ...] = ()
 
     def cell(self, task: str, method: str) -> MethodResult:
         return self.cells[(task, method)]
 
+    @property
+    def wall_s(self) -> float:
+        """The bench's wall-clock time: the sum over its pieces."""
+        return sum(float(p["wall_s"]) for p in self.pieces)
+
     def to_dict(self) -> dict[str, Any]:
         return {
             "format": 1, "tasks": list(self.tasks), "methods": list(self.methods), "profile": self.profile,
-            "quick": self.quick, "wall_s": round(self.wall_s, 3), "jobs": self.jobs,
+            "quick": self.quick, "wall_s": round(self.wall_s, 3), "pieces": list(self.pieces),
             "results": {t: {m: self.cells[(t, m)].to_dict() for m in self.methods} for t in self.tasks},
             "overall": {m: {k: v for k, v in agg.to_dict().items() if k != "tasks"} for m, agg in self.overall.items()},
         }
@@ -497,13 +501,26 @@ def run_bench(
     else:
         executor = registry.create(Kind.EXECUTOR, "local", {"max_workers": jobs})
         per_task = executor.map(_run_task, jobs_list)
-    wall_s = time.perf_counter() - started
+    piece = {"wall_s": round(time.perf_counter() - started, 3), "jobs": jobs,
+             "runs": sum(c.status != "read back" for cells_ in per_task for c in cells_)}
     cells = {(c.task, c.method): c for task_cells in per_task for c in task_cells}
+    pieces = (*_earlier_pieces(out), piece) if piece["runs"] else _earlier_pieces(out)
     overall = {m: summarize_tasks([cells[(t, m)].summary for t in tasks]) for m in methods}
-    bench = BenchResult(out, tasks, methods, profile, quick, cells, overall, wall_s=wall_s, jobs=jobs)
+    bench = BenchResult(out, tasks, methods, profile, quick, cells, overall, pieces)
     files = write_results(bench)
-    get_logger(bench=out.name).info("bench finished", out=str(out), results=str(out / "results.md"), wall_s=round(wall_s, 3))
-    return BenchResult(out, tasks, methods, profile, quick, cells, overall, wall_s, jobs, tuple(files))
+    get_logger(bench=out.name).info("bench finished", out=str(out), results=str(out / "results.md"), wall_s=piece["wall_s"])
+    return BenchResult(out, tasks, methods, profile, quick, cells, overall, pieces, tuple(files))
+
+
+def _earlier_pieces(out: Path) -> tuple[dict[str, Any], ...]:
+    """The pieces an earlier invocation recorded in ``out/results.json`` (none without one)."""
+    path = out / "results.json"
+    if not path.is_file():
+        return ()
+    try:
+        return tuple(read_json(path).get("pieces") or ())
+    except (ValueError, OSError, AttributeError):
+        return ()
 
 
 # --- results ---------------------------------------------------------------------------------
@@ -524,10 +541,10 @@ def _time_table(bench: BenchResult) -> list[str]:
     stages = [k for k in ("video_generator", "validator", "depth_estimator", "tracker", "feature_extractor", "optimizer")
               if any((c.stage_s or {}).get(k) for c in bench.cells.values())]
     total = sum(c.duration_s for c in bench.cells.values())
-    read_back = sum(c.duration_s for c in bench.cells.values() if c.status == "read back")
-    lines = [f"Wall clock: {bench.wall_s / 60:.1f} min for this invocation with {bench.jobs} "
-             f"job{'s' if bench.jobs > 1 else ''}, plus {read_back / 60:.1f} min that the runs it read back took when "
-             "they ran (a bench run in pieces sums its pieces).", "",
+    pieces = ", ".join(f"{p['wall_s'] / 60:.1f} min ({p['runs']} runs, {p['jobs']} job{'s' if p['jobs'] > 1 else ''})"
+                       for p in bench.pieces)
+    lines = [f"Wall clock: {bench.wall_s / 60:.1f} min, the sum of the invocations that ran something here"
+             + (f": {pieces}." if pieces else " (none recorded)."), "",
              f"Run time: {total / 60:.1f} min in all. Each run's own time, so with several jobs the runs overlap and "
              "add up to more than the wall clock. The stage columns add up the "
              "methods' stages (a stage a method took from the first method's run costs it nothing).", "",

@@ -99,7 +99,9 @@ def test_results_files_agree_with_the_run_directories(bench: BenchResult) -> Non
     assert any(line.startswith("| overall |") for line in table.splitlines())
     total_min = sum(results["results"][TASK][m]["duration_s"] for m in METHODS) / 60
     assert f"Run time: {total_min:.1f} min in all." in table
-    assert results["jobs"] == 1 and 0 < results["wall_s"] and f"Wall clock: {results['wall_s'] / 60:.1f} min" in table
+    [piece] = results["pieces"]
+    assert piece["jobs"] == 1 and piece["runs"] == 3 and 0 < piece["wall_s"] == results["wall_s"]
+    assert f"Wall clock: {piece['wall_s'] / 60:.1f} min, the sum of the invocations" in table
     stage_s = {m: results["results"][TASK][m]["stage_s"] for m in METHODS}
     assert stage_s["retarget"]["video_generator"] > 0 and stage_s["caster"]["optimizer"] > 0
     assert stage_s["caster"] == {k: v["duration_s"] for k, v in read_json(out / TASK / "caster" / "summary.json")["stages"].items()}
@@ -122,7 +124,7 @@ def test_jobs_run_tasks_in_worker_processes_with_the_same_results(
         assert together.status == "finished" and together.summary == alone.summary and together.failures == alone.failures
         assert parallel.cell("plate_orange", method).status == "finished"
     results = read_json(tmp_path / "out" / "results.json")
-    assert results["jobs"] == 2 and results["tasks"] == [TASK, "plate_orange"]
+    assert [p["jobs"] for p in results["pieces"]] == [2] and results["tasks"] == [TASK, "plate_orange"]
     with pytest.raises(BadInputError, match="--jobs 0"):
         run_bench(METHODS, [TASK], tmp_path / "other", registry=registry, pipelines_dir=pipelines, jobs=0)
 
@@ -153,6 +155,7 @@ def test_resume_reads_back_finished_runs(bench: BenchResult, registry: Registry)
     assert {m: (bench.out / TASK / m / "summary.json").stat().st_mtime_ns for m in METHODS} == before
     assert all(again.cell(TASK, m).status == "read back" for m in METHODS)
     assert again.to_dict()["overall"] == bench.to_dict()["overall"]
+    assert again.pieces == bench.pieces  # reading back adds no piece to the bench's wall clock
     with pytest.raises(BadInputError, match="already holds a run"):
         run_bench(METHODS, [TASK], bench.out, registry=registry, pipelines_dir=pipelines)
 
@@ -166,6 +169,9 @@ def test_an_interrupted_method_is_continued(tmp_path: Path, registry: Registry) 
     stages = read_json(out / TASK / "retarget" / "summary.json")["stages"]
     assert again.cell(TASK, "retarget").status == "finished"
     assert all(stats["computed"] == 0 for stats in stages.values()), stages
+    # the bench's wall clock is the sum of its pieces, each recorded in results.json
+    first, second = read_json(out / "results.json")["pieces"]
+    assert again.wall_s == pytest.approx(first["wall_s"] + second["wall_s"])
 
 
 def test_methods_that_would_not_share_videos_are_refused(tmp_path: Path, registry: Registry) -> None:
