@@ -25,6 +25,7 @@ import gc
 import io
 import json
 import math
+import os
 import shutil
 import time
 from collections import Counter
@@ -477,12 +478,13 @@ def run_bench(
     continued. A stage that fails counts every run of that method on that task as a run without
     trajectory; bad input and Ctrl-C stop the bench.
 
-    ``jobs`` > 1 runs that many tasks at once, each in a worker process of the ``local``
+    ``jobs`` > 1 (0: one per CPU core) runs that many tasks at once, each in a worker process of the ``local``
     executor (a task's methods stay in order: they share its videos). Workers find their
     plugins as ``caster`` does (:meth:`Registry.discover`), log as this process is configured
     to, and show no progress bars. Every task's result is the same as with ``jobs=1``."""
-    if jobs < 1:
-        raise BadInputError(f"--jobs {jobs} is not a number of worker processes", "use 1 (in this process) or more")
+    if jobs < 0:
+        raise BadInputError(f"--jobs {jobs} is not a number of worker processes", "use 1 (in this process), more, or 0 for one per CPU core")
+    jobs = jobs or os.cpu_count() or 1
     methods, tasks, pipelines_dir = _inputs(methods, tasks, pipelines_dir, registry)
     out = Path(out)
     _check_out(out, tasks, methods, resume)

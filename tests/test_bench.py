@@ -125,8 +125,8 @@ def test_jobs_run_tasks_in_worker_processes_with_the_same_results(
         assert parallel.cell("plate_orange", method).status == "finished"
     results = read_json(tmp_path / "out" / "results.json")
     assert [p["jobs"] for p in results["pieces"]] == [2] and results["tasks"] == [TASK, "plate_orange"]
-    with pytest.raises(BadInputError, match="--jobs 0"):
-        run_bench(METHODS, [TASK], tmp_path / "other", registry=registry, pipelines_dir=pipelines, jobs=0)
+    with pytest.raises(BadInputError, match="--jobs -1"):
+        run_bench(METHODS, [TASK], tmp_path / "other", registry=registry, pipelines_dir=pipelines, jobs=-1)
 
 
 def test_every_method_sees_the_same_videos(bench: BenchResult) -> None:

@@ -30,8 +30,8 @@ def bench(
     resume: bool = typer.Option(False, "--resume", help="Read back finished runs and continue interrupted ones."),
     out: Path = typer.Option(Path("bench"), "--out", help="Bench folder: <task>/<method>/ run directories and results.*."),
     pipelines: Path | None = typer.Option(None, "--pipelines", help="Folder of the method files (default: ./pipelines)."),
-    jobs: int = typer.Option(1, "--jobs", help="Tasks run at once, each in its own worker process (its methods in order). "
-                             "The results are the same; each job may hold several GB of video."),
+    jobs: int = typer.Option(1, "--jobs", help="Tasks run at once (0 = one per CPU core), each in its own worker process (its "
+                             "methods in order), with the same results; up to about 2 GB of memory per job."),
     eval_world: str | None = typer.Option(
         None, "--eval-world",
         help="Also execute every trajectory in this simulator plugin (e.g. pybullet), in the same evaluation worlds; "
