@@ -21,10 +21,18 @@ object is a double-exposed ghost that no real camera sees and that trackers and 
 mistake for two objects; every output frame is a real frame, RGB and depth stay consistent, and
 the timing error is at most half a source frame period.
 
-Space, for a ``W_s x H_s`` source and a ``size = (W, H)`` target: the largest centred window of
-the target aspect ratio is cropped (width or height trimmed equally on both sides, the crop width
-or height rounded to whole pixels), then resized to ``W x H`` with ``cv2.INTER_AREA`` when it
-shrinks the image (anti-aliased) and ``cv2.INTER_LINEAR`` when it enlarges it (by pixel count).
+Space (``space_mode``), for a ``W_s x H_s`` source and a ``size = (W, H)`` target:
+
+- ``"crop"``: the largest centred window of the target aspect ratio is cropped (width or height
+  trimmed equally on both sides, the crop width or height rounded to whole pixels), then resized
+  to ``W x H``. Right when the source was made from a centre crop of the picture (the diffusers
+  generators condition their model on one).
+- ``"stretch"``: the whole source is resized to ``W x H``, each axis by its own factor. Right
+  for a video that an image-to-video model made from the picture resized to its own size (an
+  848 x 480 picture generated at 1280 x 720: a crop would shift the image edges by about 3 px).
+
+The resize uses ``cv2.INTER_AREA`` when it shrinks the image (anti-aliased) and
+``cv2.INTER_LINEAR`` when it enlarges it (by pixel count).
 Depth gets the same crop and ``cv2.INTER_NEAREST``, so no pixel mixes two surfaces into a depth
 that exists in neither and unknown depth (0) never bleeds into valid depth.
 
@@ -41,10 +49,13 @@ from numpy.typing import NDArray
 
 from caster_core.errors import BadInputError
 
-__all__ = ["TimeMode", "TIME_MODES", "check_clock", "source_indices", "center_crop_box", "standardize_video"]
+__all__ = ["SPACE_MODES", "TIME_MODES", "SpaceMode", "TimeMode", "center_crop_box", "check_clock", "source_box",
+           "source_indices", "standardize_video"]
 
 TimeMode = Literal["stretch", "real_time"]
 TIME_MODES: tuple[str, ...] = get_args(TimeMode)
+SpaceMode = Literal["crop", "stretch"]
+SPACE_MODES: tuple[str, ...] = get_args(SpaceMode)
 
 
 def check_clock(num_frames: int, fps: float) -> None:
@@ -108,6 +119,17 @@ def center_crop_box(source_size: tuple[int, int], size: tuple[int, int]) -> tupl
     return (src_w - crop_w) // 2, (src_h - crop_h) // 2, crop_w, crop_h
 
 
+def source_box(source_size: tuple[int, int], size: tuple[int, int], space_mode: SpaceMode = "crop") -> tuple[int, int, int, int]:
+    """``(x0, y0, width, height)`` of the source window that becomes the whole output image:
+    :func:`center_crop_box` for ``"crop"``, the whole source for ``"stretch"``."""
+    if space_mode == "crop":
+        return center_crop_box(source_size, size)
+    if space_mode == "stretch":
+        center_crop_box(source_size, size)  # the same checks of both sizes
+        return 0, 0, int(source_size[0]), int(source_size[1])
+    raise BadInputError(f"unknown space_mode {space_mode!r}", f"use one of: {', '.join(SPACE_MODES)}")
+
+
 def _fit(images: NDArray, box: tuple[int, int, int, int], size: tuple[int, int], interpolation: int | None) -> NDArray:
     """Crop ``images`` ``(T, H_s, W_s[, C])`` to ``box`` and resize each to ``size`` ``(W, H)``;
     ``interpolation=None`` picks INTER_AREA to shrink and INTER_LINEAR to enlarge."""
@@ -133,13 +155,14 @@ def standardize_video(
     size: tuple[int, int],
     time_mode: TimeMode = "stretch",
     depth: NDArray[np.float32] | None = None,
+    space_mode: SpaceMode = "crop",
 ) -> tuple[NDArray[np.uint8], NDArray[np.float32] | None]:
     """Resample a video to ``num_frames`` frames at ``fps`` and ``size`` ``(width, height)``.
 
     ``frames`` ``uint8 (N, H_s, W_s, 3)`` RGB at ``source_fps`` (only ``"real_time"`` uses it);
     ``depth`` optional ``float32 (N, H_s, W_s)`` metres aligned with the frames. Returns
     ``frames`` ``uint8 (num_frames, H, W, 3)`` and ``depth`` ``float32 (num_frames, H, W)`` (or
-    ``None``). The rules (time modes, nearest-frame sampling, centre crop, interpolation) are in
+    ``None``). The rules (time modes, nearest-frame sampling, space modes, interpolation) are in
     the module docstring. Raises :class:`BadInputError` on malformed arguments.
     """
     frames = np.asarray(frames)
@@ -160,7 +183,7 @@ def standardize_video(
     index = source_indices(frames.shape[0], source_fps, num_frames, fps, time_mode)
     # resize each distinct source frame once, then repeat it where the clock holds it
     unique, inverse = np.unique(index, return_inverse=True)
-    box = center_crop_box((frames.shape[2], frames.shape[1]), (width, height))
+    box = source_box((frames.shape[2], frames.shape[1]), (width, height), space_mode)
     out_frames = _fit(frames[unique], box, (width, height), None)[inverse]
     out_depth = None
     if depth is not None:

@@ -111,7 +111,9 @@ class Observation:
         H, W = rgb.shape[:2]
         _require(
             (W, H) == (self.intrinsics.width, self.intrinsics.height),
-            f"rgb is {W}x{H} but intrinsics say {self.intrinsics.width}x{self.intrinsics.height}",
+            f"rgb is {W}x{H} but intrinsics say {self.intrinsics.width}x{self.intrinsics.height}; the observation is "
+            "the calibrated picture: bring a video of another size to it with "
+            "caster_core.standardize.standardize_video(..., space_mode='stretch')",
         )
         depth = _frozen(self.depth, np.float32)
         _require(depth.shape == (H, W), f"depth must be {(H, W)}, got {depth.shape}")

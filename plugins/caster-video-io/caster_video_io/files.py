@@ -1,8 +1,10 @@
 """The ``files`` VideoGenerator: reads the video a user already has for each seed.
 
 A source is a video file (mp4, or anything OpenCV decodes) or a folder of png/jpg frames (in
-file-name order, at ``frames_fps``). It is brought onto the requested clock and the observation's
-size by :func:`caster_core.standardize.standardize_video`.
+file-name order, at ``frames_fps``). It is brought onto the requested clock (``time_mode``) and
+the observation's size (``space_mode``: by default ``stretch``, the whole frame resized, as an
+image-to-video model resizes the picture it starts from) by
+:func:`caster_core.standardize.standardize_video`.
 
 Depth: a file ``<stem>.depth.npz`` next to the source (``seed_000.mp4`` -> ``seed_000.depth.npz``;
 for a frame folder ``clip/`` -> ``clip.depth.npz``) with one map per source frame ``(N, H_s, W_s)``
@@ -29,7 +31,7 @@ from numpy.typing import NDArray
 from caster_core.depthfile import DEPTH_KEYS, DepthKind, decode_depth
 from caster_core.errors import BadInputError, CasterError, MissingFileError
 from caster_core.specs import TaskSpec
-from caster_core.standardize import center_crop_box, check_clock, standardize_video
+from caster_core.standardize import check_clock, source_box, standardize_video
 from caster_core.types import Observation, Video
 from caster_core.videofile import FRAME_SUFFIXES, read_frame_folder, read_video
 from caster_video_io.specs import FilesConfig
@@ -191,6 +193,7 @@ class FilesVideoGenerator:
                 (width, height),
                 self._config.time_mode,
                 depth,
+                self._config.space_mode,
             )
         except BadInputError as exc:
             raise BadInputError(f"seed {seed}: {path}: {exc.message}", exc.hint) from exc
@@ -203,7 +206,8 @@ class FilesVideoGenerator:
             "source_num_frames": int(frames.shape[0]),
             "source_size": [int(frames.shape[2]), int(frames.shape[1])],
             "time_mode": self._config.time_mode,
-            "crop": list(center_crop_box((frames.shape[2], frames.shape[1]), (width, height))),
+            "space_mode": self._config.space_mode,
+            "source_box": list(source_box((frames.shape[2], frames.shape[1]), (width, height), self._config.space_mode)),
             "num_frames": int(num_frames),
             "fps": float(fps),
             "size": [int(width), int(height)],

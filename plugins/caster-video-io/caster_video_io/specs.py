@@ -14,7 +14,7 @@ from pydantic import Field, field_validator, model_validator
 
 from caster_core.plugin import Kind, PluginSpec
 from caster_core.specs import PluginConfig
-from caster_core.standardize import TimeMode
+from caster_core.standardize import SpaceMode, TimeMode
 
 __all__ = ["FilesConfig", "FILES", "pattern_fields"]
 
@@ -53,6 +53,14 @@ class FilesConfig(PluginConfig):
             "How a source clip meets the pipeline clock: 'stretch' maps the whole clip onto the "
             "requested duration (first frame to first, last to last); 'real_time' shows the source "
             "at t = i / fps, holding the last frame past its end."
+        ),
+    )
+    space_mode: SpaceMode = Field(
+        default="stretch",
+        description=(
+            "How a source of another size meets the observation's: 'stretch' resizes the whole frame "
+            "(each axis by its own factor), as an image-to-video model resizes the picture it starts "
+            "from; 'crop' takes the largest centred window of the observation's aspect first."
         ),
     )
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from caster_core.errors import BadInputError
-from caster_core.standardize import center_crop_box, source_indices, standardize_video
+from caster_core.standardize import center_crop_box, source_box, source_indices, standardize_video
 
 
 def indexed_video(count: int, width: int = 8, height: int = 6) -> np.ndarray:
@@ -114,6 +114,28 @@ def test_crop_removes_the_margins_and_keeps_the_centre() -> None:
     assert not np.any(np.all(out == (255, 0, 0), axis=-1)) and not np.any(np.all(out == (0, 0, 255), axis=-1))
     green = np.argwhere(np.all(out[0] == (0, 255, 0), axis=-1))
     assert green.min(axis=0).tolist() == [28, 28] and green.max(axis=0).tolist() == [31, 31]
+
+
+def test_stretch_keeps_the_whole_frame_with_each_axis_scaled() -> None:
+    # a 1280x720 clip of an 848x480 picture: every source pixel lands at (u, v) * (848/1280, 480/720)
+    frame = np.full((1, 720, 1280, 3), 100, dtype=np.uint8)
+    frame[:, :, :4] = (255, 0, 0)  # a left margin that a crop to 848:480 cuts
+    frame[:, 356:364, 1000:1008] = (0, 255, 0)  # a marker right of the centre
+    out, _ = standardize_video(frame, 24.0, 1, 24.0, (848, 480), space_mode="stretch")
+    assert out.shape == (1, 480, 848, 3)
+    assert np.all(out[0, :, 0] == (255, 0, 0))  # the margin survives, shrunk to 2.65 px
+    green = np.argwhere(np.all(out[0] == (0, 255, 0), axis=-1))
+    centre = green.mean(axis=0)
+    assert np.allclose(centre, [(359.5 + 0.5) * 480 / 720 - 0.5, (1003.5 + 0.5) * 848 / 1280 - 0.5], atol=0.5)
+    cropped, _ = standardize_video(frame, 24.0, 1, 24.0, (848, 480), space_mode="crop")
+    assert not np.any(np.all(cropped[0] == (255, 0, 0), axis=-1))  # the crop trims 4 px a side
+    assert source_box((1280, 720), (848, 480), "stretch") == (0, 0, 1280, 720)
+    assert source_box((1280, 720), (848, 480), "crop") == center_crop_box((1280, 720), (848, 480)) == (4, 0, 1272, 720)
+
+
+def test_unknown_space_mode_is_a_clear_error() -> None:
+    with pytest.raises(BadInputError, match="unknown space_mode 'fit'"):
+        standardize_video(indexed_video(2), 24.0, 2, 24.0, (4, 4), space_mode="fit")  # type: ignore[arg-type]
 
 
 def test_portrait_target_from_landscape_source() -> None:
