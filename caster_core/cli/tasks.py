@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import sys
 import time
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -21,7 +22,7 @@ from caster_core.errors import BadInputError, CasterError, UnknownPluginError
 from caster_core.plugin import Kind
 from caster_core.registry import Registry
 from caster_core.specs import TaskSpec
-from caster_core.tasks import task_names
+from caster_core.tasks import resolve_task, task_names
 
 app = typer.Typer(help="List, show and verify the tasks of the installed task suites.", no_args_is_help=True)
 
@@ -73,14 +74,18 @@ def list_tasks(ctx: typer.Context, as_json: bool = typer.Option(False, "--json",
 
 
 @app.command("show")
-def show(ctx: typer.Context, name: str = typer.Argument(..., help="Task name.")) -> None:
+def show(ctx: typer.Context, name: str = typer.Argument(..., help="Task name, or a task file (.yaml).")) -> None:
     """Print a task as YAML, then its roles, relations and success predicate."""
     import yaml
 
     registry = state(ctx).registry
-    names = _task_names(registry)
-    _, task = _load(registry, names, name)
-    typer.echo(f"# task '{name}' from suite '{names[name]}'")
+    if name.endswith((".yaml", ".yml")):
+        task = resolve_task(Path(name), registry)  # a missing or invalid file is a clear error
+        typer.echo(f"# task '{task.name}' from file {name}")
+    else:
+        names = _task_names(registry)
+        _, task = _load(registry, names, name)
+        typer.echo(f"# task '{name}' from suite '{names[name]}'")
     typer.echo(yaml.safe_dump(task.model_dump(mode="json"), sort_keys=False, width=120).rstrip())
     summary = {
         "roles": {"targets": list(task.targets), "context": list(task.context), "irrelevant": list(task.irrelevant)},
