@@ -17,6 +17,7 @@ from __future__ import annotations
 import json
 from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -56,28 +57,61 @@ def save_observation(folder: Path, observation: Observation) -> list[Path]:
     return [npz, png]
 
 
+OBSERVATION_HINT = "an observation .npz holds rgb, depth, K and X_WC (docs/observation-format.md)"
+
+
+def _observation_depth(data: Any, path: Path) -> NDArray[np.float32]:
+    """``depth`` in metres: float as it is, or integer units times ``depth_scale`` (m per unit)."""
+    depth = data["depth"]
+    if np.issubdtype(depth.dtype, np.floating):
+        if "depth_scale" in data:
+            raise BadInputError(f"observation {path}: depth is {depth.dtype} metres and also has a depth_scale",
+                                "drop depth_scale: it is for integer depth units (uint16 as cameras write it)")
+        return depth.astype(np.float32, copy=False)
+    if not np.issubdtype(depth.dtype, np.integer):
+        raise BadInputError(f"observation {path}: depth is {depth.dtype}", "store depth as float metres or uint16 units with depth_scale")
+    if "depth_scale" not in data:
+        raise BadInputError(
+            f"observation {path}: depth is {depth.dtype} units without depth_scale",
+            "add depth_scale, metres per unit (0.001 for millimetres, as RealSense and Azure Kinect write depth), "
+            "or store depth as float metres",
+        )
+    raw = np.asarray(data["depth_scale"], dtype=float)
+    scale = float(raw.reshape(-1)[0]) if raw.size == 1 else float("nan")
+    if not (np.isfinite(scale) and scale > 0):
+        raise BadInputError(f"observation {path}: depth_scale must be one number > 0 (metres per unit), got {raw.tolist()}",
+                            "0.001 for depth in millimetres")
+    return (depth.astype(np.float64) * scale).astype(np.float32)
+
+
 def load_observation(path: Path) -> Observation:
-    """An observation from an ``.npz`` with ``rgb`` (H, W, 3) uint8, ``depth`` (H, W) m,
-    ``K`` (3, 3), ``X_WC`` (4, 4), and optionally ``segmentation`` and ``labels`` (JSON)."""
+    """An observation from an ``.npz`` (docs/observation-format.md): ``rgb`` ``uint8 (H, W, 3)``,
+    ``depth`` ``(H, W)`` in metres (float) or in integer units with ``depth_scale`` (m per
+    unit), 0 where unknown, ``K`` ``(3, 3)``, ``X_WC`` ``(4, 4)``, and optionally
+    ``segmentation`` ``int (H, W)`` with ``labels`` (JSON: id -> object name)."""
     if not path.is_file():
         raise MissingFileError(f"observation file not found: {path}")
     try:
         with np.load(path, allow_pickle=False) as data:
             missing = [k for k in ("rgb", "depth", "K", "X_WC") if k not in data]
             if missing:
-                raise BadInputError(f"observation {path} lacks {missing}", "an observation .npz holds rgb, depth, K and X_WC")
-            rgb, K = data["rgb"], data["K"]
+                raise BadInputError(f"observation {path} lacks {missing}", OBSERVATION_HINT)
+            rgb, K = data["rgb"], np.asarray(data["K"], float)
+            if rgb.dtype != np.uint8 or rgb.ndim != 3 or rgb.shape[2] != 3:
+                raise BadInputError(f"observation {path}: rgb must be uint8 (H, W, 3), got {rgb.dtype} {rgb.shape}", OBSERVATION_HINT)
+            if K.shape != (3, 3):
+                raise BadInputError(f"observation {path}: K must be (3, 3), got {K.shape}", OBSERVATION_HINT)
             intrinsics = CameraIntrinsics(
                 fx=float(K[0, 0]), fy=float(K[1, 1]), cx=float(K[0, 2]), cy=float(K[1, 2]),
                 width=int(rgb.shape[1]), height=int(rgb.shape[0]),
             )
             labels = {int(k): v for k, v in json.loads(str(data["labels"])).items()} if "labels" in data else {}
             return Observation(
-                rgb=rgb, depth=data["depth"], intrinsics=intrinsics, X_WC=data["X_WC"],
+                rgb=rgb, depth=_observation_depth(data, path), intrinsics=intrinsics, X_WC=data["X_WC"],
                 segmentation=data["segmentation"] if "segmentation" in data else None, labels=labels,
             )
     except (OSError, ValueError) as exc:
-        raise BadInputError(f"cannot read observation {path}: {exc}", "an observation .npz holds rgb, depth, K and X_WC") from exc
+        raise BadInputError(f"cannot read observation {path}: {exc}", OBSERVATION_HINT) from exc
 
 
 def save_video(folder: Path, stem: str, video: Video) -> list[Path]:

@@ -53,3 +53,39 @@ def test_old_float32_sidecars_still_load(tmp_path, depth) -> None:
     np.savez_compressed(tmp_path / "seed_000.depth.npz", depth=depth)  # an earlier run directory
     back = load_video(tmp_path, "seed_000")
     np.testing.assert_array_equal(back.depth, depth)
+
+
+def observation_arrays(**changes: np.ndarray) -> dict[str, np.ndarray]:
+    from caster_core.testing.fixtures import tiny_observation
+
+    obs = tiny_observation()
+    arrays = {"rgb": obs.rgb, "depth": obs.depth, "K": obs.intrinsics.K, "X_WC": obs.X_WC}
+    arrays.update(changes)
+    return arrays
+
+
+def test_an_observation_takes_uint16_depth_with_its_scale_as_cameras_write_it(tmp_path) -> None:
+    from caster_core.pipeline.artifacts import load_observation
+
+    millimetres = np.full((48, 64), 1234, np.uint16)
+    millimetres[:4] = 0  # unknown
+    np.savez(tmp_path / "camera.npz", **observation_arrays(depth=millimetres, depth_scale=np.float64(0.001)))
+    depth = load_observation(tmp_path / "camera.npz").depth
+    assert depth.dtype == np.float32 and np.all(depth[:4] == 0) and np.allclose(depth[4:], 1.234)
+
+
+@pytest.mark.parametrize("changes, message", [
+    ({"depth": np.full((48, 64), 1000, np.uint16)}, "uint16 units without depth_scale"),
+    ({"depth": np.full((48, 64), 1000, np.uint16), "depth_scale": np.float64(-1.0)}, "depth_scale must be one number > 0"),
+    ({"depth_scale": np.float64(0.001)}, "also has a depth_scale"),
+    ({"rgb": np.zeros((48, 64), np.uint8)}, "rgb must be uint8 (H, W, 3)"),
+    ({"K": np.eye(4)}, "K must be (3, 3)"),
+])
+def test_a_malformed_observation_is_a_clear_error(tmp_path, changes, message) -> None:
+    from caster_core.errors import BadInputError
+    from caster_core.pipeline.artifacts import load_observation
+
+    np.savez(tmp_path / "bad.npz", **observation_arrays(**changes))
+    with pytest.raises(BadInputError) as info:
+        load_observation(tmp_path / "bad.npz")
+    assert message in info.value.message and info.value.hint
