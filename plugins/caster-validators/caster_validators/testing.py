@@ -12,11 +12,12 @@ from __future__ import annotations
 import base64
 import json
 import threading
-from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from typing import Any
 
 import cv2
 import numpy as np
+
+from caster_core.testing.chat_server import FakeChatEndpoint
 
 __all__ = ["FakeVLMEndpoint", "fake_verdict", "frames_of_request", "shared_fake_endpoint"]
 
@@ -61,81 +62,12 @@ def fake_verdict(body: dict[str, Any]) -> dict[str, Any]:
     }
 
 
-class _Handler(BaseHTTPRequestHandler):
-    server: _Server
-
-    def log_message(self, format: str, *args: Any) -> None:  # noqa: A002 - the base class's name
-        """Keep test output quiet."""
-
-    def do_POST(self) -> None:  # noqa: N802 - http.server's naming
-        if self.path.rstrip("/") != "/v1/chat/completions":
-            self._reply(404, {"error": {"message": f"no route {self.path}"}})
-            return
-        try:
-            body = json.loads(self.rfile.read(int(self.headers.get("Content-Length", 0))))
-            verdict = fake_verdict(body)
-        except (ValueError, KeyError, TypeError, AttributeError) as exc:
-            self._reply(400, {"error": {"message": f"bad request: {exc}"}})
-            return
-        with self.server.lock:
-            self.server.requests += 1
-        self._reply(200, {
-            "id": "fake-1",
-            "object": "chat.completion",
-            "model": body.get("model", ""),
-            "choices": [{
-                "index": 0,
-                "message": {"role": "assistant", "content": json.dumps(verdict)},
-                "finish_reason": "stop",
-            }],
-        })
-
-    def _reply(self, status: int, payload: dict[str, Any]) -> None:
-        data = json.dumps(payload).encode("utf-8")
-        self.send_response(status)
-        self.send_header("Content-Type", "application/json")
-        self.send_header("Content-Length", str(len(data)))
-        self.end_headers()
-        self.wfile.write(data)
-
-
-class _Server(ThreadingHTTPServer):
-    daemon_threads = True
+class FakeVLMEndpoint(FakeChatEndpoint):
+    """The fake VLM: a :class:`~caster_core.testing.chat_server.FakeChatEndpoint` answering
+    with :func:`fake_verdict` as JSON, until :meth:`stop` (or process exit)."""
 
     def __init__(self) -> None:
-        super().__init__(("127.0.0.1", 0), _Handler)
-        self.lock = threading.Lock()
-        self.requests = 0
-
-
-class FakeVLMEndpoint:
-    """The fake endpoint, serving from a daemon thread until :meth:`stop` (or process exit)."""
-
-    def __init__(self) -> None:
-        self._server = _Server()
-        self._thread = threading.Thread(target=self._server.serve_forever, args=(0.05,), name="fake-vlm-endpoint", daemon=True)
-        self._thread.start()
-
-    @property
-    def base_url(self) -> str:
-        """``http://127.0.0.1:PORT/v1``."""
-        return f"http://127.0.0.1:{self._server.server_address[1]}/v1"
-
-    @property
-    def requests(self) -> int:
-        """How many requests it has answered with a verdict."""
-        return self._server.requests
-
-    def stop(self) -> None:
-        self._server.shutdown()
-        self._server.server_close()
-        self._thread.join(timeout=5)
-
-    def __enter__(self) -> FakeVLMEndpoint:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.stop()
+        super().__init__(lambda body: json.dumps(fake_verdict(body)), name="fake-vlm-endpoint")
 
 
 _SHARED: FakeVLMEndpoint | None = None
