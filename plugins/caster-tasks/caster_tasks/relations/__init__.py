@@ -1,0 +1,1 @@
+"""RelationProposers: which relations between a task's objects matter (``llm``)."""
