@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from caster_tasks.relations.specs import LLM
 from caster_tasks.specs import PAPER
 
 from caster_core.testing import parametrize_with_contracts
@@ -9,4 +10,9 @@ from caster_core.testing import parametrize_with_contracts
 
 @parametrize_with_contracts(PAPER)
 def test_paper_contract(contract) -> None:
+    contract()
+
+
+@parametrize_with_contracts(LLM)
+def test_llm_relations_contract(contract) -> None:
     contract()
