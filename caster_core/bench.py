@@ -43,7 +43,7 @@ from caster_core.evaluation import RunOutcome, Summary, TaskAggregate, summarize
 from caster_core.failures import CATEGORIES
 from caster_core.logs import get_logger
 from caster_core.pipeline.progress import NoProgress, Progress
-from caster_core.pipeline.rundir import TEMP_PREFIX, read_json, write_json, write_text
+from caster_core.pipeline.rundir import ANSWERS, TEMP_PREFIX, read_json, write_json, write_text
 from caster_core.pipeline.spec import ResolvedPipeline, load_pipeline
 from caster_core.plugin import Kind
 from caster_core.registry import Registry
@@ -294,13 +294,15 @@ def _stage_stats(run_dir: Path) -> dict[str, Any]:
 
 
 def _copy_shared(source: Path, target: Path, stages: Sequence[str]) -> list[str]:
-    """Copy ``observation.*`` and the finished ``stages`` of ``source`` into ``target``;
-    returns the stages copied."""
+    """Copy ``observation.*``, the model answers (``answers/``, :mod:`caster_core.chat`) and the
+    finished ``stages`` of ``source`` into ``target``; returns the stages copied."""
     finished = _stage_stats(source)
     copied = []
     target.mkdir(parents=True, exist_ok=True)
     for path in sorted(source.glob("observation.*")):
         shutil.copy2(path, target / path.name)
+    if (source / ANSWERS).is_dir():  # a request asked again gets the first method's answer
+        shutil.copytree(source / ANSWERS, target / ANSWERS, dirs_exist_ok=True, ignore=shutil.ignore_patterns(f"{TEMP_PREFIX}*"))
     for stage in stages:
         if finished.get(stage, {}).get("status") != "finished" or not (source / stage).is_dir():
             continue

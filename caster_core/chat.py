@@ -10,10 +10,20 @@ raises one error with a hint when no try gave a usable reply. A request the serv
 The caller parses the reply: :func:`reply_content` takes the text out of a response and
 :func:`extract_json_object` the first JSON object out of the text (bare, in a fence, or amid
 prose); a parser raises ``ValueError`` to have the request tried again.
+
+Answers are kept: inside :func:`answers_in` (the pipeline runner opens it on the run directory's
+``answers/`` folder for the whole run), every response that parsed is written to
+``<sha256 of the request body>.json`` with the model and temperature it was asked with, and the
+same request is answered from that file without asking the server again. The request body holds
+the model, the temperature, the seed and the whole conversation, so a resumed run, or another
+method of the same bench task, gets the very answer the first run got.
 """
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
+import hashlib
 import http.client
 import json
 import os
@@ -21,12 +31,31 @@ import socket
 import time
 import urllib.error
 import urllib.request
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from pathlib import Path
 from typing import Any, TypeVar
 
 from caster_core.errors import BadInputError, CasterError
+from caster_core.pipeline.rundir import write_json
 
-__all__ = ["ChatClient", "ChatError", "ChatRequestRejected", "extract_json_object", "reply_content"]
+__all__ = ["ChatClient", "ChatError", "ChatRequestRejected", "answers_in", "extract_json_object", "reply_content"]
+
+_ANSWERS: contextvars.ContextVar[Path | None] = contextvars.ContextVar("caster_chat_answers", default=None)
+
+
+@contextlib.contextmanager
+def answers_in(folder: Path) -> Iterator[Path]:
+    """Keep and reuse the model answers of every :class:`ChatClient` in ``folder`` while the
+    context is open (module docstring)."""
+    token = _ANSWERS.set(Path(folder))
+    try:
+        yield Path(folder)
+    finally:
+        _ANSWERS.reset(token)
+
+
+def _request_key(body: dict[str, Any]) -> str:
+    return hashlib.sha256(json.dumps(body, sort_keys=True, separators=(",", ":")).encode("utf-8")).hexdigest()
 
 T = TypeVar("T")
 
@@ -123,6 +152,13 @@ class ChatClient:
     def ask(self, body: dict[str, Any], parse: Callable[[Any], T]) -> T:
         """POST ``body`` and return ``parse(response JSON)``, trying ``retries`` more times when a
         try fails or ``parse`` raises ``ValueError``; :class:`ChatError` when none succeeds."""
+        folder = _ANSWERS.get()
+        kept = folder / f"{_request_key(body)}.json" if folder is not None else None
+        if kept is not None and kept.is_file():
+            try:
+                return parse(json.loads(kept.read_text(encoding="utf-8"))["response"])
+            except (ValueError, KeyError, TypeError):
+                pass  # a damaged or foreign file: ask again and overwrite it
         data = json.dumps(body).encode("utf-8")
         tries = self.retries + 1
         last = ""
@@ -130,11 +166,19 @@ class ChatClient:
             if attempt:
                 time.sleep(self.retry_delay_s * 2 ** (attempt - 1))
             try:
-                return parse(self._post(data))
+                payload = self._post(data)
+                result = parse(payload)
             except _Retryable as exc:
                 last = str(exc)
+                continue
             except ValueError as exc:
                 last = f"malformed reply: {exc}"
+                continue
+            if kept is not None:
+                kept.parent.mkdir(parents=True, exist_ok=True)
+                write_json(kept, {"model": body.get("model"), "temperature": body.get("temperature"),
+                                  "url": self.url, "response": payload})
+            return result
         raise ChatError(f"{self.who}: no usable reply from {self.url} after {tries} tries; last: {last}", self._hint(last))
 
     def _hint(self, last: str) -> str:

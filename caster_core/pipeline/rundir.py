@@ -24,6 +24,9 @@ import numpy as np
 TEMP_PREFIX = ".tmp-"
 """Temporary files start with this; those a crash left behind are removed on ``--resume``."""
 
+ANSWERS = "answers"
+"""The run directory's folder of model answers (:func:`caster_core.chat.answers_in`)."""
+
 
 def json_dumps(data: Any) -> str:
     """Canonical JSON (sorted keys) for hashing and for files people read."""

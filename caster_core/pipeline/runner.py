@@ -11,6 +11,7 @@ Run directory::
     <stage>/             each stage's artifacts, one item per video seed (seed_000, ...), with
                          ``<item>.record.json`` cache records (see :mod:`.rundir`)
     summary.json         counts, verdicts, kept videos, per-stage timings
+    answers/             every language-model answer a plugin got, by request hash (:mod:`caster_core.chat`)
 
 Items are cached by a content hash of their inputs, so ``resume=True`` reads back what finished
 and computes the rest; downstream stages always read the saved artifacts, so a resumed run gives
@@ -33,6 +34,7 @@ import yaml
 
 import caster_core
 from caster_core import trackmemo
+from caster_core.chat import answers_in
 from caster_core.depthfile import load_depth, save_depth
 from caster_core.environment import environment_report, warn_untested
 from caster_core.errors import BadInputError, CasterError, SpecError, StageError
@@ -40,6 +42,7 @@ from caster_core.logs import get_logger
 from caster_core.pipeline import artifacts
 from caster_core.pipeline.progress import NoProgress, Progress
 from caster_core.pipeline.rundir import (
+    ANSWERS,
     TEMP_PREFIX,
     ItemRecords,
     content_hash,
@@ -624,7 +627,8 @@ def run_pipeline(
     run_dir = prepare_run_dir(out, resume)
     run = _Run(resolved, registry, run_dir, resume, hooks or plugin_manager(), progress or NoProgress())
     try:
-        return run.execute()
+        with answers_in(run_dir / ANSWERS):  # model answers are kept with the run and reused
+            return run.execute()
     except KeyboardInterrupt:
         run.finish_with("interrupted", None)
         raise

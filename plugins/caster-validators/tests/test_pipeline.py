@@ -46,6 +46,14 @@ def test_pipeline_writes_the_vlm_verdicts(tmp_path: Path, registry: Registry) ->
         config = {"base_url": endpoint.base_url, "model": "fake-vlm", "num_frames": 4, "threshold": 0.3}
         result = run_pipeline(load_pipeline(write_spec(tmp_path, config), registry), registry, tmp_path / "run")
         assert endpoint.requests == 2
+        # the answers are kept in the run directory: asking again (a validator whose cache
+        # record was lost) gets them from there, not from the server
+        assert len(list((tmp_path / "run" / "answers").glob("*.json"))) == 2
+        for seed in (0, 1):
+            (tmp_path / "run" / "validator" / f"seed_{seed:03d}.record.json").unlink()
+        again = run_pipeline(load_pipeline(write_spec(tmp_path, config), registry), registry, tmp_path / "run", resume=True)
+        assert endpoint.requests == 2 and again.summary["stages"]["validator"]["computed"] == 2
+        assert again.verdicts == result.verdicts
     for seed in (0, 1):
         saved = read_json(tmp_path / "run" / "validator" / f"seed_{seed:03d}.json")
         assert saved["score"] == result.verdicts[seed].score and saved["passed"] == (saved["score"] >= 0.3)
