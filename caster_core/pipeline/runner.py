@@ -156,6 +156,10 @@ class _StageRun:
         self.duration_s = 0.0
 
     @property
+    def plugin_name(self) -> str:
+        return self._plan.spec.name
+
+    @property
     def _stats(self) -> dict[str, Any]:
         return self._run.stage_stats[self._plan.key]
 
@@ -402,16 +406,18 @@ class _Run:
             # One video at a time through the validator, the depth estimator and the tracker, then
             # dropped: a run holds one decoded video (up to 0.7 GB), not all of them, and the
             # tracker asks for the same Video object the validator just tracked (trackmemo).
-            chain = [(plan, stage) for plan, stage in (
-                (validator_plan, lambda p: _StageRun(self, p, lambda item: (inputs[item], task_hash), validate, artifacts.load_verdict)),
-                (depth_plan, lambda p: _StageRun(self, p, lambda item: inputs[item], estimate, with_depth)),
-                (tracker_plan, lambda p: _StageRun(self, p, lambda item: (inputs[item], observation_hash, task_hash), track,
-                                                   artifacts.load_tracks)),
-            ) if plan is not None]
-            runs = {plan.key: make(plan) for plan, make in chain}
-            label = " -> ".join(f"{plan.key} ({plan.spec.name})" for plan, _ in chain)
-            with _all(runs.values()), self.progress.track(label, total=len(items)) if chain else contextlib.nullcontext(None) as advance:
-                for item in items if chain else ():
+            runs: dict[str, _StageRun] = {}
+            if validator_plan is not None:
+                runs["validator"] = _StageRun(self, validator_plan, lambda item: (inputs[item], task_hash), validate,
+                                              artifacts.load_verdict)
+            if depth_plan is not None:
+                runs["depth_estimator"] = _StageRun(self, depth_plan, lambda item: inputs[item], estimate, with_depth)
+            if tracker_plan is not None:
+                runs["tracker"] = _StageRun(self, tracker_plan, lambda item: (inputs[item], observation_hash, task_hash),
+                                            track, artifacts.load_tracks)
+            label = " -> ".join(f"{key} ({stage.plugin_name})" for key, stage in runs.items())
+            with _all(runs.values()), self.progress.track(label, total=len(items)) if runs else contextlib.nullcontext(None) as advance:
+                for item in items if runs else ():
                     if "validator" in runs:
                         runs["validator"].run(item)
                         if not runs["validator"].results[item].passed:
@@ -419,6 +425,7 @@ class _Run:
                     if item in kept and "depth_estimator" in runs and videos[item].depth is None:
                         runs["depth_estimator"].run(item)
                         videos.replace({item: runs["depth_estimator"].results[item]})
+                        runs["depth_estimator"].results.forget(item)
                         inputs[item] = (inputs[item], self._item_hashes("depth_estimator", item))
                     if item in kept and "tracker" in runs:
                         runs["tracker"].run(item)
