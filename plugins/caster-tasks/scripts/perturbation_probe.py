@@ -25,7 +25,6 @@ from typing import Any
 
 import numpy as np
 import yaml
-from caster_tasks.suite import PaperSuite
 
 from caster_core.cavities import container_cavity
 from caster_core.evaluation import perturb_scene
@@ -34,6 +33,7 @@ from caster_core.predicates import PouredFractionPredicate, evaluate_rollout
 from caster_core.registry import Registry
 from caster_core.specs import TaskSpec
 from caster_core.types import RolloutBatch
+from caster_tasks.suite import PaperSuite
 
 SHIFTS_M = ((0.01, 0.0), (-0.01, 0.0), (0.0, 0.01), (0.0, -0.01))
 EVAL_WORLD_SEED = 777

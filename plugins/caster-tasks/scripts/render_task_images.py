@@ -13,9 +13,9 @@ from pathlib import Path
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 import cv2  # noqa: E402
-from caster_tasks.suite import PaperSuite  # noqa: E402
 
 from caster_core.registry import Registry  # noqa: E402
+from caster_tasks.suite import PaperSuite  # noqa: E402
 
 
 def main(out_dir: Path) -> None:

@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
+from caster_core.testing import parametrize_with_contracts
 from caster_tasks.relations.specs import LLM
 from caster_tasks.specs import PAPER
-
-from caster_core.testing import parametrize_with_contracts
 
 
 @parametrize_with_contracts(PAPER)

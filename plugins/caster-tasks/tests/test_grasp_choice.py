@@ -5,10 +5,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from caster_tasks.suite import PaperSuite
 
 from caster_core.grasps import rank_grasps
 from caster_core.kinematics import RobotKinematics
+from caster_tasks.suite import PaperSuite
 
 # task, object, grasp kind, part it closes on, largest horizontal offset of the TCP from the object's origin (m)
 EXPECTED = [

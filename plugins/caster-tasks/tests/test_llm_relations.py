@@ -7,15 +7,15 @@ import socket
 from typing import Any
 
 import pytest
-from caster_tasks.relations.llm import LLMRelationProposer, parse_relations
-from caster_tasks.relations.specs import LLMRelationsConfig
-from caster_tasks.relations.testing import fake_relations_answer
 
 from caster_core.chat import ChatError
 from caster_core.errors import CasterError
 from caster_core.testing.chat_server import FakeChatEndpoint, request_text
 from caster_core.testing.fixtures import tiny_task
 from caster_core.types import Relation
+from caster_tasks.relations.llm import LLMRelationProposer, parse_relations
+from caster_tasks.relations.specs import LLMRelationsConfig
+from caster_tasks.relations.testing import fake_relations_answer
 
 
 def proposer(base_url: str, **fields: Any) -> LLMRelationProposer:

@@ -13,11 +13,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from caster_tasks.references import reference_trajectory
-from caster_tasks.suite import PaperSuite
 
 from caster_core.registry import Registry
 from caster_core.specs import TaskSpec
+from caster_tasks.references import reference_trajectory
+from caster_tasks.suite import PaperSuite
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 

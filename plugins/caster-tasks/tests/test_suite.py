@@ -8,13 +8,13 @@ import os
 
 import numpy as np
 import pytest
-from caster_tasks.suite import PaperSuite
 
 from caster_core.cli.main import main
 from caster_core.plugin import Kind
 from caster_core.registry import Registry
 from caster_core.scene import initial_poses
 from caster_core.specs import BoxShape, CapsuleShape, CylinderShape, SphereShape
+from caster_tasks.suite import PaperSuite
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
