@@ -440,7 +440,7 @@ def _run_task(job: _TaskJob, registry: Registry | None = None, progress: Progres
             except StageError as exc:
                 status, error = "failed", exc.message
                 log.warning("bench run failed", task=task, method=method, error=exc.message)
-            gc.collect()  # the run's videos (gigabytes) go now, not whenever a collection happens to run
+            gc.collect()  # what the run held (a decoded video, the twins) goes before the next run, not whenever
             if source is not None:
                 _check_reused(run_dir, copied, task, method, source)
             duration = time.perf_counter() - start
