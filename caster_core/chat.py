@@ -36,6 +36,7 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 from caster_core.errors import BadInputError, CasterError
+from caster_core.logs import get_logger
 from caster_core.pipeline.rundir import write_json
 
 __all__ = ["ChatClient", "ChatError", "ChatRequestRejected", "answers_in", "extract_json_object", "reply_content"]
@@ -157,8 +158,8 @@ class ChatClient:
         if kept is not None and kept.is_file():
             try:
                 return parse(json.loads(kept.read_text(encoding="utf-8"))["response"])
-            except (ValueError, KeyError, TypeError):
-                pass  # a damaged or foreign file: ask again and overwrite it
+            except (ValueError, KeyError, TypeError) as exc:  # damaged or foreign: ask again, overwrite it
+                get_logger(plugin=self.who).warning("kept answer unreadable, asking again", file=str(kept), error=str(exc))
         data = json.dumps(body).encode("utf-8")
         tries = self.retries + 1
         last = ""

@@ -15,7 +15,7 @@ from collections.abc import Callable
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from typing import Any
 
-__all__ = ["FakeChatEndpoint", "request_text"]
+__all__ = ["FakeChatEndpoint", "request_text", "shared_endpoint"]
 
 Answer = Callable[[dict[str, Any]], str]
 
@@ -110,3 +110,16 @@ class FakeChatEndpoint:
 
     def __exit__(self, *exc: object) -> None:
         self.stop()
+
+
+_SHARED: dict[str, FakeChatEndpoint] = {}
+_SHARED_LOCK = threading.Lock()
+
+
+def shared_endpoint(name: str, make: Callable[[], FakeChatEndpoint]) -> FakeChatEndpoint:
+    """One endpoint per ``name`` per process, made by ``make()`` on first use (a plugin's
+    contract checks share theirs)."""
+    with _SHARED_LOCK:
+        if name not in _SHARED:
+            _SHARED[name] = make()
+        return _SHARED[name]

@@ -11,13 +11,12 @@ from __future__ import annotations
 
 import base64
 import json
-import threading
 from typing import Any
 
 import cv2
 import numpy as np
 
-from caster_core.testing.chat_server import FakeChatEndpoint
+from caster_core.testing.chat_server import FakeChatEndpoint, shared_endpoint
 
 __all__ = ["FakeVLMEndpoint", "fake_verdict", "frames_of_request", "shared_fake_endpoint"]
 
@@ -70,14 +69,8 @@ class FakeVLMEndpoint(FakeChatEndpoint):
         super().__init__(lambda body: json.dumps(fake_verdict(body)), name="fake-vlm-endpoint")
 
 
-_SHARED: FakeVLMEndpoint | None = None
-_SHARED_LOCK = threading.Lock()
-
-
 def shared_fake_endpoint() -> FakeVLMEndpoint:
     """One fake endpoint per process, started on first use (the contract checks share it)."""
-    global _SHARED
-    with _SHARED_LOCK:
-        if _SHARED is None:
-            _SHARED = FakeVLMEndpoint()
-        return _SHARED
+    endpoint = shared_endpoint("fake-vlm-endpoint", FakeVLMEndpoint)
+    assert isinstance(endpoint, FakeVLMEndpoint)
+    return endpoint

@@ -6,10 +6,9 @@ world frame, in x, y, z), so the same question always gets the same answer. Neve
 from __future__ import annotations
 
 import json
-import threading
 from typing import Any
 
-from caster_core.testing.chat_server import FakeChatEndpoint, request_text
+from caster_core.testing.chat_server import FakeChatEndpoint, request_text, shared_endpoint
 
 __all__ = ["fake_relations_answer", "shared_fake_llm"]
 
@@ -32,14 +31,6 @@ def fake_relations_answer(body: dict[str, Any]) -> str:
     return json.dumps({"relations": [{"target": t, "context": context, "dimensions": ["x", "y", "z"]} for t in targets]})
 
 
-_SHARED: FakeChatEndpoint | None = None
-_LOCK = threading.Lock()
-
-
 def shared_fake_llm() -> FakeChatEndpoint:
     """One fake model per process, started on first use (the contract checks share it)."""
-    global _SHARED
-    with _LOCK:
-        if _SHARED is None:
-            _SHARED = FakeChatEndpoint(fake_relations_answer, name="fake-llm-endpoint")
-        return _SHARED
+    return shared_endpoint("fake-llm-endpoint", lambda: FakeChatEndpoint(fake_relations_answer, name="fake-llm-endpoint"))
