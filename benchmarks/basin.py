@@ -290,7 +290,7 @@ def run_cell(method: Method, tracks: Sequence[Tracks], truths: Sequence[Tracks],
         twin.load(task.scene)
         optimizer = method.create("optimizer")
         ctx = tr.TransferContext(
-            task=task, transfer=spec.transfer, seed=spec.seed, videos=tuple(range(len(tracks))),
+            task=task, judged=task, transfer=spec.transfer, seed=spec.seed, videos=tuple(range(len(tracks))),
             tracks=dict(enumerate(tracks)), reference=shared, twin=twin, feature_extractor=extractor,
             new_simulator=lambda: method.create("simulator"),
             fit_one=(lambda t: extractor.fit([t], task)) if method.single_video else None,

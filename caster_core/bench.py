@@ -293,6 +293,11 @@ def _stage_stats(run_dir: Path) -> dict[str, Any]:
         return {}
 
 
+def _row(*cells: object) -> str:
+    """One Markdown table row."""
+    return "| " + " | ".join(str(c) for c in cells) + " |"
+
+
 def _copy_shared(source: Path, target: Path, stages: Sequence[str]) -> list[str]:
     """Copy ``observation.*``, the model answers (``answers/``, :mod:`caster_core.chat`) and the
     finished ``stages`` of ``source`` into ``target``; returns the stages copied."""
@@ -599,15 +604,13 @@ def write_results(bench: BenchResult) -> list[Path]:
     if any(cell.failures for cell in bench.cells.values()):
         lines += ["", "Executions by the stage they failed at, every task pooled (caster_core.failures; "
                   "no_trajectory counts runs):", "",
-                  "| method | success | " + " | ".join(stages) + " |", "|" + "---|" * (len(stages) + 2)]
-        lines += [f"| {m} | {pooled[m]['success']} | " + " | ".join(str(pooled[m][c]) for c in stages) + " |"
-                  for m in bench.methods]
-        lines += ["", "The same per task:", "", "| task | method | success | " + " | ".join(stages) + " |",
-                  "|" + "---|" * (len(stages) + 3)]
+                  _row("method", "success", *stages), "|" + "---|" * (len(stages) + 2)]
+        lines += [_row(m, pooled[m]["success"], *(pooled[m][c] for c in stages)) for m in bench.methods]
+        lines += ["", "The same per task:", "", _row("task", "method", "success", *stages), "|" + "---|" * (len(stages) + 3)]
         for task in bench.tasks:
             for m in bench.methods:
                 counts = Counter(bench.cell(task, m).failures or {})
-                lines.append(f"| {task} | {m} | {counts['success']} | " + " | ".join(str(counts[c]) for c in stages) + " |")
+                lines.append(_row(task, m, counts["success"], *(counts[c] for c in stages)))
     lines += ["", *_time_table(bench)]
     failed = [c for c in bench.cells.values() if c.status == "failed"]
     if failed:

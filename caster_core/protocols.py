@@ -93,9 +93,10 @@ class DepthEstimator(Protocol):
 class Segmenter(Protocol):
     """Finds the named objects in the observation."""
 
-    def segment(self, observation: Observation, object_names: Sequence[str]) -> Mapping[str, NDArray[np.bool_]]:
-        """First-frame masks ``bool (H, W)`` per object name; a missing object maps to an
-        all-false mask."""
+    def segment(self, observation: Observation, objects: Mapping[str, str]) -> Mapping[str, NDArray[np.bool_]]:
+        """First-frame masks ``bool (H, W)`` for each object of ``objects`` (name -> what it
+        looks like in words, the task's ``descriptions``; the name itself where the task has
+        none); a missing object maps to an all-false mask."""
         ...
 
 

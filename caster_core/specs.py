@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
-from pydantic import Field, model_validator
+from pydantic import Field, model_serializer, model_validator
 
 from caster_core.evaluation import EvaluationWorldSettings
 from caster_core.predicates import Predicate, predicate_problems
@@ -102,6 +102,12 @@ class TaskSpec(StrictModel):
     targets: tuple[str, ...] = Field(min_length=1, description="Objects the task moves.")
     context: tuple[str, ...] = Field(default=(), description="Objects the targets relate to.")
     irrelevant: tuple[str, ...] = Field(default=(), description="Objects that must not be disturbed.")
+    descriptions: dict[str, str] = Field(
+        default_factory=dict,
+        description="What objects look like, in words (name -> 'a yellow banana'; a scene object or a particle group), "
+                    "for segmenters that find them by description; an object without one is described by its name, "
+                    "a name that is not in the scene is not used.",
+    )
     relations: tuple[RelationSpec, ...] = Field(default=(), description="Relations that matter, with dimensions.")
     success: Predicate | None = Field(
         default=None, description="Success predicate, judged on a rollout's object poses (see docs/tasks.md); null = none."
@@ -121,6 +127,22 @@ class TaskSpec(StrictModel):
         vessel that is handled)."""
         particles = self.scene.all_particle_names()
         return tuple(name for name in self.targets if name not in particles)
+
+    @model_serializer(mode="wrap")
+    def _without_empty_descriptions(self, handler: Any) -> Any:
+        """Leave ``descriptions`` out while it is empty, so task files and task hashes from
+        before the field existed stay as they were."""
+        data = handler(self)
+        if isinstance(data, dict) and not self.descriptions:
+            data.pop("descriptions", None)
+        return data
+
+    def object_descriptions(self) -> dict[str, str]:
+        """Every scene object's description (name -> words), as a Segmenter takes them: the
+        task's own, else its particle group's, else the name with spaces for underscores."""
+        groups = {name: group.name for group in self.scene.particles for name in group.names()}
+        return {name: self.descriptions.get(name) or self.descriptions.get(groups.get(name, ""))
+                or name.replace("_", " ") for name in self.scene.object_names()}
 
     @model_validator(mode="after")
     def _roles_name_scene_objects(self) -> TaskSpec:

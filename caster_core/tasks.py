@@ -14,7 +14,7 @@ from typing import Any, TypeVar
 
 from pydantic import BaseModel, ValidationError
 
-from caster_core.errors import SpecError, UnknownPluginError
+from caster_core.errors import BadInputError, SpecError, UnknownPluginError
 from caster_core.plugin import Kind
 from caster_core.registry import Registry
 from caster_core.scene import FieldError, check_scene, field_message, item_label, resolve_scene_paths
@@ -133,3 +133,27 @@ def resolve_task(ref: str | Path, registry: Registry) -> TaskSpec:
     )
     raise UnknownPluginError(f"task: no task named '{ref}'", hint)
 
+
+
+def twin_task(task: TaskSpec, built: SceneSpec) -> TaskSpec:
+    """``task`` with its scene replaced by ``built`` (from a TwinBuilder): the built table and
+    objects, the task's robot (the picture's ``W`` is its base frame), the task's cameras then
+    the built ones, and the task's particle groups poured into the built containers. Raises
+    BadInputError naming the objects the task needs that the picture did not give."""
+    missing = [name for name in task.scene.object_names() if name not in set(built.object_names())
+               and name not in task.scene.all_particle_names()]
+    if missing:
+        raise BadInputError(
+            f"the twin built from the picture has no {missing} (built: {sorted(built.object_names())})",
+            "check the segmenter's masks (segmenter/masks.npz) and the task's descriptions of those objects",
+        )
+    scene = built.model_dump(mode="json")
+    cameras = [c.model_dump(mode="json") for c in task.scene.cameras]
+    scene.update(
+        robot=task.scene.robot.model_dump(mode="json"),
+        cameras=cameras + [c for c in scene["cameras"] if c["name"] not in {c["name"] for c in cameras}],
+        particles=[g.model_dump(mode="json") for g in task.scene.particles],
+    )
+    data = task.model_dump(mode="json")
+    data["scene"] = scene
+    return validate_spec(TaskSpec, data, f"the twin of task '{task.name}'", SCENE_HINT)

@@ -48,7 +48,7 @@ def _version_option(value: bool) -> None:
 
 
 def build_app() -> typer.Typer:
-    from caster_core.cli import bench, pipeline, plugins, tasks, videos
+    from caster_core.cli import bench, pipeline, plugins, scene, tasks, videos
     from caster_core.hooks import plugin_manager
 
     app = typer.Typer(
@@ -78,6 +78,7 @@ def build_app() -> typer.Typer:
     app.add_typer(plugins.app, name="plugins")
     app.add_typer(videos.app, name="videos")
     app.add_typer(tasks.app, name="tasks")
+    app.add_typer(scene.app, name="scene")
     app.command("bench")(bench.bench)
     plugin_manager().hook.caster_cli_commands(app=app)
     return app

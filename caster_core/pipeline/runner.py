@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 import yaml
+from numpy.typing import NDArray
 
 import caster_core
 from caster_core import trackmemo
@@ -53,8 +54,8 @@ from caster_core.pipeline.rundir import (
 )
 from caster_core.pipeline.spec import ResolvedPipeline, StagePlan
 from caster_core.registry import Registry
-from caster_core.specs import TaskSpec
-from caster_core.tasks import resolve_task
+from caster_core.specs import SceneSpec, TaskSpec
+from caster_core.tasks import resolve_task, twin_task
 from caster_core.types import FeatureReference, ObjectTrack, Observation, Verdict, Video
 
 Item = str
@@ -295,17 +296,19 @@ class _Run:
         artifacts.save_observation(self.run_dir, observation)
         return artifacts.load_observation(self.run_dir / "observation.npz"), source
 
-    def _segment(self, plan: StagePlan, task: TaskSpec, observation: Observation, observation_hash: str) -> tuple[Observation, str]:
+    def _segment(self, plan: StagePlan, task: TaskSpec, observation: Observation,
+                 observation_hash: str) -> tuple[Observation, str, dict[str, NDArray[np.bool_]]]:
         names = task.scene.object_names()
+        objects = task.object_descriptions()
 
         def compute(segmenter: Any, item: Item) -> list[Path]:
-            masks = segmenter.segment(observation, names)
+            masks = segmenter.segment(observation, objects)
             missing = sorted(set(names) - set(masks))
             if missing:
                 raise BadInputError(f"the segmenter returned no masks for {missing}")
             return artifacts.save_masks(self.run_dir / plan.key, item, masks)
 
-        masks = self._stage(plan, ["masks"], lambda item: observation_hash, compute, artifacts.load_masks)["masks"]
+        masks = self._stage(plan, ["masks"], lambda item: (observation_hash, objects), compute, artifacts.load_masks)["masks"]
         segmentation = np.zeros(observation.depth.shape, dtype=np.int32)
         labels = {}
         for index, name in enumerate(names, start=1):
@@ -315,7 +318,27 @@ class _Run:
             rgb=observation.rgb, depth=observation.depth, intrinsics=observation.intrinsics,
             X_WC=observation.X_WC, segmentation=segmentation, labels=labels,
         )
-        return segmented, content_hash(observation_hash, self._item_hashes(plan.key, "masks"))
+        return segmented, content_hash(observation_hash, self._item_hashes(plan.key, "masks")), masks
+
+    def _build_twin(self, plan: StagePlan, task: TaskSpec, observation: Observation, masks: dict[str, NDArray[np.bool_]],
+                    observation_hash: str) -> tuple[TaskSpec, str]:
+        """The task with its scene replaced by the one the twin builder builds from the picture
+        (``twin_builder/scene.yaml``); the task's robot stays (the picture's ``W`` is its base
+        frame). Every later stage sees this task; the evaluation worlds stay the task file's."""
+
+        def compute(builder: Any, item: Item) -> list[Path]:
+            scene = builder.build(observation, masks)
+            if not isinstance(scene, SceneSpec):
+                raise CasterError(f"build returned a {type(scene).__name__}, not a SceneSpec")
+            path = self.run_dir / plan.key / f"{item}.yaml"
+            write_text(path, yaml.safe_dump(scene.model_dump(mode="json"), sort_keys=False))
+            return [path]
+
+        def load(folder: Path, item: Item) -> SceneSpec:
+            return SceneSpec.model_validate(yaml.safe_load((folder / f"{item}.yaml").read_text()))
+
+        built = self._stage(plan, ["scene"], lambda item: observation_hash, compute, load)["scene"]
+        return twin_task(task, built), content_hash(observation_hash, self._item_hashes(plan.key, "scene"))
 
     def execute(self) -> RunResult:
         spec = self.spec
@@ -343,8 +366,12 @@ class _Run:
         clock = clock_spec.model_dump()
 
         observation, observation_hash = self._observation(task)
+        judged = task  # the task file's: its scene makes the evaluation worlds
         if (plan := self.resolved.stage("segmenter")) is not None:
-            observation, observation_hash = self._segment(plan, task, observation, observation_hash)
+            observation, observation_hash, masks = self._segment(plan, task, observation, observation_hash)
+            if (plan := self.resolved.stage("twin_builder")) is not None:
+                task, twin_hash = self._build_twin(plan, task, observation, masks, observation_hash)
+                task_hash = content_hash(task_hash, twin_hash)
         result = RunResult(run_dir=self.run_dir, task=task, observation=observation)
 
         seeds = list(range(spec.first_video_seed, spec.first_video_seed + spec.num_videos))
@@ -356,7 +383,8 @@ class _Run:
 
             def generate(generator: Any, item: Item) -> list[Path]:
                 truth = None
-                args = (task, observation, seed_of[item], clock_spec.num_frames, clock_spec.fps)
+                # the video model imagines from the picture; a scripted one knows the task file's scene
+                args = (judged, observation, seed_of[item], clock_spec.num_frames, clock_spec.fps)
                 if "ground_truth" in video_plan.spec.capabilities:  # saved beside the video, never passed on
                     video, truth = generator.generate_with_truth(*args)
                 else:
@@ -371,8 +399,9 @@ class _Run:
                     files += save_truth(folder, item, truth)
                 return files
 
+            judged_hash = content_hash(judged.model_dump(mode="json"))
             videos = self._stage(
-                video_plan, items, lambda item: (task_hash, observation_hash, clock), generate, artifacts.load_video, lazy=True
+                video_plan, items, lambda item: (judged_hash, observation_hash, clock), generate, artifacts.load_video, lazy=True
             )
             result.videos = LazyItems([seed_of[i] for i in items], lambda seed: videos[seed_item(seed)])
             kept = list(items)
@@ -458,8 +487,10 @@ class _Run:
                         kept_seeds = tuple(seed_of[i] for i in kept)
                         run_tracks = {seed_of[i]: tracks[i] for i in kept}
                         reference_hash = self._item_hashes("feature_extractor", "reference")
-                        on_clock = task.model_copy(update={"clock": clock_spec, "horizon_s": min(task.horizon_s, clock_spec.duration_s)})
-                        result.runs = self._transfer(plan, on_clock, kept_seeds, run_tracks, result.reference,
+                        def on_clock(t: TaskSpec) -> TaskSpec:
+                            return t.model_copy(update={"clock": clock_spec, "horizon_s": min(t.horizon_s, clock_spec.duration_s)})
+
+                        result.runs = self._transfer(plan, on_clock(task), on_clock(judged), kept_seeds, run_tracks, result.reference,
                                                      {seed_of[i]: self._item_hashes("tracker", i) for i in kept},
                                                      (reference_hash, task_hash))
 
@@ -469,9 +500,11 @@ class _Run:
         self.hooks.hook.caster_run_finished(run_dir=self.run_dir, summary=result.summary)
         return result
 
-    def _transfer(self, plan: StagePlan, task: TaskSpec, videos: tuple[int, ...], tracks: dict[int, dict[str, ObjectTrack]],
-                  reference: FeatureReference, track_hashes: dict[int, Any], shared_hash: Any) -> dict[int, dict[str, Any]]:
-        """The optimizer stage (:mod:`.transfer`): one item per run."""
+    def _transfer(self, plan: StagePlan, task: TaskSpec, judged: TaskSpec, videos: tuple[int, ...],
+                  tracks: dict[int, dict[str, ObjectTrack]], reference: FeatureReference, track_hashes: dict[int, Any],
+                  shared_hash: Any) -> dict[int, dict[str, Any]]:
+        """The optimizer stage (:mod:`.transfer`): one item per run, optimized in ``task``'s
+        scene and judged in evaluation worlds of ``judged``'s."""
         from caster_core.pipeline import transfer as tr
 
         sim_plan = self.resolved.stage("simulator")
@@ -482,7 +515,7 @@ class _Run:
         extractor = self._plugin(extractor_plan)
         single = "single_video" in extractor_plan.spec.capabilities
         ctx = tr.TransferContext(
-            task=task, transfer=self.spec.transfer, seed=self.spec.seed, videos=videos, tracks=tracks,
+            task=task, judged=judged, transfer=self.spec.transfer, seed=self.spec.seed, videos=videos, tracks=tracks,
             reference=reference, twin=twin, feature_extractor=extractor,
             new_simulator=lambda: sim_plan.spec.create(sim_plan.config),
             fit_one=(lambda video_tracks: extractor.fit([video_tracks], task)) if single else None,
@@ -498,7 +531,7 @@ class _Run:
             lambda folder, item: read_json(folder / f"{item}.json"),
         )
         records = {int(item.split("_")[1]): record for item, record in runs.items()}
-        self._transfer_pictures(task, records, ctx, plan.key)
+        self._transfer_pictures(judged, records, ctx, plan.key)
         return records
 
     def _transfer_pictures(self, task: TaskSpec, records: dict[int, dict[str, Any]], ctx: Any, stage: str) -> None:

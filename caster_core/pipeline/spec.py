@@ -39,6 +39,7 @@ class StageInfo:
 STAGES: tuple[StageInfo, ...] = (
     StageInfo("simulator", (), "the physics twin; renders the observation when none is given"),
     StageInfo("segmenter", (), "first-frame object masks on the observation"),
+    StageInfo("twin_builder", ("segmenter",), "the twin's scene built from the observation and its masks"),
     StageInfo("video_generator", (), "one video per seed first_video_seed .. first_video_seed + num_videos - 1"),
     StageInfo("validator", ("video_generator",), "keeps the videos that show the task"),
     StageInfo("depth_estimator", ("video_generator",), "per-frame depth for videos without it"),

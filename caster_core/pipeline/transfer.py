@@ -79,9 +79,12 @@ class TransferContext:
     """What every run needs. ``videos`` the retained video seeds in order, ``tracks`` their
     tracks, ``reference`` the stage's shared reference; ``twin`` the simulator stage's loaded
     plugin; ``new_simulator`` builds a fresh one for an evaluation world; ``fit_one`` fits the
-    feature extractor on one video's tracks when it is ``single_video``, else None."""
+    feature extractor on one video's tracks when it is ``single_video``, else None. ``task`` is
+    what the twin holds (its scene built from the picture with a twin builder), ``judged`` the
+    task file's, whose scene the evaluation worlds perturb (the same task without one)."""
 
     task: TaskSpec
+    judged: TaskSpec
     transfer: TransferSpec
     seed: int
     videos: tuple[int, ...]
@@ -210,11 +213,12 @@ def run_transfer(ctx: TransferContext, optimizer: Any, index: int, folder: Path)
     plan = parameterization.joint_targets(result.population[chosen], kinematics, task.scene.robot.base_pose, kinematics.home)
     robot = robot_description(task.scene.robot.name)
     executions = []
+    judged = ctx.judged
     for e, row in enumerate(chosen):
-        perturbation = draw_perturbation(task.scene, evaluation_world_seed(ctx.seed, index, e), transfer.evaluation_world)
-        rollout = execute_in_world(ctx.new_simulator, apply_perturbation(task.scene, perturbation),
+        perturbation = draw_perturbation(judged.scene, evaluation_world_seed(ctx.seed, index, e), transfer.evaluation_world)
+        rollout = execute_in_world(ctx.new_simulator, apply_perturbation(judged.scene, perturbation),
                                    plan.joint_targets[e:e + 1], plan.gripper_targets[e:e + 1], task.clock.fps)
-        report = evaluate_rollout(task.success, task, rollout) if task.success is not None else None
+        report = evaluate_rollout(judged.success, judged, rollout) if judged.success is not None else None
         success = bool(report.passed[0]) if report is not None else None
         trajectory = RobotTrajectory.from_plan(plan, e, robot, task.clock.fps, task.scene.robot.base_pose,
                                                provenance={"run": index, "execution": e, "video_seed": video,
@@ -225,7 +229,7 @@ def run_transfer(ctx: TransferContext, optimizer: Any, index: int, folder: Path)
             "violation": float(result.violations[row]), "ik_success": bool(plan.ik_success[e]),
             "ik_error_m": float(plan.ik_error_m[e]), "ik_error_rad": float(plan.ik_error_rad[e]),
             "success": success, "reason": report.explain(0) if report is not None else "the task has no success predicate",
-            "failure": classify_execution(task, rollout, plan.gripper_targets[e], ik_error_m=float(plan.ik_error_m[e]),
+            "failure": classify_execution(judged, rollout, plan.gripper_targets[e], ik_error_m=float(plan.ik_error_m[e]),
                                           ik_error_rad=float(plan.ik_error_rad[e])),
             "unstable": bool(rollout.unstable[0]), "world": perturbation.to_dict(),
         })

@@ -33,6 +33,10 @@ def tiny_scene() -> SceneSpec:
     )
 
 
+TINY_DESCRIPTIONS = {"block": "a red block", "bowl": "a blue bowl", "mug": "a yellow mug"}
+"""What the tiny scene's objects look like, in words (a task's ``descriptions``)."""
+
+
 def tiny_task() -> TaskSpec:
     """Put the block in the bowl without touching the mug: success is the block resting on
     the bowl (a solid cylinder here), no more than the allowed force on the mug, and nothing
@@ -44,6 +48,7 @@ def tiny_task() -> TaskSpec:
         targets=("block",),
         context=("bowl",),
         irrelevant=("mug",),
+        descriptions=TINY_DESCRIPTIONS,
         relations=(RelationSpec(target="block", context="bowl", dimensions=("x", "y", "z")),),
         success=AllPredicate(type="all", of=(
             OnTopPredicate(type="on_top", object="block", support="bowl"),

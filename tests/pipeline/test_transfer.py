@@ -151,3 +151,27 @@ def test_the_three_method_pipelines_differ_only_in_plugin_choices() -> None:
     assert differing == {"feature_extractor", "optimizer"}
     assert files["mimic"]["stages"]["optimizer"] == files["caster"]["stages"]["optimizer"]  # the same budget
     assert files["retarget"]["stages"]["optimizer"] == {"plugin": "replay"}
+
+
+def test_a_twin_built_from_the_picture_is_what_the_later_stages_see_and_the_task_file_judges(tmp_path, registry) -> None:
+    stages = {"segmenter": {"plugin": "fake_segmenter"}, "twin_builder": {"plugin": "fake_twin"}}
+
+    def run_with(folder: Path, extra: dict[str, Any]) -> RunResult:
+        folder.mkdir()
+        path = spec(folder, CEM, runs=1, num_videos=1)
+        data = yaml.safe_load(path.read_text())
+        data["stages"] = {**extra, **data["stages"]}
+        path.write_text(yaml.safe_dump(data))
+        return run_pipeline(load_pipeline(path, registry), registry, folder / "run")
+
+    built = run_with(tmp_path / "built", stages)
+    true = run_with(tmp_path / "true", {"segmenter": stages["segmenter"]})
+    scene = yaml.safe_load((tmp_path / "built" / "run" / "twin_builder" / "scene.yaml").read_text())
+    assert sorted(o["name"] for o in scene["objects"]) == ["block", "bowl", "mug"]
+    assert {o.shape.type for o in built.task.scene.objects} == {"box"}  # fake_twin builds boxes
+    assert built.task.scene.robot == true.task.scene.robot and built.task.scene.cameras[0] == true.task.scene.cameras[0]
+    assert true.task.scene.object("bowl").shape.type == "cylinder"
+    # the same picture and videos; the evaluation worlds perturb the task file's scene in both
+    videos = [(tmp_path / k / "run" / "video_generator" / "seed_000.mp4").read_bytes() for k in ("built", "true")]
+    assert videos[0] == videos[1]
+    assert [x["world"] for x in built.runs[0]["executions"]] == [x["world"] for x in true.runs[0]["executions"]]

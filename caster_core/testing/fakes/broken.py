@@ -107,11 +107,11 @@ class BrokenFloat64DepthEstimator(FakeDepthEstimator):
 class BrokenBackgroundSegmenter(FakeSegmenter):
     """Looks unknown names up as id 0, so a missing object's mask is the background."""
 
-    def segment(self, observation: Observation, object_names: Sequence[str]) -> Mapping[str, NDArray[np.bool_]]:
-        masks = dict(super().segment(observation, object_names))
+    def segment(self, observation: Observation, objects: Mapping[str, str]) -> Mapping[str, NDArray[np.bool_]]:
+        masks = dict(super().segment(observation, objects))
         if observation.segmentation is not None:
             labelled = set(observation.labels.values())
-            masks.update({name: observation.segmentation == 0 for name in object_names if name not in labelled})
+            masks.update({name: observation.segmentation == 0 for name in objects if name not in labelled})
         return masks
 
 

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from typing import Annotated
 
 import numpy as np
@@ -63,11 +63,11 @@ class FakeSegmenter:
     def __init__(self, config: FakeSegmenterConfig) -> None:
         self.config = config
 
-    def segment(self, observation: Observation, object_names: Sequence[str]) -> Mapping[str, NDArray[np.bool_]]:
+    def segment(self, observation: Observation, objects: Mapping[str, str]) -> Mapping[str, NDArray[np.bool_]]:
         H, W = observation.rgb.shape[:2]
         ids = {name: index for index, name in observation.labels.items()}
         masks: dict[str, NDArray[np.bool_]] = {}
-        for name in object_names:
+        for name in objects:
             mask = np.zeros((H, W), bool)
             if observation.segmentation is not None and name in ids:
                 mask = observation.segmentation == ids[name]

@@ -1,1 +1,2 @@
-"""caster-vision: the ``rigid_flow`` Tracker and the ``video_depth`` DepthEstimator."""
+"""caster-vision: the ``rigid_flow`` Tracker, the ``video_depth`` DepthEstimator, the ``colour_depth``
+Segmenter and the ``primitives`` TwinBuilder."""

@@ -1,10 +1,13 @@
-"""Configs and specs of the ``rigid_flow`` Tracker and the ``video_depth`` DepthEstimator.
+"""Configs and specs of the ``rigid_flow`` Tracker, the ``video_depth`` DepthEstimator, the
+``colour_depth`` Segmenter and the ``primitives`` TwinBuilder.
 Light: imports neither OpenCV nor the implementations.
 
 Pipeline stage blocks::
 
     tracker: {plugin: rigid_flow, max_points: 200}
     depth_estimator: {plugin: video_depth}
+    segmenter: {plugin: colour_depth}
+    twin_builder: {plugin: primitives}
 """
 
 from __future__ import annotations
@@ -12,12 +15,15 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from caster_core.plugin import Kind, PluginSpec
 from caster_core.specs import PluginConfig
 
-__all__ = ["RigidFlowConfig", "VideoDepthConfig", "RIGID_FLOW", "VIDEO_DEPTH"]
+__all__ = [
+    "COLOUR_DEPTH", "PRIMITIVES", "RIGID_FLOW", "VIDEO_DEPTH",
+    "ColourDepthConfig", "PrimitivesConfig", "RigidFlowConfig", "VideoDepthConfig",
+]
 
 
 class RigidFlowConfig(PluginConfig):
@@ -117,6 +123,43 @@ class RigidFlowConfig(PluginConfig):
     )
 
 
+class ColourDepthConfig(PluginConfig):
+    """How ``colour_depth`` finds the table, cuts regions and matches them to descriptions."""
+
+    fill_holes_px: int = Field(default=200, ge=0, description="Depth holes of at most this many pixels are filled from their surroundings first (0 = off).")
+    plane_threshold_m: float = Field(default=0.004, gt=0, description="RANSAC inlier distance (m) of the table plane.")
+    plane_iterations: int = Field(default=300, ge=10, description="RANSAC hypotheses of the table plane.")
+    min_height_m: float = Field(default=0.006, ge=0, description="Pixels higher than this (m) above the table plane are foreground.")
+    max_height_m: float = Field(default=0.6, gt=0, description="Pixels higher than this (m) above the table are ignored (the arm, people).")
+    robot_base_radius_m: float = Field(
+        default=0.2, ge=0, description="Pixels within this distance (m) of the robot base's vertical axis (W's z axis) are ignored.",
+    )
+    depth_jump_m: float = Field(default=0.015, gt=0, description="Neighbouring pixels whose depths differ by more (m) belong to different regions.")
+    lightness_weight: float = Field(default=0.35, ge=0, description="Weight of lightness against hue in colour distances (shading changes lightness).")
+    darkest_shading: float = Field(default=0.12, gt=0, description="Darkest shadow: a colour word matches its colour scaled (linear RGB) down to this factor.")
+    brightest_shading: float = Field(default=1.25, gt=0, description="Brightest highlight: ... and up to this factor.")
+    max_colour_distance: float = Field(
+        default=45.0, gt=0, description="A region farther than this (Lab, 8-bit scale) from every colour of a description never matches it.",
+    )
+    region_darkest_shading: float = Field(
+        default=0.2, gt=0, description="Naming a region: its mean colour matches a colour word scaled down to this factor at darkest.",
+    )
+    max_region_distance: float = Field(
+        default=35.0, gt=0, description="A region whose mean colour is farther than this (Lab) from every colour of a description is not that object.",
+    )
+    size_weight: float = Field(
+        default=15.0, ge=0, description="Largest penalty (Lab units) for a small region against the picture's largest: specks lose to whole objects.",
+    )
+    place_weight: float = Field(default=20.0, ge=0, description="Largest penalty (Lab units) a place word ('left', 'far') puts on a region.")
+    min_region_px: int = Field(default=30, ge=1, description="Regions smaller than this (px) are dropped.")
+    join_px: int = Field(
+        default=1, ge=1, description="Regions of an object's colours this close (px) to it, at the same depth (within depth_jump_m), join it.",
+    )
+    outline_close_px: int = Field(
+        default=11, ge=1, description="Before filling the holes inside an object's outline, gaps up to this size (px) in it are closed (depth holes).",
+    )
+
+
 class VideoDepthConfig(PluginConfig):
     """What ``video_depth`` does with a video that carries no depth."""
 
@@ -142,6 +185,16 @@ RIGID_FLOW = PluginSpec(
 )
 """The ``rigid_flow`` tracker."""
 
+COLOUR_DEPTH = PluginSpec(
+    kind=Kind.SEGMENTER,
+    name="colour_depth",
+    factory="caster_vision.segmentation.colour_depth:ColourDepthSegmenter",
+    config=ColourDepthConfig,
+    summary="Objects standing on the table (RANSAC plane from depth), cut at depth edges and named by the colour words of their descriptions; no weights.",
+    install_hint="pip install -e plugins/caster-vision",
+)
+"""The ``colour_depth`` segmenter."""
+
 VIDEO_DEPTH = PluginSpec(
     kind=Kind.DEPTH_ESTIMATOR,
     name="video_depth",
@@ -152,3 +205,121 @@ VIDEO_DEPTH = PluginSpec(
     check_config="caster_vision.specs:video_depth_check_config",
 )
 """The ``video_depth`` depth estimator."""
+
+
+# --- the ``primitives`` TwinBuilder -------------------------------------------------------------
+
+PrimitiveKind = Literal["box", "cylinder", "sphere", "capsule", "ellipsoid", "bucket", "bowl", "pan", "basket", "tray"]
+
+
+class PrimitivesConfig(PluginConfig):
+    """Table, fitting, container, completion and physics settings of the ``primitives`` twin
+    builder. Lengths in metres, in the table frame (z = height above the fitted table plane)."""
+
+    seed: int = Field(default=0, ge=0, description="Seed of the RANSAC fits (table plane, circles): same picture + same seed = same scene.")
+    plane_threshold_m: float = Field(default=0.004, gt=0, description="Table RANSAC: largest distance (m) of an inlier from the plane.")
+    plane_iterations: int = Field(default=300, ge=1, description="Table RANSAC: 3-point hypotheses.")
+    plane_max_tilt_deg: float = Field(default=20.0, gt=0, le=90, description="Table RANSAC: largest tilt (deg) of the table's normal from W's z axis.")
+    table_min_size_m: tuple[float, float] = Field(
+        default=(0.6, 0.6), description="Smallest table top (x, y, m): the seen part of the table grows about its centre to this."
+    )
+    table_max_size_m: tuple[float, float] = Field(default=(2.0, 2.0), description="Largest table top (x, y, m).")
+    table_margin_m: float = Field(default=0.03, ge=0, description="The table top holds every built object's footprint with this margin (m).")
+    table_friction: float = Field(default=1.0, ge=0, description="Sliding friction of the built table top.")
+    erode_px: int = Field(default=1, ge=0, description="Erode each mask by this many pixels (drops pixels mixing object and background).")
+    min_points: int = Field(
+        default=20, ge=3, description="Fewest points with depth an eroded mask must keep; below it the mask is used uneroded."
+    )
+    min_fit_points: int = Field(
+        default=50, ge=3, description="An object with fewer points is a box on their footprint (too few to tell shapes apart).",
+    )
+    fit_points: int = Field(default=1500, ge=50, description="Most points per object the shape fits use (an even subsample).")
+    outlier_margin: float = Field(
+        default=0.25, ge=0,
+        description="Drop an object's points beyond its 2nd-98th percentile range in x, y or height by more than this fraction of the range plus 1 cm.",
+    )
+    top_percentile: float = Field(default=99.0, gt=50, le=100, description="An object's top is this percentile of its points' heights (m).")
+    stacking: bool = Field(
+        default=True,
+        description="Rest an object on the surface the camera sees right below its lowest visible points when that is above the table "
+        "(a block on a board; a box overhanging the board's edge keeps its lowest visible height); false = everything on the table.",
+    )
+    support_min_m: float = Field(default=0.006, ge=0, description="Stacking: a support lower than this (m) above the table is the table.")
+    cavity_min_depth_m: float = Field(default=0.008, gt=0, description="Containers: a cavity point lies at least this much (m) below the rim...")
+    cavity_depth_fraction: float = Field(
+        default=0.5, gt=0, lt=1,
+        description="...and at least this fraction of the object's height or footprint half-width, whichever is less, below it "
+        "(a sphere's or lying capsule's visible back drops about a quarter of its radius).",
+    )
+    cavity_min_share: float = Field(
+        default=0.4, gt=0, le=1,
+        description="Containers: try container shapes when at least this share of the points over the back and the middle of the footprint are cavity points.",
+    )
+    wall_thickness_m: float = Field(
+        default=0.004, gt=0,
+        description="Containers: wall thickness (m) the fits start from; buckets and bowls then fit it (the curvature of the outer front wall "
+        "and of the inner back wall place both) within half to 4x this (at least 2 cm); pans, baskets and trays keep it.",
+    )
+    tray_max_height_m: float = Field(default=0.035, gt=0, description="An open box at most this tall (m) is a tray, a taller one a basket.")
+    candidates: tuple[PrimitiveKind, ...] = Field(
+        default=("box", "cylinder", "sphere", "capsule", "ellipsoid", "bucket", "bowl", "pan", "basket", "tray"),
+        min_length=1,
+        description="Shapes tried, in order of preference (simplest first); containers only where the points show a cavity.",
+    )
+    preference_step: float = Field(
+        default=0.15, ge=0,
+        description="A shape's misfit is multiplied by 1 + this x its rank (its place among the listed solids, box first; 1 for every "
+        "container): a later shape must explain the points that much better.",
+    )
+    residual_floor_m: float = Field(
+        default=0.0002, ge=0, description="Added to every residual (m) before the preference: residuals at the noise floor are a tie.",
+    )
+    residual_cap_m: float = Field(default=0.01, gt=0, description="A point's distance to a fitted surface counts at most this much (m) in the residual (robust mean).")
+    mesh_residual_m: float = Field(
+        default=0.006, gt=0,
+        description="When the chosen shape's residual (m) is above this, build a mesh instead (only with mesh_dir; with 2 mm depth noise "
+        "at 1 m a right shape's residual is about 1 mm).",
+    )
+    mesh_dir: Path | None = Field(
+        default=None,
+        description="Folder the mesh fallback writes <object>.stl to (absolute paths in the scene); null = no mesh fallback: the best shape is kept.",
+    )
+    free_space_weight_m: float = Field(
+        default=0.005, ge=0,
+        description="Added to a shape's residual (m) per unit share of its volume where the camera sees past it (a box's corners round a "
+        "disc stick out over the table); 0 = off.",
+    )
+    free_space_tolerance_m: float = Field(
+        default=0.006, gt=0,
+        description="The camera sees past a point of a shape where its depth there is more than this (m) beyond the point; "
+        "also how hidden box sides grow (while nothing is seen past the grown part).",
+    )
+    max_hidden_extension_m: float = Field(
+        default=0.15, ge=0,
+        description="Box completion: how far (m) a box side hidden behind something nearer may grow (and at most to the box's other "
+        "horizontal extent); 0 = off.",
+    )
+    density_kg_m3: float = Field(
+        default=500.0, gt=0, description="Density prior (kg/m^3): of the filled volume for solids, of the walls for containers."
+    )
+    mass_range_kg: tuple[float, float] = Field(default=(0.02, 2.0), description="Masses are clipped to this range (kg).")
+    friction: float = Field(default=1.0, ge=0, description="Sliding friction given to every built object.")
+
+    @model_validator(mode="after")
+    def _ranges(self) -> PrimitivesConfig:
+        if not 0 < self.mass_range_kg[0] <= self.mass_range_kg[1]:
+            raise ValueError(f"mass_range_kg must be 0 < low <= high, got {list(self.mass_range_kg)}")
+        if min(self.table_min_size_m) <= 0 or any(a > b for a, b in zip(self.table_min_size_m, self.table_max_size_m)):
+            raise ValueError("table_min_size_m must be positive and at most table_max_size_m")
+        return self
+
+
+PRIMITIVES = PluginSpec(
+    kind=Kind.TWIN_BUILDER,
+    name="primitives",
+    factory="caster_vision.twin.primitives:PrimitivesTwinBuilder",
+    config=PrimitivesConfig,
+    summary="Twin from one RGB-D picture: RANSAC table plane, then per mask the primitive or container whose surface explains the points best.",
+    install_hint="pip install -e plugins/caster-vision",
+)
+"""The ``primitives`` twin builder."""

@@ -42,6 +42,10 @@ scene:
 targets: [banana]
 context: [pan]
 irrelevant: [mug]
+descriptions:
+  banana: a yellow banana
+  pan: a black frying pan
+  mug: a white mug
 relations:
 - target: banana
   context: pan

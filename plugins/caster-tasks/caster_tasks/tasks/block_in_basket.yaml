@@ -56,6 +56,10 @@ scene:
 targets: [block]
 context: [basket]
 irrelevant: [green_block]
+descriptions:
+  block: a red block
+  basket: a brown wicker basket
+  green_block: a green block
 relations:
 - target: block
   context: basket

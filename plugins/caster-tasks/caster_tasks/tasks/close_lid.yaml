@@ -61,6 +61,10 @@ scene:
 targets: [lid]
 context: [chest]
 irrelevant: [cup]
+descriptions:
+  chest: a big brown wooden chest
+  lid: the dark brown lid of the chest
+  cup: a red cup
 relations:
 - target: lid
   context: chest

@@ -66,6 +66,11 @@ scene:
 targets: [lid]
 context: [bucket]
 irrelevant: [box]
+descriptions:
+  bucket: a tall green bucket
+  lid: a flat dark green lid
+  knob: the black knob on the lid
+  box: a brown cardboard box
 relations:
 - target: lid
   context: bucket

@@ -46,6 +46,10 @@ scene:
 targets: [marker]
 context: [whiteboard]
 irrelevant: [eraser]
+descriptions:
+  whiteboard: a white whiteboard
+  marker: a green marker
+  eraser: a dark grey eraser
 relations:
 - target: marker
   context: whiteboard

@@ -50,6 +50,11 @@ scene:
 targets: [block]
 context: []
 irrelevant: [glass_left, glass_right, bottle]
+descriptions:
+  block: a yellow block
+  glass_left: the far glass
+  glass_right: the near glass
+  bottle: a dark green bottle
 relations:
 - target: block
   context: null

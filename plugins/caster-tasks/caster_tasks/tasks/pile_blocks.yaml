@@ -44,6 +44,10 @@ scene:
 targets: [green_block, red_block]
 context: [blue_block]
 irrelevant: []
+descriptions:
+  blue_block: a blue block
+  green_block: a green block
+  red_block: a red block
 relations:
 - target: green_block
   context: blue_block

@@ -46,6 +46,10 @@ scene:
 targets: [orange]
 context: [plate]
 irrelevant: [apple]
+descriptions:
+  orange: an orange
+  plate: a white plate
+  apple: a red apple
 relations:
 - target: orange
   context: plate

@@ -45,6 +45,10 @@ scene:
 targets: [cup]
 context: [bowl]
 irrelevant: []
+descriptions:
+  cup: a red cup
+  bowl: a white bowl
+  water: blue water
 relations:
 - target: cup
   context: bowl

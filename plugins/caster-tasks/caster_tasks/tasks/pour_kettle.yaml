@@ -59,6 +59,11 @@ scene:
 targets: [kettle]
 context: [mug]
 irrelevant: [sugar_box]
+descriptions:
+  kettle: a silver kettle
+  mug: a blue mug
+  sugar_box: a white and blue striped box
+  water: blue water
 relations:
 - target: kettle
   context: mug

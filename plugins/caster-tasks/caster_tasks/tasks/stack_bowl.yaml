@@ -44,6 +44,10 @@ scene:
 targets: [small_bowl]
 context: [big_bowl]
 irrelevant: [spoon]
+descriptions:
+  small_bowl: a turquoise bowl
+  big_bowl: a cream bowl
+  spoon: a silver spoon
 relations:
 - target: small_bowl
   context: big_bowl

@@ -51,6 +51,10 @@ scene:
 targets: [bread]
 context: [toaster]
 irrelevant: [butter]
+descriptions:
+  toaster: a silver toaster
+  bread: a golden slice of bread
+  butter: a pale yellow block of butter
 relations:
 - target: bread
   context: toaster

@@ -1,0 +1,1 @@
+"""Twin builders: scenes built from what the robot sees (``primitives``)."""
