@@ -14,8 +14,8 @@ segmented with the task's descriptions, under four conditions:
 
 Particles (``water_*``) are not scored. Usage::
 
-    MUJOCO_GL=egl python benchmarks/segmentation_accuracy.py [--segmenter colour_depth] [--tasks a,b]
-        [--pictures DIR]
+    MUJOCO_GL=egl python benchmarks/segmentation_accuracy.py [--segmenter colour_depth] [--config JSON]
+        [--tasks a,b] [--pictures DIR]
 
 The last line of stdout is one JSON object of the figures.
 """
@@ -104,6 +104,7 @@ def overlay(observation: Observation, masks: dict[str, np.ndarray]) -> np.ndarra
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--segmenter", default="colour_depth")
+    parser.add_argument("--config", default="{}", help='the segmenter\'s config as JSON, e.g. \'{"owlv2_path": "models/owlv2"}\'')
     parser.add_argument("--suite", default="paper")
     parser.add_argument("--tasks", default="", help="comma-separated task names (default: every task of the suite)")
     parser.add_argument("--pictures", type=Path, default=None, help="write each picture with its masks as PNG here")
@@ -111,7 +112,7 @@ def main() -> None:
 
     registry = Registry.discover()
     suite = registry.create("task_suite", args.suite)
-    segmenter = registry.create("segmenter", args.segmenter)
+    segmenter = registry.create("segmenter", args.segmenter, json.loads(args.config))
     names = [n for n in args.tasks.split(",") if n] or list(suite.names())
     table: dict[str, dict[str, dict[str, float]]] = {c: {} for c in CONDITIONS}
     seconds = []

@@ -30,6 +30,8 @@ from caster_scripted_video.specs import ScriptedConfig
 
 RENDER_CAMERA = "scripted_view"
 CACHE_SIZE = 4
+VANISH_DROP_M = 5.0
+"""How far (m) below its pose a vanished object is drawn: out of every camera's view."""
 
 
 def textured_scene(scene: SceneSpec, texture: bool) -> SceneSpec:
@@ -117,11 +119,18 @@ class ScriptedVideoGenerator:
         if tuple(twin.object_names) != script.names:
             raise BadInputError(f"scripted: the twin's objects {twin.object_names} are not the scene's movable objects {script.names}")
         want_depth = self.config.depth != "none"
-        rgb, depth, _ = twin.render_poses(RENDER_CAMERA, script.poses, None, with_depth=want_depth, with_segmentation=False)
+        shown, morphed = self._appearance(script)
+        rgb, depth, segmentation = twin.render_poses(RENDER_CAMERA, shown, None, with_depth=want_depth,
+                                                     with_segmentation=morphed is not None or self.config.visibility_truth)
         frames = np.asarray(rgb, dtype=np.uint8)  # fresh arrays of the renderer: drawn on in place
         depth = np.asarray(depth, dtype=np.float32) if want_depth else None
-        if self.config.hand:
-            self._draw_hands(frames, depth, script, camera)
+        labels = {name: [o.name for o in scene.objects].index(name) + 1 for name in script.names}  # segmentation ids
+        if morphed is not None:
+            name, frames_changed = morphed
+            for t in frames_changed:  # another thing in the object's place: its colours turned round
+                pixels = segmentation[t] == labels[name]
+                frames[t][pixels] = 255 - frames[t][pixels][:, [1, 2, 0]]
+        hand_masks = self._draw_hands(frames, depth, script, camera) if self.config.hand else {}
         if depth is not None and self.config.depth == "monocular":
             depth = self._monocular(depth, streams(seed, task.name)["depth"])
         provenance = {
@@ -143,6 +152,8 @@ class ScriptedVideoGenerator:
                 array.setflags(write=False)
         video = Video(frames=frames, fps=float(fps), depth=depth, provenance=json.loads(json.dumps(provenance)))
         flags = dict(script.flags)
+        if self.config.visibility_truth:
+            flags.update(occluded_flags(segmentation, hand_masks, labels, self.config.occluded_share))
         truth = GroundTruth(
             object_names=script.names, object_poses=script.poses, nominal_poses=script.nominal,
             hand_poses=script.hand_poses, hand_visible=script.hand_visible, error_flags=flags,
@@ -154,11 +165,31 @@ class ScriptedVideoGenerator:
         )
         return video, truth
 
+    def _appearance(self, script: Script) -> tuple[NDArray[np.float64], tuple[str, NDArray[np.intp]] | None]:
+        """The poses to draw (a vanished object moved far below the table in its frames) and,
+        when the script morphs an object, its name and frames."""
+        shown, morphed = script.poses, None
+        for label in ("vanish", "morph"):
+            event = script.events.get(label)
+            if not event:
+                continue
+            frames = np.flatnonzero(script.flags[label])
+            if label == "vanish":
+                shown = shown.copy()
+                shown[frames, script.names.index(event["object"]), 2] -= VANISH_DROP_M
+            else:
+                morphed = (event["object"], frames)
+        return shown, morphed
+
     def _draw_hands(self, frames: NDArray[np.uint8], depth: NDArray[np.float32] | None, script: Script,
-                    camera: CameraSpec) -> None:
+                    camera: CameraSpec) -> dict[int, NDArray[np.bool_]]:
+        """Draw the hand into the frames (and its depth); returns its mask per frame drawn
+        when ``visibility_truth`` asks for them."""
         X_CW = np.asarray(np.linalg.inv(camera.X_WC()))
         intrinsics = camera.intrinsics()
-        mask = np.zeros(frames.shape[1:3], np.uint8) if depth is not None else None
+        keep = self.config.visibility_truth
+        mask = np.zeros(frames.shape[1:3], np.uint8) if depth is not None or keep else None
+        masks: dict[int, NDArray[np.bool_]] = {}
         for t in np.flatnonzero(script.hand_visible):
             if mask is not None:
                 mask[:] = 0
@@ -166,6 +197,9 @@ class ScriptedVideoGenerator:
                           script.skin, mask)
             if z is not None and depth is not None and mask is not None:
                 depth[t][mask > 0] = z
+            if keep and mask is not None:
+                masks[int(t)] = mask > 0
+        return masks
 
     def _monocular(self, depth: NDArray[np.float32], rng: np.random.Generator) -> NDArray[np.float32]:
         """``a * depth + b`` times ``1 + noise`` where depth is known (0 stays 0), in place.
@@ -190,4 +224,22 @@ class ScriptedVideoGenerator:
         return depth
 
 
-__all__ = ["ScriptedVideoGenerator", "textured_scene", "render_camera"]
+def occluded_flags(segmentation: NDArray[np.int32], hand_masks: dict[int, NDArray[np.bool_]], labels: dict[str, int],
+                   share: float) -> dict[str, NDArray[np.bool_]]:
+    """``occluded:<object>`` ``(T,)`` per object: the frames where less than ``share`` of the
+    pixels it covers without the hand are left once the hand is drawn, or where it covers none
+    (out of view, hidden by other objects, vanished)."""
+    T = segmentation.shape[0]
+    flags = {}
+    for name, label in labels.items():
+        flag = np.zeros(T, bool)
+        for t in range(T):
+            pixels = segmentation[t] == label
+            total = int(pixels.sum())
+            left = int((pixels & ~hand_masks[t]).sum()) if t in hand_masks else total
+            flag[t] = total == 0 or left < share * total
+        flags[f"occluded:{name}"] = flag
+    return flags
+
+
+__all__ = ["ScriptedVideoGenerator", "occluded_flags", "textured_scene", "render_camera"]

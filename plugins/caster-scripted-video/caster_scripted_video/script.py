@@ -21,10 +21,14 @@ Error model, in order (knobs in :data:`caster_scripted_video.specs.KNOBS`):
    up to 0.3 rad) over a random fifth of the video, with probability ``still_motion_rate``.
 5. ``timing_jitter_s``: the whole video (objects and hand) is resampled on a smooth, monotone
    warp of its clock whose offset has this standard deviation (0 at the first frame).
+6. ``vanish`` / ``morph`` (appearance, for measuring trackers): the last moved object is not
+   drawn, or is drawn in other colours, for ``vanish_duration_s`` / ``morph_duration_s`` from
+   a random frame once it moves. Its poses are unchanged: what it does, not how it looks.
 
 The error flags name what shows in which frames: ``wrong_goal``, ``interpenetration``,
 ``float``, ``teleport``, ``still_motion:<object>``, ``path_noise``, ``orientation_noise``,
-``timing_jitter``, ``hand`` (the occluder is drawn).
+``timing_jitter``, ``hand`` (the occluder is drawn), ``vanish`` and ``morph`` (the frames where
+the last moved object is not drawn, or drawn changed: ``events`` names it).
 """
 
 from __future__ import annotations
@@ -54,8 +58,9 @@ B = NDArray[np.bool_]
 Z = np.array([0.0, 0.0, 1.0])
 
 STREAMS = ("strategy", "wrong_goal", "interpenetration", "float", "teleport", "path", "orientation",
-           "still", "timing", "hand", "depth")
-"""The named random streams, in the order they are spawned."""
+           "still", "timing", "hand", "depth", "vanish", "morph")
+"""The named random streams, in the order they are spawned (new ones go last: the earlier
+streams stay the same)."""
 
 HAND_TRAVEL_U = 0.1
 """Normalized time the hand takes to come in before a grasp and to leave after a release."""
@@ -306,6 +311,17 @@ def make_script(task: TaskSpec, seed: int, num_frames: int, fps: float, knobs: d
         flags["timing_jitter"] = np.abs(warped - times) > 0.5 / float(fps)
         events["timing_offset_s_max"] = float(np.abs(warped - times).max())
     flags["hand"] = hand["visible"].copy()
+
+    # 6. appearance: the last moved object vanishes or morphs for a while
+    for label in ("vanish", "morph"):
+        flags[label] = np.zeros(T, bool)
+        happens = bool(rng[label].random() < knobs[f"{label}_rate"])
+        moving = np.flatnonzero(last.carry > 0) if last is not None else np.zeros(0, int)
+        if happens and moving.size and knobs[f"{label}_duration_s"] > 0:
+            start = int(rng[label].integers(int(moving[0]), int(moving[-1]) + 1))
+            frames = np.arange(start, min(T, start + max(1, round(knobs[f"{label}_duration_s"] * float(fps)))))
+            flags[label][frames] = True
+            events[label] = {"object": last.name, "frame": start, "frames": int(frames.size)}
 
     names = tuple(o.name for o in task.scene.objects if not o.fixed)
     finger = hand["finger_dir"] / (np.linalg.norm(hand["finger_dir"], axis=1, keepdims=True) + 1e-12)

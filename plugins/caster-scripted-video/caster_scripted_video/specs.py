@@ -33,33 +33,41 @@ KNOBS: dict[str, str] = {
     "wrong_goal_rate": "Probability per video that the task is done wrong (the object goes to a wrong place): a semantically failed video.",
     "still_motion_rate": "Probability per video, for each object that should stay still, that it moves anyway.",
     "still_motion_m": "How far (m) such an object slides when it moves.",
+    "vanish_rate": "Probability per video that the last moved object vanishes (is not drawn) for a while once it moves.",
+    "vanish_duration_s": "How long (s) a vanished object stays away.",
+    "morph_rate": "Probability per video that the last moved object turns into something else for a while once it moves (drawn in other colours).",
+    "morph_duration_s": "How long (s) a morphed object stays changed.",
 }
 """The error knobs and what each does (units in the name: _m metres, _rad radians, _s seconds;
 _rate a probability per video)."""
 
 PROFILES: dict[str, dict[str, float]] = {
-    "ideal": {name: 0.0 for name in KNOBS},
+    "ideal": {**{name: 0.0 for name in KNOBS}, "vanish_duration_s": 1.0, "morph_duration_s": 1.0},
     "good": {
         "path_noise_m": 0.003, "orientation_noise_rad": 0.02, "timing_jitter_s": 0.05,
         "interpenetration_rate": 0.02, "interpenetration_depth_m": 0.01, "float_rate": 0.02, "float_height_m": 0.03,
         "teleport_rate": 0.01, "teleport_distance_m": 0.05, "wrong_goal_rate": 0.05,
         "still_motion_rate": 0.02, "still_motion_m": 0.02,
+        "vanish_rate": 0.0, "vanish_duration_s": 1.0, "morph_rate": 0.0, "morph_duration_s": 1.0,
     },
     "typical": {
         "path_noise_m": 0.008, "orientation_noise_rad": 0.06, "timing_jitter_s": 0.15,
         "interpenetration_rate": 0.10, "interpenetration_depth_m": 0.02, "float_rate": 0.10, "float_height_m": 0.05,
         "teleport_rate": 0.05, "teleport_distance_m": 0.08, "wrong_goal_rate": 0.15,
         "still_motion_rate": 0.10, "still_motion_m": 0.04,
+        "vanish_rate": 0.0, "vanish_duration_s": 1.0, "morph_rate": 0.0, "morph_duration_s": 1.0,
     },
     "poor": {
         "path_noise_m": 0.02, "orientation_noise_rad": 0.15, "timing_jitter_s": 0.30,
         "interpenetration_rate": 0.30, "interpenetration_depth_m": 0.03, "float_rate": 0.25, "float_height_m": 0.06,
         "teleport_rate": 0.25, "teleport_distance_m": 0.12, "wrong_goal_rate": 0.35,
         "still_motion_rate": 0.30, "still_motion_m": 0.06,
+        "vanish_rate": 0.0, "vanish_duration_s": 1.0, "morph_rate": 0.0, "morph_duration_s": 1.0,
     },
 }
 """Named quality profiles standing in for video models: ``ideal`` (no errors: the nominal
-strategy), ``good``, ``typical`` and ``poor``."""
+strategy), ``good``, ``typical`` and ``poor``. No profile vanishes or morphs objects (rates 0):
+those knobs are for measuring trackers (``benchmarks/lost_tracking.py``)."""
 
 
 def _knob(name: str, upper: float | None = None) -> Any:
@@ -84,6 +92,18 @@ class ScriptedConfig(PluginConfig):
     wrong_goal_rate: float | None = _knob("wrong_goal_rate", 1.0)
     still_motion_rate: float | None = _knob("still_motion_rate", 1.0)
     still_motion_m: float | None = _knob("still_motion_m")
+    vanish_rate: float | None = _knob("vanish_rate", 1.0)
+    vanish_duration_s: float | None = _knob("vanish_duration_s")
+    morph_rate: float | None = _knob("morph_rate", 1.0)
+    morph_duration_s: float | None = _knob("morph_duration_s")
+    visibility_truth: bool = Field(
+        default=False,
+        description="Also record in the ground truth, per object, the frames where it is out of sight (flags occluded:<object>): "
+        "an extra segmentation render per frame.",
+    )
+    occluded_share: float = Field(
+        default=0.25, gt=0, le=1, description="With visibility_truth: an object is out of sight where less than this share of its pixels is left uncovered by the hand.",
+    )
     hand: bool = Field(default=True, description="Draw a hand-like occluder (palm, fingers, forearm) holding the moved object.")
     texture: bool = Field(
         default=True,

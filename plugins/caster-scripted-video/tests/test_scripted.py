@@ -303,3 +303,42 @@ def test_ground_truth_check_catches_a_leak() -> None:
     check = next(c for c in checks_for(broken) if c.name == "video_generator.ground_truth_matches_video")
     result = run_check(check, broken)
     assert not result.passed and "provenance carries ground truth" in result.message
+
+
+def test_vanish_and_morph_change_the_look_not_the_motion() -> None:
+    for seed in range(3):
+        plain = script(seed)
+        for label in ("vanish", "morph"):
+            changed = script(seed, **{f"{label}_rate": 1.0, f"{label}_duration_s": 0.5})
+            np.testing.assert_array_equal(changed.poses, plain.poses)
+            frames = np.flatnonzero(changed.flags[label])
+            assert len(frames) == 12 and np.all(np.diff(frames) == 1) and frames[0] > 0
+            assert changed.events[label]["object"] == "block" and not plain.flags[label].any()
+    # the appearance streams come after the others: the rest of a video is the same with them on
+    assert script(0, teleport_rate=1.0, teleport_distance_m=0.05, vanish_rate=1.0).events["teleport"] == \
+        script(0, teleport_rate=1.0, teleport_distance_m=0.05).events["teleport"]
+
+
+def test_a_vanished_object_is_not_drawn_and_a_morphed_one_changes_colour() -> None:
+    registry = Registry.discover()
+    task = registry.create("task_suite", "paper").load("banana_in_pan")
+    simulator = registry.create("simulator", "mujoco")
+    simulator.load(task.scene)
+    observation = simulator.render("front")
+    banana = observation.segmentation == {v: k for k, v in observation.labels.items()}["banana"]
+    colour0 = observation.rgb[banana].mean(axis=0)
+    for label in ("vanish", "morph"):
+        generator = registry.create("video_generator", "scripted", {
+            "profile": "ideal", f"{label}_rate": 1.0, "hand": False, "texture": False, "visibility_truth": True})
+        video, truth = generator.generate_with_truth(task, observation, 0, 61, FPS)
+        frames = np.flatnonzero(truth.error_flags[label])
+        assert frames.size and truth.metadata["events"][label]["object"] == "banana"
+        occluded = truth.error_flags["occluded:banana"]
+        if label == "vanish":
+            assert occluded[frames].all() and not occluded[0]
+        else:
+            t = int(frames[0])
+            pixels = video.frames[t].reshape(-1, 3)
+            assert not occluded[frames].any()
+            yellow = np.linalg.norm(pixels.astype(float) - colour0, axis=1) < 40
+            assert yellow.sum() < 0.2 * banana.sum()  # the banana's colour is gone from the frame

@@ -113,6 +113,22 @@ class RigidFlowConfig(PluginConfig):
         default=0.05, ge=0, description="A free object takes the searched pose only when it scores this much above the flow estimate (score in [-1, 1]).",
     )
     model_min_score: float = Field(default=0.3, ge=-1, le=1, description="Lowest render-and-compare score of a pose that counts as found.")
+    appearance_check: bool = Field(
+        default=True,
+        description="Check every tracked frame against the frame (depth and frame-0 colour where the track puts the object): "
+        "frames where the object is not there, or no longer looks like itself, are lost; confidence falls with the match.",
+    )
+    appearance_points: int = Field(default=400, ge=10, description="Frame-0 object points the appearance check projects per frame.")
+    appearance_min_points: int = Field(default=15, ge=1, description="Fewest judged (in view, not hidden) points for the check to decide a frame.")
+    appearance_tolerance_m: float = Field(
+        default=0.03, gt=0, description="Depth (m) by which the frame may differ from a point's: nearer = hidden, farther = the object is not there.",
+    )
+    lost_appearance: float = Field(
+        default=0.1, ge=0, le=1, description="A frame whose share of matching points is under this fraction of frame 0's is lost.",
+    )
+    below_table_scale_m: float = Field(
+        default=0.05, gt=0, description="A pose this far (m) below the table (its lowest point) has confidence 0; linear above.",
+    )
     smoothing: float = Field(
         default=0.8, gt=0, le=1,
         description="Forward-backward exponential smoothing factor on position; 1 = off, smaller = smoother.",

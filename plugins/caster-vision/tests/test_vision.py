@@ -12,6 +12,7 @@ import pytest
 
 from caster_core.errors import BadInputError
 from caster_core.geometry import pose_to_matrix
+from caster_core.registry import Registry
 from caster_core.testing import parametrize_with_contracts
 from caster_core.testing.synthetic import square_scene
 from caster_core.types import CameraIntrinsics, Observation, Video
@@ -19,9 +20,11 @@ from caster_core.videofile import read_video
 from caster_vision.depth.video_depth import VideoDepthEstimator
 from caster_vision.evaluation import ScriptedCase, scripted_case, track_errors
 from caster_vision.specs import RIGID_FLOW, VIDEO_DEPTH, RigidFlowConfig, VideoDepthConfig
+from caster_vision.tracking.model_fit import ColourModel
 from caster_vision.tracking.rigid_flow import (
     RigidFlowTracker,
     align_depth,
+    appearance_check,
     fill_gaps,
     project,
     ransac_rigid,
@@ -48,7 +51,7 @@ def test_video_depth_contract(contract) -> None:
 
 @pytest.fixture(scope="module")
 def case() -> ScriptedCase:
-    return scripted_case(TASK, SEED, *SIZE, FRAMES, generator_config={"profile": "typical", "depth": "monocular"})
+    return scripted_case(TASK, SEED, *SIZE, FRAMES, generator_config={"profile": "typical", "depth": "monocular", "visibility_truth": True})
 
 
 @pytest.fixture(scope="module")
@@ -97,7 +100,11 @@ def test_tracks_the_target_of_a_scripted_paper_task(case: ScriptedCase, target_t
     assert track.num_frames == case.video.num_frames
     position, _ = track_errors(track, case.truth, name)
     assert np.median(position) <= POSITION_TOLERANCE_M, f"median position error {np.median(position):.3f} m"
-    assert track.visibility.mean() > 0.8
+    # visible where the block is in sight; lost only where the hand covers it (most of the carry)
+    covered = np.asarray(case.truth.error_flags[f"occluded:{name}"])
+    lost = ~track.visibility
+    assert track.visibility[~covered].mean() > 0.9
+    assert lost.any() and (lost & covered).sum() >= 0.9 * lost.sum()
 
 
 def test_keeps_tracking_through_the_hand_occlusion(case: ScriptedCase, target_track) -> None:
@@ -296,3 +303,43 @@ def test_a_lost_object_is_found_again(case: ScriptedCase) -> None:
     assert abs(by_colour[0] - 40.0) < 5.0 and abs(by_colour[1]) < 5.0, by_colour
     held, _ = shift(RigidFlowConfig(relocalize=False, colour_redetect=False))
     assert np.linalg.norm(held) < 5.0, held
+
+
+@pytest.fixture(scope="module")
+def banana_in_pan_picture():
+    registry = Registry.discover()
+    task = registry.create("task_suite", "paper").load("banana_in_pan")
+    simulator = registry.create("simulator", "mujoco")
+    simulator.load(task.scene)
+    return registry, task, simulator.render("front")
+
+
+@pytest.mark.parametrize("label", ["vanish", "morph"])
+def test_frames_where_the_object_is_gone_or_changed_are_lost(banana_in_pan_picture, label) -> None:
+    registry, task, observation = banana_in_pan_picture
+    generator = registry.create("video_generator", "scripted", {
+        "profile": "typical", "depth": "monocular", "visibility_truth": True, f"{label}_rate": 1.0})
+    video, truth = generator.generate_with_truth(task, observation, 0, 121, 24.0)
+    track = RigidFlowTracker().track(video, observation, task)["banana"]
+    gone = np.asarray(truth.error_flags[label])
+    lost = ~track.visibility
+    out_of_sight = gone | np.asarray(truth.error_flags["occluded:banana"])
+    assert (lost & gone).sum() >= 0.9 * gone.sum()
+    assert (lost & out_of_sight).sum() >= 0.9 * lost.sum()
+    assert np.all(track.confidence[lost] == 0.0)
+    without = RigidFlowTracker(RigidFlowConfig(appearance_check=False)).track(video, observation, task)["banana"]
+    assert (~without.visibility & gone).sum() < 0.5 * gone.sum()  # flow alone holds on to the place
+
+
+def test_a_pose_below_the_table_lowers_the_confidence(banana_in_pan_picture) -> None:
+    _, task, observation = banana_in_pan_picture
+    mask = observation.segmentation == {v: k for k, v in observation.labels.items()}["banana"]
+    frames = np.repeat(observation.rgb[None], 3, axis=0)
+    video = Video(frames=frames, fps=24.0, depth=np.repeat(observation.depth[None], 3, axis=0))
+    sunk = [np.eye(4), np.eye(4), np.eye(4)]
+    sunk[1][2, 3] = -0.03  # the banana's seen top 1.5 cm into the table
+    sunk[2][2, 3] = -0.07  # all of it
+    colour = ColourModel.fit(observation.rgb, mask)
+    visible, confidence = appearance_check(video, None, observation, mask, colour, sunk, np.ones(3, bool), np.ones(3),
+                                           task.scene.table.height, RigidFlowConfig())
+    assert visible.all() and 0.5 < confidence[1] < 1.0 and confidence[2] < 0.3

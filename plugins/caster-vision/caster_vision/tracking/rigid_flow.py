@@ -35,8 +35,10 @@ Per object (frames: ``W`` world, ``C`` the static camera with OpenCV axes, pixel
    objects are searched too where flow is weak, and a flow pose the camera sees through is
    marked lost. The tracked points are re-anchored to an accepted pose.
 8. ``X_WO(t) = X_t X_WO(0)``; a lost frame has confidence 0. Confidence = inlier fraction x
-   (1 - rms residual / threshold). Poses are smoothed by a forward-backward exponential
-   filter (SLERP on rotation).
+   (1 - rms residual / threshold). :func:`appearance_check` then loses the frames where the
+   frame does not show the object where the track puts it (gone, or another colour), scales
+   confidence by how well it does, and lowers it for poses below the table. Poses are
+   smoothed by a forward-backward exponential filter (SLERP on rotation).
 
 Objects with too few corners (tiny or featureless) fall back to a template match of the
 mask's bounding box (translation only, rotation held at the first-frame pose).
@@ -359,6 +361,77 @@ def fill_gaps(motions: Sequence[F], visible: NDArray[np.bool_]) -> list[F]:
     return out
 
 
+# --- is it still the object? -----------------------------------------------------------------
+
+
+def appearance_check(video: Video, depth: NDArray[np.float32] | None, obs: Observation, mask0: NDArray[np.bool_],
+                     colour: ColourModel, motions: Sequence[F], visible: NDArray[np.bool_], confidence: F,
+                     table_height_m: float, cfg: RigidFlowConfig) -> tuple[NDArray[np.bool_], F]:
+    """Visibility and confidence ``(T,)`` after checking each tracked frame against what the
+    frame shows where the track puts the object.
+
+    The frame-0 points of the object (its mask with observation depth, up to
+    ``appearance_points``) are moved by the frame's motion and projected. Where the frame's
+    depth is nearer than a point by more than ``appearance_tolerance_m`` something is in front
+    (the hand): the point is not judged. Farther: the object is not there (mismatch). At the
+    point's depth, or without video depth: it matches when the pixel has the object's colour
+    (frame-0 colour model, probability >= 0.5). The share of matches, against the same share in
+    frame 0, is the frame's appearance; under ``lost_appearance`` the frame is lost (not
+    visible, confidence 0), else confidence is scaled by it (capped at 1). A frame with fewer
+    than ``appearance_min_points`` judged points keeps its verdict. A pose whose lowest point
+    lies below the table scales confidence by ``1 - below / below_table_scale_m``."""
+    ii, jj = np.nonzero(mask0 & (obs.depth > 0))
+    if len(ii) < cfg.appearance_min_points:
+        return visible, confidence
+    step = max(1, len(ii) // cfg.appearance_points)
+    ii, jj = ii[::step], jj[::step]
+    points_W = back_project(np.stack([jj, ii], 1).astype(float), obs.depth[ii, jj], obs.intrinsics, obs.X_WC)
+    X_CW = np.linalg.inv(obs.X_WC)
+    K = obs.intrinsics
+    H, W = mask0.shape
+    visible, confidence = visible.copy(), confidence.copy()
+
+    def share(t: int) -> float | None:
+        p_W = points_W @ motions[t][:3, :3].T + motions[t][:3, 3]
+        p_C = p_W @ X_CW[:3, :3].T + X_CW[:3, 3]
+        z = p_C[:, 2]
+        ok = z > 1e-6
+        u = np.round(K.fx * p_C[ok, 0] / z[ok] + K.cx).astype(int)
+        v = np.round(K.fy * p_C[ok, 1] / z[ok] + K.cy).astype(int)
+        inside = (u >= 0) & (u < W) & (v >= 0) & (v < H)
+        u, v, z = u[inside], v[inside], z[ok][inside]
+        if len(u) < cfg.appearance_min_points:
+            return None
+        looks = colour.probability(video.frames[t][v, u][None])[0] >= 0.5
+        if depth is None:
+            return float(looks.mean())
+        d = depth[t][v, u]
+        known = d > 0
+        hidden = known & (d < z - cfg.appearance_tolerance_m)
+        absent = known & (d > z + cfg.appearance_tolerance_m)
+        judged = ~hidden
+        if judged.sum() < cfg.appearance_min_points:
+            return None
+        return float((looks & ~absent)[judged].mean())
+
+    reference = share(0)
+    if not reference:
+        return visible, confidence
+    for t in range(1, len(motions)):
+        if visible[t]:
+            seen = share(t)
+            if seen is not None:
+                ratio = seen / reference
+                if ratio < cfg.lost_appearance:
+                    visible[t], confidence[t] = False, 0.0
+                    continue
+                confidence[t] *= min(1.0, ratio)
+        lowest = float((points_W @ motions[t][:3, :3].T + motions[t][:3, 3])[:, 2].min()) - table_height_m
+        if lowest < -cfg.appearance_tolerance_m:
+            confidence[t] *= max(0.0, 1.0 + lowest / cfg.below_table_scale_m)
+    return visible, confidence
+
+
 # --- smoothing ------------------------------------------------------------------------------
 
 
@@ -562,6 +635,11 @@ class RigidFlowTracker:
             colour = ColourModel.fit(video.frames[0], masks[name])  # frame 0's object colour, for every search
             shape = self._shape_model(task, name, X_WO0, video, masks[name], colour, depth, observation)
             motions, visible, confidence = self._track_object(video, gray, depth, observation, masks[name], rng, colour, shape)
+            if cfg.appearance_check:
+                # visibility and confidence only: the poses stay the flow's, which the tracking
+                # benchmark finds closer to the truth than interpolating over the lost frames
+                visible, confidence = appearance_check(video, depth, observation, masks[name], colour, motions, visible, confidence,
+                                                       task.scene.table.height, cfg)
             poses = np.stack([matrix_to_pose(X @ X_WO0) for X in motions])
             poses = smooth_poses(poses, cfg.smoothing, cfg.rotation_smoothing)
             poses[:, 3:] = normalize_quat(poses[:, 3:])
