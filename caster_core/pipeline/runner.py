@@ -366,7 +366,7 @@ class _Run:
         clock = clock_spec.model_dump()
 
         observation, observation_hash = self._observation(task)
-        judged = task  # the task file's: its scene makes the evaluation worlds
+        judged, judged_hash = task, task_hash  # the task file's: its scene makes the evaluation worlds
         if (plan := self.resolved.stage("segmenter")) is not None:
             observation, observation_hash, masks = self._segment(plan, task, observation, observation_hash)
             if (plan := self.resolved.stage("twin_builder")) is not None:
@@ -399,7 +399,6 @@ class _Run:
                     files += save_truth(folder, item, truth)
                 return files
 
-            judged_hash = content_hash(judged.model_dump(mode="json"))
             videos = self._stage(
                 video_plan, items, lambda item: (judged_hash, observation_hash, clock), generate, artifacts.load_video, lazy=True
             )
