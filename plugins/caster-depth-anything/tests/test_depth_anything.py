@@ -4,15 +4,13 @@ from that folder on the CPU: contracts, the disparity-to-depth rule, errors, the
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
-import textwrap
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from caster_core.errors import MissingFileError
+from caster_core.testing.hidden import caster_without
 from caster_core.types import Video
 from caster_depth_anything.estimator import disparity_to_relative_depth
 from caster_depth_anything.specs import DEPTH_ANYTHING
@@ -109,29 +107,8 @@ def test_missing_and_wrong_folders_are_named(tmp_path):
         DEPTH_ANYTHING.create({"model_path": str(folder), "device": "cpu"})
 
 
-_HIDE = textwrap.dedent(
-    """
-    import importlib.abc, importlib.metadata as md, sys
-    HIDDEN = {"torch", "transformers"}
-    real = md.distribution
-    def distribution(name):
-        if name.lower() in HIDDEN:
-            raise md.PackageNotFoundError(name)
-        return real(name)
-    class Block(importlib.abc.MetaPathFinder):
-        def find_spec(self, name, path=None, target=None):
-            if name.split(".")[0] in HIDDEN:
-                raise ModuleNotFoundError(name)
-    md.distribution = distribution
-    sys.meta_path.insert(0, Block())
-    from caster_core.cli.main import main
-    sys.exit(main(["plugins", "list", "--json", "--kind", "depth_estimator"]))
-    """
-)
-
-
 def test_listed_as_not_installed_without_the_extra():
-    listed = subprocess.run([sys.executable, "-c", _HIDE], capture_output=True, text=True, cwd=REPO, timeout=120)
+    listed = caster_without({"torch", "transformers"}, "plugins", "list", "--json", "--kind", "depth_estimator", cwd=REPO)
     assert listed.returncode == 0, listed.stderr
     entry = {e["name"]: e for e in json.loads(listed.stdout)}["depth_anything"]
     assert entry["status"] == "not installed" and {"torch", "transformers"} <= set(entry["missing"])

@@ -6,45 +6,18 @@ from __future__ import annotations
 
 import json
 import subprocess
-import sys
-import textwrap
 from pathlib import Path
 
 import pytest
+
+from caster_core.testing.hidden import caster_without
 
 PLUGIN = Path(__file__).resolve().parents[1]
 REPO = PLUGIN.parents[1]
 NAMES = {"hunyuanvideo15", "wan22", "ltx2", "ltx", "cogvideox"}
 
-_HIDE = textwrap.dedent(
-    """
-    import importlib.abc, importlib.metadata as md, sys
-    HIDDEN = {"torch", "diffusers"}
-    real = md.distribution
-
-    def distribution(name):
-        if name.lower().replace("_", "-") in HIDDEN:
-            raise md.PackageNotFoundError(name)
-        return real(name)
-
-    class Block(importlib.abc.MetaPathFinder):
-        def find_spec(self, name, path=None, target=None):
-            if name.split(".")[0] in HIDDEN:
-                raise ModuleNotFoundError(f"No module named {name!r}", name=name)
-            return None
-
-    md.distribution = distribution
-    sys.meta_path.insert(0, Block())
-    from caster_core.cli.main import main
-    code = main(sys.argv[1:])
-    print("HEAVY", [m for m in ("torch", "diffusers", "transformers") if m in sys.modules])
-    sys.exit(code)
-    """
-)
-
-
 def _caster_without_extra(*args: str, cwd: Path = REPO) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, "-c", _HIDE, *args], capture_output=True, text=True, cwd=cwd, timeout=120)
+    return caster_without({"torch", "diffusers"}, *args, cwd=cwd, watch=("torch", "diffusers", "transformers"))
 
 
 def _installed() -> bool:

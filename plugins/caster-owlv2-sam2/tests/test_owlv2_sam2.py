@@ -7,9 +7,6 @@ from __future__ import annotations
 
 import json
 import shutil
-import subprocess
-import sys
-import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -18,6 +15,7 @@ import pytest
 from caster_core.errors import ConfigError, MissingFileError, PluginLoadError
 from caster_core.testing import parametrize_with_contracts
 from caster_core.testing.fixtures import TINY_DESCRIPTIONS, tiny_scene
+from caster_core.testing.hidden import caster_without
 from caster_core.testing.synthetic import render_scene
 from caster_core.types import CameraIntrinsics, Observation
 from caster_owlv2_sam2.segmenter import assign_boxes, owlv2_boxes_to_pixels, query_texts
@@ -219,29 +217,8 @@ def test_cuda_without_cuda_is_a_config_error(folders):
         _build(folders, device="cuda")
 
 
-_HIDE = textwrap.dedent(
-    """
-    import importlib.abc, importlib.metadata as md, sys
-    HIDDEN = {"torch", "transformers"}
-    real = md.distribution
-    def distribution(name):
-        if name.lower() in HIDDEN:
-            raise md.PackageNotFoundError(name)
-        return real(name)
-    class Block(importlib.abc.MetaPathFinder):
-        def find_spec(self, name, path=None, target=None):
-            if name.split(".")[0] in HIDDEN:
-                raise ModuleNotFoundError(name)
-    md.distribution = distribution
-    sys.meta_path.insert(0, Block())
-    from caster_core.cli.main import main
-    sys.exit(main(["plugins", "list", "--json", "--kind", "segmenter"]))
-    """
-)
-
-
 def test_listed_as_not_installed_without_the_extra():
-    listed = subprocess.run([sys.executable, "-c", _HIDE], capture_output=True, text=True, cwd=REPO, timeout=120)
+    listed = caster_without({"torch", "transformers"}, "plugins", "list", "--json", "--kind", "segmenter", cwd=REPO)
     assert listed.returncode == 0, listed.stderr
     entry = {e["name"]: e for e in json.loads(listed.stdout)}["owlv2_sam2"]
     assert entry["status"] == "not installed" and {"torch", "transformers"} <= set(entry["missing"])
