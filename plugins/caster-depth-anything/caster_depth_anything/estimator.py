@@ -25,7 +25,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from caster_core.errors import ConfigError, MissingFileError, PluginLoadError
+from caster_core.errors import MissingFileError
+from caster_core.model_runtime import require_modules, resolve_device, resolve_dtype
 from caster_core.types import Video
 from caster_depth_anything.specs import INSTALL, DepthAnythingConfig
 
@@ -79,42 +80,22 @@ class DepthAnythingEstimator:
     """Depth Anything on every frame of a video; the model is loaded once, at build."""
 
     def __init__(self, config: DepthAnythingConfig) -> None:
-        import importlib.util
-
-        for module in ("torch", "transformers", "huggingface_hub"):
-            try:
-                found = importlib.util.find_spec(module)
-            except ImportError:
-                found = None
-            if found is None:
-                raise PluginLoadError(f"{NAME}: the models extra is not installed ({module} is missing)", f"install it: {INSTALL}")
+        require_modules(NAME, ("torch", "transformers", "huggingface_hub"), INSTALL)
         self.config = config
         self.folder = self._folder(config)
         model_config = check_model_folder(self.folder)
 
-        import torch
         from transformers import AutoImageProcessor, AutoModelForDepthEstimation
         from transformers.utils import logging
 
-        self.device = self._device(config, torch)
-        self.dtype = getattr(torch, config.dtype if config.dtype != "auto" else ("float16" if self.device.startswith("cuda") else "float32"))
+        self.device = resolve_device(NAME, config.device)
+        self.dtype = resolve_dtype(config.dtype, self.device)
         self.kind = model_config.get("depth_estimation_type", "relative")
         self.depth_kind = "metric" if self.kind == "metric" else "relative"  # how the runner stores it
         logging.disable_progress_bar()
         self.processor = AutoImageProcessor.from_pretrained(self.folder, local_files_only=True)
         self.model = AutoModelForDepthEstimation.from_pretrained(self.folder, local_files_only=True, dtype=self.dtype)
         self.model.to(self.device).eval()
-
-    @staticmethod
-    def _device(config: DepthAnythingConfig, torch: Any) -> str:
-        if config.device == "auto":
-            return "cuda" if torch.cuda.is_available() else "cpu"
-        if config.device.startswith("cuda") and not torch.cuda.is_available():
-            raise ConfigError(
-                f"{NAME}: device {config.device!r} was requested but CUDA is not available (torch {torch.__version__})",
-                "install a CUDA build of torch, or set device: cpu",
-            )
-        return config.device
 
     @staticmethod
     def _folder(config: DepthAnythingConfig) -> Path:

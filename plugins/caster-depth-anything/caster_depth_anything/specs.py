@@ -8,12 +8,12 @@ Pipeline stage block::
 
 from __future__ import annotations
 
-import re
 from pathlib import Path
 from typing import Any, Literal
 
 from pydantic import Field, field_validator
 
+from caster_core.model_runtime import check_device_name
 from caster_core.plugin import Kind, PluginSpec
 from caster_core.specs import PluginConfig
 
@@ -52,9 +52,7 @@ class DepthAnythingConfig(PluginConfig):
     @field_validator("device")
     @classmethod
     def _device_known(cls, value: str) -> str:
-        if not re.match(r"^(auto|cpu|cuda(:\d+)?)$", value):
-            raise ValueError(f"device {value!r} must be auto, cpu, cuda or cuda:N")
-        return value
+        return check_device_name(value)
 
 
 def check_config(folder: Path) -> dict[str, Any]:

@@ -12,7 +12,9 @@ import json
 from pathlib import Path
 from typing import Any
 
-from caster_core.errors import ConfigError, MissingFileError, PluginLoadError
+from caster_core import model_runtime
+from caster_core.errors import MissingFileError
+from caster_core.model_runtime import require_modules
 from caster_diffusers.specs import INSTALL, DiffusersVideoConfig, ModelCard
 
 __all__ = ["require_models_extra", "quiet_libraries", "check_model_folder", "locate_model", "resolve_device", "resolve_dtype", "load_pipeline"]
@@ -73,15 +75,7 @@ def check_model_folder(folder: Path, card: ModelCard) -> dict[str, Any]:
 
 def require_models_extra(name: str) -> None:
     """Raise :class:`PluginLoadError` with the pip command unless torch, diffusers and transformers import."""
-    import importlib.util
-
-    for module in ("torch", "diffusers", "transformers", "huggingface_hub"):
-        try:
-            found = importlib.util.find_spec(module)
-        except ImportError:
-            found = None
-        if found is None:
-            raise PluginLoadError(f"{name}: the models extra is not installed ({module} is missing)", f"install it: {INSTALL}")
+    require_modules(name, ("torch", "diffusers", "transformers", "huggingface_hub"), INSTALL)
 
 
 def locate_model(config: DiffusersVideoConfig) -> Path:
@@ -108,33 +102,12 @@ def locate_model(config: DiffusersVideoConfig) -> Path:
 
 def resolve_device(config: DiffusersVideoConfig) -> str:
     """``cpu`` or ``cuda[:N]``; a CUDA device that torch cannot see is a :class:`ConfigError`."""
-    import torch
-
-    name = config.card().name
-    if config.device == "auto":
-        return "cuda" if torch.cuda.is_available() else "cpu"
-    if config.device.startswith("cuda"):
-        if not torch.cuda.is_available():
-            build = f"torch {torch.__version__}" + (" is a CPU-only build" if torch.version.cuda is None else " sees no GPU")
-            raise ConfigError(
-                f"{name}: device {config.device!r} was requested but CUDA is not available ({build})",
-                "install a CUDA build of torch and check nvidia-smi, or set device: cpu",
-            )
-        index = int(config.device.partition(":")[2] or 0)
-        if index >= torch.cuda.device_count():
-            raise ConfigError(
-                f"{name}: device {config.device!r} was requested but only {torch.cuda.device_count()} CUDA device(s) exist",
-                "use cuda:0 .. cuda:N-1",
-            )
-    return config.device
+    return model_runtime.resolve_device(config.card().name, config.device)
 
 
 def resolve_dtype(config: DiffusersVideoConfig, device: str) -> Any:
     """The torch dtype: the configured one, or bfloat16 on CUDA and float32 on the CPU."""
-    import torch
-
-    name = config.dtype if config.dtype != "auto" else ("bfloat16" if device.startswith("cuda") else "float32")
-    return getattr(torch, name)
+    return model_runtime.resolve_dtype(config.dtype, device, on_cuda="bfloat16")
 
 
 def quiet_libraries() -> None:

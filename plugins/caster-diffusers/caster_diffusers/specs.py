@@ -11,13 +11,13 @@ Pipeline stage block::
 
 from __future__ import annotations
 
-import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar, Literal
 
 from pydantic import Field, field_validator, model_validator
 
+from caster_core.model_runtime import check_device_name
 from caster_core.plugin import Kind, PluginSpec
 from caster_core.specs import PluginConfig
 from caster_core.standardize import TimeMode
@@ -101,7 +101,6 @@ MODELS: dict[str, ModelCard] = {
 }
 """Plugin name -> model card."""
 
-_DEVICE = re.compile(r"^(auto|cpu|cuda(:\d+)?)$")
 
 
 class DiffusersVideoConfig(PluginConfig):
@@ -167,9 +166,7 @@ class DiffusersVideoConfig(PluginConfig):
     @field_validator("device")
     @classmethod
     def _device_known(cls, value: str) -> str:
-        if not _DEVICE.match(value):
-            raise ValueError(f"device {value!r} must be auto, cpu, cuda or cuda:N")
-        return value
+        return check_device_name(value)
 
     @field_validator("prompt_template")
     @classmethod

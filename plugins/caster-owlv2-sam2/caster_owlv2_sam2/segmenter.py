@@ -36,8 +36,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from caster_core.errors import ConfigError, MissingFileError, PluginLoadError
+from caster_core.errors import MissingFileError, PluginLoadError
 from caster_core.logs import get_logger
+from caster_core.model_runtime import require_modules, resolve_device, resolve_dtype
 from caster_core.types import Observation
 from caster_owlv2_sam2.specs import INSTALL, OWLV2_HUB_ID, SAM2_HUB_ID, Owlv2Sam2Config
 
@@ -154,15 +155,7 @@ class Owlv2Sam2Segmenter:
     """OWLv2 boxes, SAM 2 masks; both models are loaded once, at build, from local folders."""
 
     def __init__(self, config: Owlv2Sam2Config) -> None:
-        import importlib.util
-
-        for module in ("torch", "transformers"):
-            try:
-                found = importlib.util.find_spec(module)
-            except ImportError:
-                found = None
-            if found is None:
-                raise PluginLoadError(f"{NAME}: the models extra is not installed ({module} is missing)", f"install it: {INSTALL}")
+        require_modules(NAME, ("torch", "transformers"), INSTALL)
         self.config = config
         self.log = get_logger(plugin=NAME)
         self.owlv2_folder = Path(config.owlv2_path).expanduser()
@@ -170,12 +163,11 @@ class Owlv2Sam2Segmenter:
         check_model_folder(self.owlv2_folder, "owlv2_path")
         sam2_config = check_model_folder(self.sam2_folder, "sam2_path")
 
-        import torch
         from transformers import AutoTokenizer, Owlv2ForObjectDetection, Sam2Model
         from transformers.utils import logging
 
-        self.device = self._device(config, torch)
-        self.dtype = getattr(torch, config.dtype if config.dtype != "auto" else ("float16" if self.device.startswith("cuda") else "float32"))
+        self.device = resolve_device(NAME, config.device)
+        self.dtype = resolve_dtype(config.dtype, self.device)
         logging.disable_progress_bar()
         self.tokenizer = self._load("owlv2_path", lambda: AutoTokenizer.from_pretrained(self.owlv2_folder, local_files_only=True))
         self.owlv2 = self._load(
@@ -193,15 +185,6 @@ class Owlv2Sam2Segmenter:
             "models loaded", owlv2=str(self.owlv2_folder), owlv2_px=self.owlv2_size, sam2=str(self.sam2_folder),
             sam2_type=sam2_config.get("model_type"), sam2_px=self.sam2_size, device=self.device, dtype=str(self.dtype),
         )
-
-    @staticmethod
-    def _device(config: Owlv2Sam2Config, torch: Any) -> str:
-        if config.device.startswith("cuda") and not torch.cuda.is_available():
-            raise ConfigError(
-                f"{NAME}: device {config.device!r} was requested but CUDA is not available (torch {torch.__version__})",
-                "install a CUDA build of torch, or set device: cpu",
-            )
-        return config.device
 
     def _load(self, field: str, load: Any) -> Any:
         folder = getattr(self.config, field)

@@ -11,12 +11,12 @@ Pipeline stage block::
 
 from __future__ import annotations
 
-import re
 from pathlib import Path
 from typing import Any, Literal
 
 from pydantic import Field, field_validator
 
+from caster_core.model_runtime import check_device_name
 from caster_core.plugin import Kind, PluginSpec
 from caster_core.specs import PluginConfig
 
@@ -54,9 +54,7 @@ class Owlv2Sam2Config(PluginConfig):
     @field_validator("device")
     @classmethod
     def _device_known(cls, value: str) -> str:
-        if not re.match(r"^(cpu|cuda(:\d+)?)$", value):
-            raise ValueError(f"device {value!r} must be cpu, cuda or cuda:N")
-        return value
+        return check_device_name(value, allow_auto=False)
 
 
 def check_config(folder: Path) -> dict[str, Any]:
