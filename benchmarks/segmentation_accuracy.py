@@ -30,6 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
+from caster_core.plots import masks_picture, save_png
 from caster_core.registry import Registry
 from caster_core.sensor_noise import SensorNoise, degrade
 from caster_core.specs import TaskSpec
@@ -93,14 +94,6 @@ def score(observation: Observation, masks: dict[str, np.ndarray], particles: fro
     return result
 
 
-def overlay(observation: Observation, masks: dict[str, np.ndarray]) -> np.ndarray:
-    rgb = observation.rgb.astype(float).copy()
-    colours = np.random.default_rng(1).integers(60, 255, size=(len(masks), 3))
-    for colour, mask in zip(colours, masks.values(), strict=True):
-        rgb[mask] = 0.45 * rgb[mask] + 0.55 * colour
-    return rgb.astype(np.uint8)
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--segmenter", default="colour_depth")
@@ -126,10 +119,7 @@ def main() -> None:
             seconds.append(time.perf_counter() - started)
             table[condition][name] = score(observation, masks, task.scene.all_particle_names())
             if args.pictures is not None:
-                import cv2
-
-                args.pictures.mkdir(parents=True, exist_ok=True)
-                cv2.imwrite(str(args.pictures / f"{name}_{condition}.png"), overlay(observation, masks)[..., ::-1])
+                save_png(args.pictures / f"{name}_{condition}.png", masks_picture(observation.rgb, masks))
         print(f"{name:24s} " + "  ".join(
             f"{c}: " + " ".join(f"{o}={v:.2f}" for o, v in table[c][name].items()) for c in CONDITIONS), flush=True)
 

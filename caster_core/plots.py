@@ -558,6 +558,24 @@ def cost_plot(histories: Sequence[OptHistory], labels: Sequence[str], *, title: 
     return _figure(size, [top, bottom], [0.62, 0.38])
 
 
+def masks_picture(rgb: ArrayLike, masks: Mapping[str, ArrayLike], *, names: bool = True) -> Image:
+    """The picture ``uint8 (H, W, 3)`` with each mask ``bool (H, W)`` tinted a colour of its
+    own (the same colours every time) and, with ``names``, its name written at its centre."""
+    picture = np.asarray(rgb, np.float32).copy()
+    colours = np.random.default_rng(7).integers(60, 256, size=(max(len(masks), 1), 3))
+    for colour, mask in zip(colours, masks.values(), strict=False):
+        mask = np.asarray(mask, bool)
+        picture[mask] = 0.45 * picture[mask] + 0.55 * colour
+    out = picture.astype(np.uint8)
+    if names:
+        for name, mask in masks.items():
+            rows, cols = np.nonzero(np.asarray(mask, bool))
+            if len(rows):
+                cv2.putText(out, name, (int(cols.mean()) - 4 * len(name), int(rows.mean())), _FONT, 0.45, (255, 255, 255), 1,
+                            cv2.LINE_AA)
+    return out
+
+
 def save_png(path: str | Path, image: ArrayLike) -> Path:
     """Write an RGB ``uint8 (H, W, 3)`` image as a PNG at ``path`` atomically (temp file, then
     rename); returns the path."""

@@ -16,7 +16,7 @@ from caster_core.types import Observation
 
 F = NDArray[np.float64]
 
-__all__ = ["Plane", "fit_plane_ransac", "pixel_points_W", "table_plane"]
+__all__ = ["Plane", "depth_jumps", "fit_plane_ransac", "pixel_points_W", "table_plane"]
 
 
 def pixel_points_W(observation: Observation) -> F:
@@ -30,6 +30,20 @@ def pixel_points_W(observation: Observation) -> F:
     p_C = np.stack([(cols - K.cx) / K.fx * z, (rows - K.cy) / K.fy * z, z], axis=-1)
     X_WC = observation.X_WC
     return p_C @ X_WC[:3, :3].T + X_WC[:3, 3]
+
+
+def depth_jumps(depth: NDArray[np.floating], jump_m: float) -> NDArray[np.bool_]:
+    """``bool (H, W)``: both pixels of every pair of 4-neighbours whose depths (m) differ by
+    more than ``jump_m`` (an object's outline against what lies behind it)."""
+    depth = np.asarray(depth)
+    jump = np.zeros(depth.shape, bool)
+    rows = np.abs(np.diff(depth, axis=0)) > jump_m
+    cols = np.abs(np.diff(depth, axis=1)) > jump_m
+    jump[1:] |= rows
+    jump[:-1] |= rows
+    jump[:, 1:] |= cols
+    jump[:, :-1] |= cols
+    return jump
 
 
 @dataclass(frozen=True)

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from caster_core.pointclouds import depth_jumps
 from caster_core.types import Observation
 
 __all__ = ["SensorNoise", "degrade"]
@@ -52,14 +53,7 @@ def degrade(observation: Observation, noise: SensorNoise, seed: int) -> Observat
         kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size))
         lost |= cv2.dilate(centres.astype(np.uint8), kernel) > 0
     if noise.edge_jump_m > 0:
-        jump = np.zeros((H, W), bool)
-        dy = np.abs(np.diff(observation.depth, axis=0)) > noise.edge_jump_m
-        dx = np.abs(np.diff(observation.depth, axis=1)) > noise.edge_jump_m
-        jump[1:] |= dy
-        jump[:-1] |= dy
-        jump[:, 1:] |= dx
-        jump[:, :-1] |= dx
-        lost |= jump
+        lost |= depth_jumps(observation.depth, noise.edge_jump_m)
     depth[lost] = 0.0
     rgb = observation.rgb.astype(np.float64) + rng.normal(0.0, noise.rgb_sigma, observation.rgb.shape)
     return Observation(

@@ -10,21 +10,10 @@ import pytest
 from caster_core.calibration import BoardSpec, board_image, camera_pose
 from caster_core.errors import BadInputError
 from caster_core.geometry import pose_to_matrix
+from caster_core.scene import CameraSpec
 from caster_core.types import CameraIntrinsics
 
 PPM, MARGIN = 4000.0, 40
-
-
-def look_at(position, target) -> np.ndarray:
-    """X_WC of a camera at ``position`` looking at ``target`` (OpenCV axes, W's z up)."""
-    z = np.asarray(target, float) - position
-    z /= np.linalg.norm(z)
-    x = np.cross(z, [0.0, 0.0, 1.0])
-    x /= np.linalg.norm(x)
-    X = np.eye(4)
-    X[:3, :3] = np.stack([x, np.cross(z, x), z], 1)
-    X[:3, 3] = position
-    return X
 
 
 def picture(board: BoardSpec, intrinsics: CameraIntrinsics, X_WC: np.ndarray) -> np.ndarray:
@@ -41,8 +30,8 @@ def picture(board: BoardSpec, intrinsics: CameraIntrinsics, X_WC: np.ndarray) ->
 @pytest.mark.parametrize("position", [(1.0, 0.0, 0.62), (0.9, 0.3, 0.5), (0.5, -0.4, 0.8)])
 def test_the_camera_pose_is_recovered_from_the_board(position) -> None:
     board = BoardSpec(X_WB=(0.45, -0.1, 0.0, 0.0, 1.0, 0.0, 0.0))  # face up: B's z into the table
-    intrinsics = CameraIntrinsics.from_fov(640, 480, np.radians(45.0))
-    X_WC = look_at(np.array(position), np.array([0.5, -0.03, 0.0]))
+    camera = CameraSpec(name="view", width=640, height=480, fovy_deg=45.0, position=position, look_at=(0.5, -0.03, 0.0))
+    intrinsics, X_WC = camera.intrinsics(), camera.X_WC()
     found = camera_pose(picture(board, intrinsics, X_WC), intrinsics, board)
     assert found.markers == 12 and found.rms_px < 1.0
     assert np.linalg.norm(found.X_WC[:3, 3] - X_WC[:3, 3]) < 0.01

@@ -55,6 +55,7 @@ def build(
 
     from caster_core.pipeline.artifacts import load_observation
     from caster_core.pipeline.rundir import write_npz, write_text
+    from caster_core.plots import masks_picture, save_png
     from caster_core.specs import SceneSpec
 
     registry = state(ctx).registry
@@ -70,7 +71,7 @@ def build(
     stem = out.with_suffix("")
     pictured = stem.with_name(stem.name + ".masks.png")
     write_npz(stem.with_name(stem.name + ".masks.npz"), **masks)
-    _save_masks_picture(pictured, observation.rgb, masks)
+    save_png(pictured, masks_picture(observation.rgb, masks))
     missing = [name for name in wanted if name not in masks or not masks[name].any()]
     if missing:
         raise BadInputError(f"segmenter '{segmenter_name}' found no {missing} in the picture (no scene written)",
@@ -96,22 +97,3 @@ def _dimensions(shape: dict[str, object]) -> str:
         return str(value)
 
     return " ".join(f"{k}={shown(v)}" for k, v in shape.items() if k != "type" and v is not None)
-
-
-def _save_masks_picture(path: Path, rgb: np.ndarray, masks: dict[str, np.ndarray]) -> None:
-    """The picture with each mask tinted and named at its centre."""
-    import cv2
-
-    from caster_core.plots import save_png
-
-    picture = rgb.astype(float).copy()
-    colours = np.random.default_rng(7).integers(60, 256, size=(max(len(masks), 1), 3))
-    for colour, mask in zip(colours, masks.values(), strict=False):
-        picture[mask] = 0.45 * picture[mask] + 0.55 * colour
-    picture = picture.astype(np.uint8)
-    for name, mask in masks.items():
-        if mask.any():
-            rows, cols = np.nonzero(mask)
-            cv2.putText(picture, name, (int(cols.mean()) - 4 * len(name), int(rows.mean())), cv2.FONT_HERSHEY_SIMPLEX, 0.45,
-                        (255, 255, 255), 1, cv2.LINE_AA)
-    save_png(path, picture)

@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 
 from caster_core.errors import BadInputError
 from caster_core.logs import get_logger
-from caster_core.pointclouds import pixel_points_W, table_plane
+from caster_core.pointclouds import depth_jumps, pixel_points_W, table_plane
 from caster_core.types import Observation
 from caster_vision.segmentation.colours import Description, colour_distance, parse
 from caster_vision.specs import ColourDepthConfig
@@ -104,15 +104,7 @@ class ColourDepthSegmenter:
         filled = (depth > 0) & ~(observation.depth > 0)
         window = np.ones((2 * c.join_px + 5,) * 2, np.uint8)
         foreground &= ~filled | (cv2.dilate((foreground & ~filled).astype(np.uint8), window) > 0)
-        jump = np.zeros(depth.shape, bool)
-        for axis in (0, 1):
-            step = np.abs(np.diff(depth, axis=axis)) > c.depth_jump_m
-            lead = [slice(None)] * 2
-            lead[axis] = slice(1, None)
-            trail = [slice(None)] * 2
-            trail[axis] = slice(None, -1)
-            jump[tuple(lead)] |= step
-            jump[tuple(trail)] |= step
+        jump = depth_jumps(depth, c.depth_jump_m)
         return foreground, jump, height, depth
 
     def _regions(self, foreground: Mask, height: NDArray[np.float64], rgb: NDArray[np.uint8],

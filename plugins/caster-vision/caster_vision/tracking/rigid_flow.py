@@ -386,18 +386,13 @@ def appearance_check(video: Video, depth: NDArray[np.float32] | None, obs: Obser
     step = max(1, len(ii) // cfg.appearance_points)
     ii, jj = ii[::step], jj[::step]
     points_W = back_project(np.stack([jj, ii], 1).astype(float), obs.depth[ii, jj], obs.intrinsics, obs.X_WC)
-    X_CW = np.linalg.inv(obs.X_WC)
-    K = obs.intrinsics
     H, W = mask0.shape
     visible, confidence = visible.copy(), confidence.copy()
 
     def share(t: int) -> float | None:
-        p_W = points_W @ motions[t][:3, :3].T + motions[t][:3, 3]
-        p_C = p_W @ X_CW[:3, :3].T + X_CW[:3, 3]
-        z = p_C[:, 2]
-        ok = z > 1e-6
-        u = np.round(K.fx * p_C[ok, 0] / z[ok] + K.cx).astype(int)
-        v = np.round(K.fy * p_C[ok, 1] / z[ok] + K.cy).astype(int)
+        uv, z = project(points_W @ motions[t][:3, :3].T + motions[t][:3, 3], obs.intrinsics, obs.X_WC)
+        ok = np.isfinite(uv).all(axis=1)
+        u, v = np.round(uv[ok, 0]).astype(int), np.round(uv[ok, 1]).astype(int)
         inside = (u >= 0) & (u < W) & (v >= 0) & (v < H)
         u, v, z = u[inside], v[inside], z[ok][inside]
         if len(u) < cfg.appearance_min_points:
