@@ -86,13 +86,18 @@ def pan_parts(shape: PanShape) -> list[GeomPart]:
 def bowl_profile(shape: BowlShape, bands: int) -> tuple[F, F]:
     """Outer and inner ``(bands + 1, 2)`` profiles ``(r, z)`` of a bowl's curved wall, from
     the edge of the flat base to the rim."""
-    rb, R, h, t = shape.base_radius(), shape.radius, shape.height, shape.thickness
+    return bowl_wall(shape.radius, shape.height, shape.base_radius(), shape.thickness, bands)
+
+
+def bowl_wall(R: float, h: float, rb: float, t: float, bands: int) -> tuple[F, F]:
+    """:func:`bowl_profile` from the numbers: rim radius ``R``, height ``h``, flat-base radius
+    ``rb`` and shell thickness ``t`` (m), for code that varies them (a fit)."""
     s = np.linspace(0.0, 1.0, bands + 1) * 0.5 * math.pi
     a, b = R - rb, h
     outer = np.stack([rb + a * np.sin(s), -0.5 * h + b * (1.0 - np.cos(s))], axis=1)
     tangent = np.stack([a * np.cos(s), b * np.sin(s)], axis=1)
     normal_in = np.stack([-tangent[:, 1], tangent[:, 0]], axis=1)
-    normal_in /= np.linalg.norm(normal_in, axis=1, keepdims=True)
+    normal_in /= np.maximum(np.linalg.norm(normal_in, axis=1, keepdims=True), 1e-12)
     return outer, outer + t * normal_in
 
 

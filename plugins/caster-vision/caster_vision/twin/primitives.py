@@ -52,6 +52,7 @@ from numpy.typing import NDArray
 from pydantic import ValidationError
 
 from caster_core.camera import project
+from caster_core.containers import bowl_wall
 from caster_core.errors import BadInputError
 from caster_core.geometry import matrix_to_pose, matrix_to_quat
 from caster_core.pointclouds import Plane, pixel_points_W, table_plane
@@ -217,16 +218,9 @@ def _bucket_path(rt: float, rb: float, h: float, t: float) -> F:
 
 
 def _bowl_path(R: float, h: float, frac: float, t: float, bands: int = 8) -> F:
-    """The bowl's cross-section outline in (r, z), as caster_core.containers.bowl_profile
-    builds it: flat base, quarter-ellipse wall to a vertical rim, shell of thickness t."""
-    rb = frac * R
-    s = np.linspace(0.0, 1.0, bands + 1) * 0.5 * math.pi
-    a, b = R - rb, h
-    outer = np.stack([rb + a * np.sin(s), -0.5 * h + b * (1.0 - np.cos(s))], axis=1)
-    tangent = np.stack([a * np.cos(s), b * np.sin(s)], axis=1)
-    normal_in = np.stack([-tangent[:, 1], tangent[:, 0]], axis=1)
-    normal_in /= np.maximum(np.linalg.norm(normal_in, axis=1, keepdims=True), 1e-12)
-    inner = outer + t * normal_in
+    """The bowl's cross-section outline in (r, z) (caster_core.containers.bowl_wall): flat base,
+    quarter-ellipse wall to a vertical rim, shell of thickness t."""
+    outer, inner = bowl_wall(R, h, frac * R, t, bands)
     return np.vstack([[[0.0, -0.5 * h]], outer, inner[::-1], [[0.0, inner[0, 1]]]])
 
 
