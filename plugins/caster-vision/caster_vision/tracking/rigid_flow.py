@@ -389,8 +389,8 @@ def appearance_check(video: Video, depth: NDArray[np.float32] | None, obs: Obser
     H, W = mask0.shape
     visible, confidence = visible.copy(), confidence.copy()
 
-    def share(t: int) -> float | None:
-        uv, z = project(points_W @ motions[t][:3, :3].T + motions[t][:3, 3], obs.intrinsics, obs.X_WC)
+    def share(t: int, moved_W: F) -> float | None:
+        uv, z = project(moved_W, obs.intrinsics, obs.X_WC)
         ok = np.isfinite(uv).all(axis=1)
         u, v = np.round(uv[ok, 0]).astype(int), np.round(uv[ok, 1]).astype(int)
         inside = (u >= 0) & (u < W) & (v >= 0) & (v < H)
@@ -409,19 +409,20 @@ def appearance_check(video: Video, depth: NDArray[np.float32] | None, obs: Obser
             return None
         return float((looks & ~absent)[judged].mean())
 
-    reference = share(0)
+    reference = share(0, points_W @ motions[0][:3, :3].T + motions[0][:3, 3])
     if not reference:
         return visible, confidence
     for t in range(1, len(motions)):
+        moved_W = points_W @ motions[t][:3, :3].T + motions[t][:3, 3]
         if visible[t]:
-            seen = share(t)
+            seen = share(t, moved_W)
             if seen is not None:
                 ratio = seen / reference
                 if ratio < cfg.lost_appearance:
                     visible[t], confidence[t] = False, 0.0
                     continue
                 confidence[t] *= min(1.0, ratio)
-        lowest = float((points_W @ motions[t][:3, :3].T + motions[t][:3, 3])[:, 2].min()) - table_height_m
+        lowest = float(moved_W[:, 2].min()) - table_height_m
         if lowest < -cfg.appearance_tolerance_m:
             confidence[t] *= max(0.0, 1.0 + lowest / cfg.below_table_scale_m)
     return visible, confidence
