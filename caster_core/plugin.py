@@ -39,6 +39,10 @@ class Kind(StrEnum):
     RELATION_PROPOSER = "relation_proposer"
     TASK_SUITE = "task_suite"
     EXECUTOR = "executor"
+    DOMAIN = "domain"
+    TEMPORAL_SEGMENTER = "temporal_segmenter"
+    SKILL_SAMPLER = "skill_sampler"
+    EFFECT_MODEL = "effect_model"
 
 
 ENTRY_POINT_GROUPS: dict[Kind, str] = {
@@ -54,6 +58,10 @@ ENTRY_POINT_GROUPS: dict[Kind, str] = {
     Kind.RELATION_PROPOSER: "caster.relation_proposers",
     Kind.TASK_SUITE: "caster.tasks",
     Kind.EXECUTOR: "caster.executors",
+    Kind.DOMAIN: "caster.domains",
+    Kind.TEMPORAL_SEGMENTER: "caster.temporal_segmenters",
+    Kind.SKILL_SAMPLER: "caster.skill_samplers",
+    Kind.EFFECT_MODEL: "caster.effect_models",
 }
 
 CONTRACT_VERSION = 1

@@ -13,11 +13,14 @@ everything else arrives through method arguments. Every stochastic method takes 
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
 from typing import Any, Protocol, TypeVar, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
 
+from caster_core.demos import Demonstration, Recording, SkillSegment
+from caster_core.skills import SkillExample, SkillQuery
 from caster_core.specs import SceneSpec, TaskSpec
 from caster_core.types import (
     Bounds,
@@ -262,6 +265,117 @@ class Executor(Protocol):
         ...
 
 
+@runtime_checkable
+class RecordingSimulator(Protocol):
+    """Optional capability ``record`` of a Simulator: one rollout with what a teleoperation
+    logs (torques, gripper width, camera frames)."""
+
+    def record(
+        self, joint_targets: NDArray[np.float64], gripper_targets: NDArray[np.float64], fps: float,
+        cameras: Sequence[str], stride: int,
+    ) -> Recording:
+        """Roll out one trajectory (``(T, J)`` rad, ``(T,)`` in [0, 1]) from the current state,
+        as :meth:`Simulator.rollout` would, and record every ``stride``-th frame (frame 0
+        first) from each named scene camera."""
+        ...
+
+
+@runtime_checkable
+class Domain(Protocol):
+    """A family of layouts of one kind of scene with goals in it, and a scripted
+    teleoperator that demonstrates them (the long-horizon skill domains)."""
+
+    def variants(self) -> tuple[str, ...]:
+        """The layout families the domain generates (the first is the default)."""
+        ...
+
+    def goals(self, seed: int, variant: str) -> tuple[str, ...]:
+        """The goals that layout ``seed`` of ``variant`` admits, in words such as
+        ``hang(mug_short, peg_low_0)``."""
+        ...
+
+    def task(self, seed: int, variant: str, goal: str) -> TaskSpec:
+        """Layout ``seed`` of ``variant`` (the same seed and variant give the same scene) with
+        the success predicate of ``goal``."""
+        ...
+
+    def demonstration_goal(self, seed: int) -> str:
+        """The goal the demonstration of seed ``seed`` shows (in the default variant)."""
+        ...
+
+    def script(self, task: TaskSpec, goal: str) -> tuple[NDArray[np.float64], NDArray[np.float64], tuple[SkillSegment, ...]]:
+        """A scripted teleoperation of ``goal`` in ``task``'s scene: joint targets ``(T, J)``
+        rad and gripper targets ``(T,)`` on the task clock, and the skills it performs (the
+        script's own boundaries: truth for scoring temporal segmenters)."""
+        ...
+
+
+@runtime_checkable
+class TemporalSegmenter(Protocol):
+    """Cuts a demonstration into skills."""
+
+    def segment(self, demo: Demonstration, objects: Mapping[str, str]) -> tuple[SkillSegment, ...]:
+        """The skills of ``demo`` in time order, not overlapping, each within the clock, its
+        entities among ``objects`` (name -> description, the task's descriptions)."""
+        ...
+
+
+@runtime_checkable
+class SkillSampler(Protocol):
+    """Samples a skill's actions from its entities' point cloud (in the anchor frame).
+
+    Stateful: :meth:`fit` or :meth:`load` gives it its skills; :meth:`save` writes them."""
+
+    def fit(self, examples: Sequence[SkillExample], seed: int, folder: Path,
+            progress: Callable[[Mapping[str, Any]], None] | None = None) -> None:
+        """Learn every skill of ``examples`` (grouped by ``skill``); checkpoints go to
+        ``folder``, and a fit of the same examples and config resumes from them. Same
+        examples, config and seed -> the same model."""
+        ...
+
+    def skills(self) -> tuple[str, ...]:
+        """The skill keys it can sample, sorted."""
+        ...
+
+    def sample(self, query: SkillQuery, num_samples: int, seed: int) -> NDArray[np.float64]:
+        """``(num_samples, H, 10)`` action rows in the anchor frame; same query and seed ->
+        the same samples. An unknown skill is a :class:`~caster_core.errors.BadInputError`."""
+        ...
+
+    def save(self, path: Path) -> None:
+        """Write the learned skills to ``path`` (a file)."""
+        ...
+
+    def load(self, path: Path) -> None:
+        """Read skills written by :meth:`save` (by an instance of the same config)."""
+        ...
+
+
+@runtime_checkable
+class EffectModel(Protocol):
+    """Predicts a skill's effect: each entity's rigid motion, from the entities' points.
+
+    Stateful like :class:`SkillSampler` (``fit``, ``skills``, ``save``, ``load`` alike)."""
+
+    def fit(self, examples: Sequence[SkillExample], seed: int, folder: Path,
+            progress: Callable[[Mapping[str, Any]], None] | None = None) -> None:
+        ...
+
+    def skills(self) -> tuple[str, ...]:
+        ...
+
+    def predict(self, query: SkillQuery, num_samples: int, seed: int) -> NDArray[np.float64]:
+        """``(num_samples, E, 9)`` effect rows (the entities in the skill's order) in the
+        anchor frame; same query and seed -> the same prediction."""
+        ...
+
+    def save(self, path: Path) -> None:
+        ...
+
+    def load(self, path: Path) -> None:
+        ...
+
+
 PROTOCOLS: dict[str, type[Any]] = {
     "video_generator": VideoGenerator,
     "validator": Validator,
@@ -275,5 +389,9 @@ PROTOCOLS: dict[str, type[Any]] = {
     "relation_proposer": RelationProposer,
     "task_suite": TaskSuite,
     "executor": Executor,
+    "domain": Domain,
+    "temporal_segmenter": TemporalSegmenter,
+    "skill_sampler": SkillSampler,
+    "effect_model": EffectModel,
 }
 """Protocol per plugin kind."""
