@@ -123,7 +123,23 @@ def bucket_parts(shape: BucketShape) -> list[GeomPart]:
     parts = [_disc(rb, -0.5 * h, -0.5 * h + t)]
     outer = np.array([[rb, -0.5 * h], [rt, 0.5 * h]])
     inner = outer - np.array([across, 0.0])
-    return parts + revolved_shell(outer, inner, wall_segments(max(rt, rb), shape.segments))
+    parts += revolved_shell(outer, inner, wall_segments(max(rt, rb), shape.segments))
+    return parts + (handle_parts(shape) if shape.handle is not None else [])
+
+
+def handle_parts(shape: BucketShape) -> list[GeomPart]:
+    """The three bars of a bucket's handle (:class:`~caster_core.scene.HandleSpec`); the level
+    bars start inside the wall so that the handle is one piece with it."""
+    handle = shape.handle
+    assert handle is not None
+    t, w, cz = handle.thickness, handle.width, handle.center_z
+    top, bottom = cz + 0.5 * (handle.height - t), cz - 0.5 * (handle.height - t)
+    outer_x = shape.radius_at(cz) + handle.reach
+    parts = [_box((t, w, handle.height), (outer_x - 0.5 * t, 0.0, cz))]
+    for z in (top, bottom):
+        start = shape.radius_at(z) - shape.thickness
+        parts.append(_box((outer_x - start, w, t), (0.5 * (outer_x + start), 0.0, z)))
+    return parts
 
 
 def box_container_parts(inner: tuple[float, float, float], t: float) -> list[GeomPart]:

@@ -69,12 +69,14 @@ def _cm(metres: float) -> str:
 @dataclass(eq=False)
 class _Context:
     """What the predicates read: the task, the poses ``(B, T, M, 7)`` of ``names`` in ``W``,
-    the peak forces ``(B, M)`` or None, and per-object geometry computed once."""
+    the peak forces ``(B, M)`` or None, the robot's TCP poses ``(B, T, 7)`` or None, and
+    per-object geometry computed once."""
 
     task: TaskSpec
     names: tuple[str, ...]
     poses: F
     forces: F | None
+    tcp: F | None = None
     index: dict[str, int] = field(default_factory=dict)
     _parts: dict[str, tuple] = field(default_factory=dict)
     _com: dict[str, F] = field(default_factory=dict)
@@ -633,6 +635,81 @@ class NothingOffTablePredicate(_Timed):
         return _Frames(badness <= 1e-9, badness, describe)
 
 
+class HungPredicate(_Timed):
+    """``object``, a mug (a bucket with a ``handle``), hangs by its handle from ``peg`` (a
+    fixed capsule or cylinder): the peg's axis passes through the handle's opening, the mug's
+    lowest point is at least ``table_clearance_m`` above the table, its centre moved less than
+    ``max_motion_m`` over the last ``settle_s`` (it rests, it is not falling or swinging), and,
+    when the rollout's TCP poses are known (a simulator's rollout; not a video's tracks), the
+    TCP is at least ``robot_clearance_m`` from the mug's bounding box."""
+
+    type: Literal["hung"] = Field(description="Predicate tag.")
+    object: str = Field(min_length=1, description="The mug: a bucket with a handle.")
+    peg: str = Field(min_length=1, description="The peg: a fixed capsule or cylinder.")
+    table_clearance_m: float = Field(default=0.005, ge=0, description="Least height of the mug's lowest point above the table (m).")
+    settle_s: float = Field(default=0.25, gt=0, description="Window over which the mug must be still (s).")
+    max_motion_m: float = Field(default=0.01, gt=0, description="Largest motion of the mug's centre over that window (m).")
+    robot_clearance_m: float = Field(default=0.03, ge=0, description="Least distance of the TCP from the mug's bounding box (m).")
+    at: At = Field(default="final", description=AT_DESCRIPTION)
+
+    _object_fields: ClassVar[tuple[str, ...]] = ("object", "peg")
+
+    def needed_objects(self, task: TaskSpec) -> list[str]:
+        fixed = {o.name for o in task.scene.objects if o.fixed}
+        return [name for name in super().needed_objects(task) if name not in fixed]
+
+    def problems(self, task: TaskSpec) -> Iterator[tuple[tuple[str | int, ...], str]]:
+        from caster_core.scene import BucketShape, CapsuleShape, CylinderShape
+
+        mug, peg = task.scene.object(self.object), task.scene.object(self.peg)
+        if not (isinstance(mug.shape, BucketShape) and mug.shape.handle is not None):
+            yield ("object",), f"'{self.object}' is not a bucket with a handle"
+        if not (isinstance(peg.shape, CapsuleShape | CylinderShape) and peg.fixed):
+            yield ("peg",), f"'{self.peg}' is not a fixed capsule or cylinder"
+
+    def _peg_axis_W(self, ctx: _Context) -> tuple[F, float]:
+        """Points ``(K, 3)`` along the peg's axis in ``W`` (2 mm apart) and the peg's radius."""
+        from caster_core.scene import initial_poses
+
+        peg = ctx.scene.object(self.peg)
+        length = peg.shape.length + 2 * peg.shape.radius if peg.shape.type == "capsule" else peg.shape.height
+        z = np.linspace(-0.5 * length, 0.5 * length, max(2, int(math.ceil(length / 0.002)) + 1))
+        axis_O = np.stack([np.zeros_like(z), np.zeros_like(z), z], axis=1)
+        X_WP = initial_poses(ctx.scene)[self.peg]
+        return axis_O @ X_WP[:3, :3].T + X_WP[:3, 3], float(peg.shape.radius)
+
+    def frames(self, ctx: _Context, frames: NDArray[np.int64]) -> _Frames:
+        shape = ctx.scene.object(self.object).shape
+        handle = shape.handle
+        axis_W, peg_radius = self._peg_axis_W(ctx)
+        X_WO = ctx.pose(self.object, frames)  # (B, T', 7)
+        axis_O = transform_points(invert_pose(X_WO), np.broadcast_to(axis_W, (*X_WO.shape[:-1], *axis_W.shape)))
+        x, y, zz = axis_O[..., 0], axis_O[..., 1], axis_O[..., 2]
+        cz, t = handle.center_z, handle.thickness
+        inner_x = shape.radius_at(cz) + handle.reach - t
+        half_open = 0.5 * handle.height - t
+        # How far each axis point is from the opening (<= 0: inside), then the best point.
+        outside = np.maximum.reduce([shape.radius_at(cz) - x, x - inner_x, np.abs(zz - cz) - half_open,
+                                     np.abs(y) - (0.5 * handle.width + peg_radius)])
+        through = outside.min(axis=-1)
+        low, high = ctx.aabb(self.object, frames)
+        height = low[..., 2] - ctx.scene.table.height
+        window = max(1, int(round(self.settle_s * ctx.task.clock.fps)))
+        earlier = np.maximum(frames - window, 0)
+        motion = np.linalg.norm(ctx.centre(self.object, frames) - ctx.centre(self.object, earlier), axis=-1)
+        parts = [
+            (through, lambda v: f"the peg '{self.peg}' misses the handle's opening by {_cm(v)}"),
+            (self.table_clearance_m - height, lambda v: f"lowest point {_cm(self.table_clearance_m - v)} above the table (needs {_cm(self.table_clearance_m)})"),
+            (motion - self.max_motion_m, lambda v: f"moved {_cm(v + self.max_motion_m)} in the last {self.settle_s:g} s (not at rest)"),
+        ]
+        if ctx.tcp is not None:
+            tcp = ctx.tcp[:, frames, :3]
+            gap = np.linalg.norm(np.maximum(np.maximum(low - tcp, tcp - high), 0.0), axis=-1)
+            parts.append((self.robot_clearance_m - gap, lambda v: f"the TCP is {_cm(self.robot_clearance_m - v)} from the mug (needs {_cm(self.robot_clearance_m)})"))
+        badness, describe = _worst(parts)
+        return _Frames(badness <= 1e-9, badness, describe)
+
+
 # --- whole-rollout predicates -----------------------------------------------------------------------
 
 
@@ -842,7 +919,7 @@ class NotPredicate(_Predicate):
 Predicate = Annotated[
     AllPredicate | AnyPredicate | NotPredicate | InsidePredicate | OnTopPredicate | StackedPredicate
     | UprightPredicate | NearPosePredicate | PouredFractionPredicate | HingeAnglePredicate
-    | TraceMatchesPredicate | MaxForcePredicate | NothingOffTablePredicate,
+    | TraceMatchesPredicate | MaxForcePredicate | NothingOffTablePredicate | HungPredicate,
     Field(discriminator="type"),
 ]
 
@@ -851,7 +928,7 @@ for _model in (AllPredicate, AnyPredicate, NotPredicate):
 
 #: Every predicate tag.
 PREDICATE_TYPES = ("all", "any", "not", "inside", "on_top", "stacked", "upright", "near_pose", "poured_fraction",
-                   "hinge_angle", "trace_matches", "max_force", "nothing_off_table")
+                   "hinge_angle", "trace_matches", "max_force", "nothing_off_table", "hung")
 
 
 # --- checking against a task --------------------------------------------------------------------------
@@ -921,9 +998,11 @@ def evaluate(
     object_names: Sequence[str],
     object_poses: F,
     peak_contact_force_n: F | None = None,
+    tcp_poses: F | None = None,
 ) -> SuccessReport:
     """Judge ``predicate`` on ``object_poses`` ``(B, T, M, 7)`` (``X_WO`` of ``object_names``
-    on the video clock) and, for ``max_force``, ``peak_contact_force_n`` ``(B, M)`` (N).
+    on the video clock), for ``max_force`` ``peak_contact_force_n`` ``(B, M)`` (N), and, where
+    given, the robot's TCP poses ``tcp_poses`` ``(B, T, 7)`` (``hung`` reads them).
 
     Every object the predicate reads must be among ``object_names``; otherwise, or for bad
     shapes, a :class:`BadInputError`.
@@ -941,14 +1020,19 @@ def evaluate(
     if missing:
         raise BadInputError(f"{predicate.label()}: the poses do not include {missing}",
                             "pass the poses of every object the predicate names")
-    passed, reasons = predicate.judge(_Context(task, names, poses, forces))
+    tcp = None
+    if tcp_poses is not None:
+        tcp = np.asarray(tcp_poses, dtype=np.float64)
+        if tcp.shape != (*poses.shape[:2], 7):
+            raise BadInputError(f"tcp_poses must be {(*poses.shape[:2], 7)} (B, T, 7), got shape {tcp.shape}")
+    passed, reasons = predicate.judge(_Context(task, names, poses, forces, tcp))
     return SuccessReport(passed, tuple(tuple(r) for r in reasons))
 
 
 def evaluate_rollout(predicate: _Predicate, task: TaskSpec, rollout: RolloutBatch) -> SuccessReport:
     """:func:`evaluate` on a simulator's :class:`~caster_core.types.RolloutBatch`; rows
     flagged ``unstable`` fail with the reason ``physics diverged``."""
-    report = evaluate(predicate, task, rollout.object_names, rollout.object_poses, rollout.peak_contact_force_n)
+    report = evaluate(predicate, task, rollout.object_names, rollout.object_poses, rollout.peak_contact_force_n, rollout.ee_poses)
     unstable = np.asarray(rollout.unstable, bool)
     if not unstable.any():
         return report

@@ -224,9 +224,27 @@ class TrayShape(StrictModel):
         return self
 
 
+class HandleSpec(StrictModel):
+    """A mug's handle on a bucket's wall, along the bucket's +x: a level bar at the top and at
+    the bottom, joined by an upright outer bar, leaving an opening between handle and wall (a
+    peg of a mug tree goes through it). Bars have a ``thickness`` x ``width`` section."""
+
+    height: float = Field(gt=0, description="Outer height of the handle, top of the top bar to bottom of the bottom bar (m).")
+    reach: float = Field(gt=0, description="How far the outer bar's outside stands off the wall, at the handle's centre height (m).")
+    thickness: float = Field(default=0.008, gt=0, description="Bar thickness in the handle's plane (m).")
+    width: float = Field(default=0.012, gt=0, description="Bar width along the bucket's y (m).")
+    center_z: float = Field(default=0.0, description="Height of the handle's centre in the bucket's frame (m).")
+
+    @model_validator(mode="after")
+    def _opening(self) -> HandleSpec:
+        if self.height <= 2 * self.thickness or self.reach <= self.thickness:
+            raise FieldError(("thickness",), "leaves no opening: need height > 2 thickness and reach > thickness")
+        return self
+
+
 class BucketShape(StrictModel):
     """A bucket: a truncated-cone wall on a flat bottom, open at the top. Origin on the axis,
-    halfway up."""
+    halfway up. With a ``handle`` it is a mug."""
 
     type: Literal["bucket"] = Field(description="Shape tag.")
     radius_top: float = Field(gt=0, description="Outer radius at the rim (m).")
@@ -234,6 +252,7 @@ class BucketShape(StrictModel):
     height: float = Field(gt=0, description="Height from the underside to the rim (m).")
     thickness: float = Field(default=0.004, gt=0, description="Thickness of the wall and the bottom (m).")
     segments: int | None = Segments
+    handle: HandleSpec | None = Field(default=None, description="A mug's handle on the wall along +x; null = none.")
 
     @model_validator(mode="after")
     def _fits(self) -> BucketShape:
@@ -241,7 +260,14 @@ class BucketShape(StrictModel):
             raise FieldError(("thickness",), "must be less than both radii")
         if self.thickness >= self.height:
             raise FieldError(("thickness",), f"must be less than height ({self.height} m)")
+        if self.handle is not None and abs(self.handle.center_z) + 0.5 * self.handle.height > 0.5 * self.height + 1e-9:
+            raise FieldError(("handle", "height"), f"the handle reaches beyond the wall ({self.height} m high)")
         return self
+
+    def radius_at(self, z: float) -> float:
+        """Outer wall radius (m) at height ``z`` in the bucket's frame."""
+        s = min(1.0, max(0.0, z / self.height + 0.5))
+        return self.radius_bottom + s * (self.radius_top - self.radius_bottom)
 
 
 class ToasterShape(StrictModel):

@@ -294,3 +294,29 @@ def ee_poses_match_kinematics(ctx: CheckContext) -> None:
         rotation.max() <= TCP_TOLERANCE_RAD,
         f"ee_poses are turned up to {rotation.max():.4f} rad from the kinematics' TCP of joint_positions",
     )
+
+
+@contract(Kind.SIMULATOR, requires={"record"})
+def record_matches_rollout(ctx: CheckContext) -> None:
+    """record logs the rollout's own motion (the same poses as rollout), finite torques and
+    gripper widths for every frame, and every stride-th frame of each camera with depth and
+    a segmentation whose labels name the scene's objects."""
+    from caster_core.demos import Recording
+
+    simulator = _loaded(ctx)
+    q, g = _targets(simulator.num_joints, batch=1, seed=5)
+    camera = tiny_scene().cameras[0].name
+    recording = simulator.record(q[0], g[0], FPS, [camera], 3)
+    require(isinstance(recording, Recording), f"record returned a {type(recording).__name__}, not a Recording")
+    plain = simulator.rollout(q, g, FPS)
+    difference = _difference(recording.rollout, plain, atol=1e-9)
+    require(difference is None, f"the recorded rollout differs from rollout: {difference}")
+    require(np.isfinite(recording.joint_torques).all() and np.isfinite(recording.gripper_width).all(), "torques or widths are not finite")
+    require(bool(np.all(recording.gripper_width >= -1e-6)), "a gripper width is negative")
+    stream = recording.cameras[0]
+    require(stream.name == camera and list(stream.frame_indices) == list(range(0, NUM_FRAMES, 3)),
+            f"camera '{stream.name}' recorded frames {list(stream.frame_indices)}, expected every 3rd of {NUM_FRAMES}")
+    require(set(recording.labels_order) == set(tiny_scene().object_names()),
+            f"labels_order {recording.labels_order} does not name the scene's objects {tiny_scene().object_names()}")
+    seen = np.unique(recording.segmentation[camera])
+    require(seen.max() <= len(recording.labels_order) and seen.max() > 0, f"segmentation ids {seen.tolist()} do not index labels_order")

@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import os
 import queue
+from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
@@ -50,6 +51,7 @@ from numpy.typing import NDArray
 
 from caster_core.errors import BadInputError
 from caster_core.geometry import normalize_quat
+from caster_core.demos import CameraStream, Recording
 from caster_core.rollouts import check_rollout_targets, frame_ends
 from caster_core.snapshots import pack_snapshot, unpack_snapshot
 from caster_core.specs import SceneSpec
@@ -391,6 +393,48 @@ class MujocoSimulator:
                     via = np.where(held[:, :, k], norm3(int(built.pair_force[m, k])), 0.0)
                     peak[:, m] = np.maximum(peak[:, m], via.max(axis=1))
         return peak
+
+    def record(self, joint_targets: F, gripper_targets: F, fps: float, cameras: Sequence[str], stride: int) -> Recording:
+        """Capability ``record``: :meth:`rollout` of one trajectory (``(T, J)``, ``(T,)``) with
+        what a teleoperation logs. ``joint_torques`` are the arm actuators' forces (N m) at the
+        end of each frame, under that frame's controls; ``gripper_width`` the distance between
+        the fingers (m); every ``stride``-th frame from frame 0, each camera's RGB, depth and
+        segmentation (as :meth:`render`). Raises :class:`BadInputError` when the trajectory is
+        unstable."""
+        if int(stride) < 1:
+            raise BadInputError(f"record: stride must be >= 1, got {stride}", "1 records every frame")
+        built = self._require()
+        q = np.asarray(joint_targets, dtype=np.float64)[None]
+        g = np.asarray(gripper_targets, dtype=np.float64)[None]
+        batch, states = self.rollout_states(q, g, fps)
+        if bool(batch.unstable[0]):
+            raise BadInputError("the trajectory is unstable in the twin; there is nothing to record", "check the targets")
+        model, J, T = built.model, built.num_joints, q.shape[1]
+        data = mujoco.MjData(model)
+        control = self._controls(*self._check_targets(q, g, fps), _Schedule(T, float(fps), model.opt.timestep))
+        frame_end = frame_ends(T, float(fps), model.opt.timestep) - 1  # the step whose controls held at each frame's end
+        torques, width = np.empty((T, J)), np.empty(T)
+        recorded = np.arange(0, T, int(stride))
+        renderer = self._scene_renderer()
+        shots: dict[str, list[Observation]] = {name: [] for name in cameras}
+        for t in range(T):
+            mujoco.mj_setState(model, data, states[0, t], _FULL)
+            data.ctrl[:] = control[0, frame_end[t]]
+            mujoco.mj_forward(model, data)
+            torques[t] = data.actuator_force[:J]
+            width[t] = float(np.sum(data.qpos[built.finger_qpos]))
+            if t % int(stride) == 0:
+                for name in cameras:
+                    shots[name].append(renderer.render(data, name))
+        streams, segmentation = [], {}
+        for name, frames in shots.items():
+            first = frames[0]
+            streams.append(CameraStream(name, recorded, np.stack([f.rgb for f in frames]), np.stack([f.depth for f in frames]),
+                                        first.intrinsics, first.X_WC))
+            segmentation[name] = np.stack([f.segmentation for f in frames])
+        order = tuple(built.labels[i] for i in sorted(built.labels))
+        return Recording(rollout=batch, joint_torques=torques, gripper_width=width, cameras=tuple(streams),
+                         segmentation=segmentation, labels_order=order)
 
     # --- rendering -----------------------------------------------------------------------
 

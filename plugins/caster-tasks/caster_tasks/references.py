@@ -396,9 +396,7 @@ def script_for(task: TaskSpec, kinematics: RobotKinematics) -> Script:
     """The TCP script of ``task``, starting at the home TCP position."""
     if task.name not in SCRIPTS:
         raise CasterError(f"task '{task.name}' has no reference script", f"scripted tasks: {', '.join(sorted(SCRIPTS))}")
-    X_WB = np.asarray(task.scene.robot.base_pose, float)
-    X_WT_home = compose_poses(X_WB, kinematics.tcp_pose(kinematics.home))
-    return SCRIPTS[task.name](Scene(task), X_WT_home[:3].copy())
+    return SCRIPTS[task.name](Scene(task), home_tcp(task, kinematics)[:3].copy())
 
 
 def reference_trajectory(task: TaskSpec) -> tuple[F, F]:
@@ -406,19 +404,30 @@ def reference_trajectory(task: TaskSpec) -> tuple[F, F]:
     scripted reference on the task's clock (``T = clock.num_frames`` at ``clock.fps``); raises
     :class:`CasterError` when the script outlasts ``horizon_s`` or a waypoint has no IK solution."""
     kinematics = RobotKinematics.load(task.scene.robot.name)
-    script = script_for(task, kinematics)
+    return script_trajectory(task, script_for(task, kinematics), kinematics)
+
+
+def home_tcp(task: TaskSpec, kinematics: RobotKinematics) -> F:
+    """The home TCP pose ``X_WT`` ``(7,)`` of ``task``'s robot."""
+    return compose_poses(np.asarray(task.scene.robot.base_pose, float), kinematics.tcp_pose(kinematics.home))
+
+
+def script_trajectory(task: TaskSpec, script: Script, kinematics: RobotKinematics) -> tuple[F, F]:
+    """Joint targets ``(T, J)`` and gripper targets ``(T,)`` of ``script`` on ``task``'s clock
+    (IK warm-started along the path from home); raises :class:`CasterError` when the script
+    outlasts ``horizon_s`` or a waypoint has no IK solution."""
     if script.duration_s > task.horizon_s + 1e-9:
-        raise CasterError(f"task '{task.name}': its reference script takes {script.duration_s:.2f} s, longer than horizon_s = {task.horizon_s} s")
+        raise CasterError(f"task '{task.name}': its script takes {script.duration_s:.2f} s, longer than horizon_s = {task.horizon_s} s")
     fps, num_frames = task.clock.fps, task.clock.num_frames
     positions, rotvecs, gripper = script.sample(fps, num_frames)
     X_WB = np.asarray(task.scene.robot.base_pose, float)
-    q_home_WT = compose_poses(X_WB, kinematics.tcp_pose(kinematics.home))[3:]
+    q_home_WT = home_tcp(task, kinematics)[3:]
     quats = quat_multiply(quat_from_rotvec(rotvecs), np.broadcast_to(q_home_WT, (num_frames, 4)))
     X_WT = np.concatenate([positions, quats], axis=1)
     X_BT = compose_poses(invert_pose(X_WB), X_WT)
     result = kinematics.solve_ik(X_BT, kinematics.home, restarts=4)
     if not result.success.all():
         bad = np.flatnonzero(~result.success)
-        raise CasterError(f"task '{task.name}': no IK solution for the reference at frames {bad[:5].tolist()}"
+        raise CasterError(f"task '{task.name}': no IK solution for the script at frames {bad[:5].tolist()}"
                           f"{' ...' if len(bad) > 5 else ''}", "the scripted waypoints leave the Panda's reach")
     return result.q, gripper

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from caster_core.plugin import Kind, PluginSpec
 
-__all__ = ["PAPER"]
+__all__ = ["MUG_TREE", "PAPER"]
 
 PAPER = PluginSpec(
     kind=Kind.TASK_SUITE,
@@ -12,5 +12,13 @@ PAPER = PluginSpec(
     factory="caster_tasks.suite:PaperSuite",
     summary="The paper's twelve tabletop tasks (pick-and-place, pouring, stacking, hinges, drawing) with scripted references.",
     capabilities=frozenset({"reference"}),
+    install_hint="pip install -e plugins/caster-tasks",
+)
+
+MUG_TREE = PluginSpec(
+    kind=Kind.DOMAIN,
+    name="mug_tree",
+    factory="caster_tasks.domains.mug_tree:MugTreeDomain",
+    summary="Mugs of two heights and a mug tree with low and high pegs (layouts sc/gc/lh, goals hang(MUG, PEG), a scripted teleoperator).",
     install_hint="pip install -e plugins/caster-tasks",
 )

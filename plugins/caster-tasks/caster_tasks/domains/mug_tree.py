@@ -1,0 +1,326 @@
+"""The ``mug_tree`` domain: mugs of two heights and a tree with pegs, within the Panda's reach.
+
+Geometry. The tree is a trunk (a fixed cylinder on a fixed round base) with four pegs, fixed
+capsules sticking out of the trunk and tilted up by ``PEG_TILT_RAD``: two low ones
+(``peg_low_1``, ``peg_low_2``) and two high ones (``peg_high_1``, ``peg_high_2``), all facing
+the robot's side of the tree. A mug (a bucket with a handle) hangs by its handle; a hung mug
+swings until its centre of mass is under the peg, and a tall mug on a low peg then reaches the
+table: only the short mug fits the low pegs. That is a fact of the scene (measured by
+``benchmarks`` / the tests in the twin), not a rule in the code: :meth:`MugTreeDomain.goals`
+offers every mug on every peg, and the twin decides.
+
+Frames. A peg's frame ``P`` has its z along the peg, pointing out of the trunk, and its x the
+component of world up orthogonal to it; a mug's frame ``O`` has z along its axis (up when it
+stands) and its handle along +x.
+
+Variants (:data:`VARIANTS`): ``sc`` new configurations (the tree and the mugs moved and turned),
+``gc`` geometric constraints (``sc`` plus a box next to the tree and the tree at the table's
+side edge), ``lh`` long horizon (``sc`` with four mugs, two of each height).
+
+The scripted teleoperator hangs one mug per pick: top grasp across the mug's body (the fingers
+closing along the mug's y, so the hand stays clear of the handle), lift, carry to where the
+handle's opening lines up with the peg beyond its tip, slide the handle onto the peg along the
+peg's axis, lower until the handle's top bar rests on the peg, open, and back out upwards.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from caster_core.demos import SkillSegment
+from caster_core.errors import BadInputError
+from caster_core.geometry import matrix_to_quat, quat_to_matrix
+from caster_core.kinematics import RobotKinematics
+from caster_core.scene import BoxShape, BucketShape, CameraSpec, CapsuleShape, CylinderShape, HandleSpec, ObjectSpec, SceneSpec, TableSpec
+from caster_core.specs import ClockSpec, ConstraintsSpec, TaskSpec
+from caster_tasks.references import Script, home_tcp, script_trajectory
+
+F = NDArray[np.float64]
+
+VARIANTS = ("sc", "gc", "lh")
+
+TRUNK_RADIUS = 0.015
+PEG_RADIUS = 0.005
+PEG_LENGTH = 0.11
+PEG_TILT_RAD = math.radians(12.0)
+PEGS = {  # name -> (height of the peg's root on the trunk (m), azimuth from the robot-facing direction (rad))
+    "peg_low_1": (0.09, math.radians(-25.0)),
+    "peg_low_2": (0.09, math.radians(25.0)),
+    "peg_high_1": (0.30, math.radians(-90.0)),
+    "peg_high_2": (0.30, math.radians(90.0)),
+}
+TRUNK_HEIGHT = 0.33
+
+MUGS = {  # kind -> (height, top radius, bottom radius, handle height, handle centre z, rgba)
+    "mug_short": (0.075, 0.030, 0.027, 0.052, 0.004, (0.85, 0.25, 0.2, 1.0)),
+    "mug_tall": (0.115, 0.030, 0.028, 0.060, 0.017, (0.2, 0.45, 0.85, 1.0)),
+}
+HANDLE_REACH = 0.032
+HANDLE_THICKNESS = 0.007
+HANDLE_WIDTH = 0.012
+
+
+@dataclass(frozen=True)
+class Goal:
+    """``hang(mug, peg)``."""
+
+    mug: str
+    peg: str
+
+    def __str__(self) -> str:
+        return f"hang({self.mug}, {self.peg})"
+
+    @classmethod
+    def parse(cls, text: str) -> Goal:
+        match = re.fullmatch(r"\s*hang\(\s*([A-Za-z0-9_]+)\s*,\s*([A-Za-z0-9_]+)\s*\)\s*", text)
+        if not match:
+            raise BadInputError(f"mug_tree: goal {text!r} is not hang(MUG, PEG)", "e.g. hang(mug_short, peg_low_1)")
+        return cls(match.group(1), match.group(2))
+
+
+def mug_shape(kind: str) -> BucketShape:
+    height, r_top, r_bottom, handle_h, handle_z, _ = MUGS[kind]
+    return BucketShape(type="bucket", radius_top=r_top, radius_bottom=r_bottom, height=height, thickness=0.004, segments=20,
+                       handle=HandleSpec(height=handle_h, reach=HANDLE_REACH, thickness=HANDLE_THICKNESS, width=HANDLE_WIDTH, center_z=handle_z))
+
+
+def mug_kind(name: str) -> str:
+    """``mug_short_2`` -> ``mug_short``."""
+    return re.sub(r"_\d+$", "", name)
+
+
+def _yaw_quat(yaw: float) -> tuple[float, float, float, float]:
+    return (math.cos(0.5 * yaw), 0.0, 0.0, math.sin(0.5 * yaw))
+
+
+def peg_frame(tree_xy: F, tree_yaw: float, height: float, azimuth: float) -> F:
+    """``X_WP`` ``(4, 4)`` of a peg's centre frame (z along the peg, outwards; x the up
+    component orthogonal to it)."""
+    facing = tree_yaw + math.pi + azimuth  # the tree's front faces the robot (-x) at yaw 0
+    out = np.array([math.cos(facing) * math.cos(PEG_TILT_RAD), math.sin(facing) * math.cos(PEG_TILT_RAD), math.sin(PEG_TILT_RAD)])
+    up = np.array([0.0, 0.0, 1.0]) - math.sin(PEG_TILT_RAD) * out
+    up /= np.linalg.norm(up)
+    root = np.array([tree_xy[0], tree_xy[1], height]) + TRUNK_RADIUS * 0.7 * np.array([math.cos(facing), math.sin(facing), 0.0])
+    X = np.eye(4)
+    X[:3, :3] = np.stack([up, np.cross(out, up), out], axis=1)
+    X[:3, 3] = root + 0.5 * PEG_LENGTH * out
+    return X
+
+
+def _pose7(X: F) -> tuple[float, ...]:
+    return (*(float(v) for v in X[:3, 3]), *(float(v) for v in matrix_to_quat(X[:3, :3])))
+
+
+class MugTreeDomain:
+    """Layouts, goals and the scripted teleoperator of the mug tree (module docstring)."""
+
+    name = "mug_tree"
+
+    def __init__(self, config: object | None = None) -> None:
+        self.config = config
+
+    def variants(self) -> tuple[str, ...]:
+        return VARIANTS
+
+    # --- layouts -----------------------------------------------------------------------------
+
+    def _check_variant(self, variant: str) -> None:
+        if variant not in VARIANTS:
+            raise BadInputError(f"mug_tree: no variant '{variant}'", f"variants: {', '.join(VARIANTS)}")
+
+    def scene(self, seed: int, variant: str = "sc") -> SceneSpec:
+        """The layout of ``seed`` in ``variant`` (same arguments, same scene)."""
+        self._check_variant(variant)
+        rng = np.random.default_rng([int(seed), VARIANTS.index(variant), 20261221])
+        table = TableSpec(size=(1.2, 0.8), center=(0.5, 0.0), height=0.0, friction=1.0)
+        if variant == "gc":
+            side = rng.choice([-1.0, 1.0])
+            tree_xy = np.array([rng.uniform(0.50, 0.58), side * rng.uniform(0.30, 0.32)])
+        else:
+            tree_xy = np.array([rng.uniform(0.50, 0.60), rng.uniform(0.06, 0.20)])
+        tree_yaw = float(rng.uniform(-math.radians(20.0), math.radians(20.0)))
+        wood = (0.45, 0.3, 0.18, 1.0)
+        objects = [
+            ObjectSpec(name="tree_base", shape=CylinderShape(type="cylinder", radius=0.06, height=0.016),
+                       pose=(float(tree_xy[0]), float(tree_xy[1]), 0.008, 1.0, 0.0, 0.0, 0.0), mass_kg=1.0, rgba=wood, fixed=True),
+            ObjectSpec(name="tree", shape=CylinderShape(type="cylinder", radius=TRUNK_RADIUS, height=TRUNK_HEIGHT - 0.016),
+                       pose=(float(tree_xy[0]), float(tree_xy[1]), 0.016 + 0.5 * (TRUNK_HEIGHT - 0.016), 1.0, 0.0, 0.0, 0.0),
+                       mass_kg=1.0, rgba=wood, fixed=True),
+        ]
+        for peg, (height, azimuth) in PEGS.items():
+            objects.append(ObjectSpec(name=peg, shape=CapsuleShape(type="capsule", radius=PEG_RADIUS, length=PEG_LENGTH),
+                                      pose=_pose7(peg_frame(tree_xy, tree_yaw, height, azimuth)), mass_kg=0.05,
+                                      rgba=(0.55, 0.38, 0.22, 1.0), fixed=True))
+        mugs = ["mug_short", "mug_tall"] + (["mug_short_2", "mug_tall_2"] if variant == "lh" else [])
+        placed: list[tuple[F, float]] = [(tree_xy, 0.2)]
+        if variant == "gc":
+            box_at = tree_xy + np.array([rng.uniform(-0.04, 0.04), -np.sign(tree_xy[1]) * 0.17])
+            objects.append(ObjectSpec(name="obstacle", shape=BoxShape(type="box", size=(0.06, 0.06, 0.16)),
+                                      pose=(float(box_at[0]), float(box_at[1]), 0.08, *_yaw_quat(float(rng.uniform(-0.5, 0.5)))),
+                                      mass_kg=0.6, rgba=(0.3, 0.6, 0.35, 1.0)))
+            placed.append((box_at, 0.09))
+        for name in mugs:
+            shape = mug_shape(mug_kind(name))
+            for _ in range(500):
+                xy = np.array([rng.uniform(0.32, 0.58), -np.sign(tree_xy[1]) * rng.uniform(0.0, 0.32)])
+                if all(np.linalg.norm(xy - other) > clearance + 0.075 for other, clearance in placed):
+                    break
+            else:
+                raise BadInputError(f"mug_tree: seed {seed} ({variant}): no free place for '{name}'", "try another seed")
+            placed.append((xy, 0.06))
+            yaw = float(rng.uniform(-math.radians(50.0), math.radians(50.0)))
+            objects.append(ObjectSpec(name=name, shape=shape, pose=(float(xy[0]), float(xy[1]), 0.5 * shape.height, *_yaw_quat(yaw)),
+                                      mass_kg=0.25, friction=1.0, rgba=MUGS[mug_kind(name)][5]))
+        cameras = (
+            CameraSpec(name="front", width=320, height=240, fovy_deg=50.0, position=(1.15, -0.05, 0.55), look_at=(0.45, 0.0, 0.12)),
+            CameraSpec(name="side", width=320, height=240, fovy_deg=50.0, position=(0.45, -0.85, 0.55), look_at=(0.5, 0.0, 0.12)),
+        )
+        return SceneSpec(table=table, objects=tuple(objects), cameras=cameras)
+
+    def goals(self, seed: int, variant: str = "sc") -> tuple[str, ...]:
+        scene = self.scene(seed, variant)
+        mugs = [o.name for o in scene.objects if o.name.startswith("mug")]
+        return tuple(str(Goal(m, p)) for m in mugs for p in PEGS)
+
+    def demonstration_goal(self, seed: int) -> str:
+        """Seeds cycle over the pegs (seed mod 4), the short mug on a low peg and the tall mug
+        on a high one: 20 seeds give 5 demonstrations per peg."""
+        peg = sorted(PEGS)[int(seed) % len(PEGS)]
+        return str(Goal("mug_short" if "low" in peg else "mug_tall", peg))
+
+    def task(self, seed: int, variant: str, goal: str) -> TaskSpec:
+        parsed = Goal.parse(goal)
+        scene = self.scene(seed, variant)
+        names = scene.object_names()
+        for name, what in ((parsed.mug, "mug"), (parsed.peg, "peg")):
+            if name not in names:
+                raise BadInputError(f"mug_tree: goal {goal}: no {what} '{name}' in layout {seed} ({variant})",
+                                    f"objects: {', '.join(names)}")
+        others = tuple(n for n in names if n.startswith("mug") and n != parsed.mug) + (("obstacle",) if "obstacle" in names else ())
+        descriptions = {"tree": "the wooden trunk of the mug tree", "tree_base": "the round wooden base of the mug tree",
+                        "obstacle": "a green box"}
+        for peg in PEGS:
+            level, side = peg.split("_")[1:]
+            descriptions[peg] = f"the {level} {'right' if side == '1' else 'left'} peg of the mug tree"
+        for name in names:
+            if name.startswith("mug"):
+                descriptions[name] = f"a {'short red' if mug_kind(name) == 'mug_short' else 'tall blue'} mug"
+        success = {"type": "all", "of": [{"type": "hung", "object": parsed.mug, "peg": parsed.peg},
+                                         {"type": "max_force", "objects": list(others), "limit_n": 20.0}]}
+        return TaskSpec.model_validate({
+            "name": f"mug_tree_{variant}_{seed}", "prompt": f"hang the {descriptions[parsed.mug]} on {descriptions[parsed.peg]}",
+            "scene": scene, "targets": [parsed.mug], "context": [parsed.peg], "irrelevant": list(others),
+            "descriptions": descriptions, "success": success, "constraints": ConstraintsSpec(max_force_n=20.0, joint_limits=True),
+            "clock": ClockSpec(num_frames=361, fps=24.0), "horizon_s": 12.0,
+        })
+
+    # --- the scripted teleoperator --------------------------------------------------------------
+
+    def script(self, task: TaskSpec, goal: str) -> tuple[F, F, tuple[SkillSegment, ...]]:
+        kinematics = RobotKinematics.load(task.scene.robot.name)
+        script, segments = hang_script(task, Goal.parse(goal), home_tcp(task, kinematics)[:3].copy())
+        q, gripper = script_trajectory(task, script, kinematics)
+        return q, gripper, segments
+
+
+STAGING_M = 0.24
+"""How far in front of the trunk (towards the robot) the hand passes on its way to a peg (m)."""
+CARRY_Z = 0.22
+"""Least TCP height while carrying a mug across the table (m): its bottom clears a standing tall mug."""
+GRASP_TURN_RAD = 0.25 * math.pi
+"""The fingers' closing line turned this far from the mug's y, away from the handle: it keeps
+the hand clear of the trunk and the finger off the handle."""
+GRASP_BELOW_RIM_M = 0.02
+"""The TCP's depth below the rim in the grasp (m)."""
+THREAD_DEPTH = 0.62
+"""Where on the peg the handle's opening ends up, as a fraction of the peg's length from its root."""
+APPROACH_BEYOND_TIP_M = 0.03
+"""How far beyond the peg's tip the opening lines up before sliding on (m)."""
+
+
+def tree_yaw(scene: SceneSpec) -> float:
+    """The tree's yaw (rad), read off its pegs' directions (the tree faces the robot at 0)."""
+    X = np.zeros(2)
+    for peg, (_, azimuth) in PEGS.items():
+        out = quat_to_matrix(np.asarray(scene.object(peg).pose[3:]))[:2, 2]
+        facing = math.atan2(out[1], out[0]) - azimuth - math.pi
+        X += [math.cos(facing), math.sin(facing)]
+    return math.atan2(X[1], X[0])
+
+
+def _tcp_rotvec(yaw: float) -> F:
+    """The world-frame turn (rotation vector) of the home TCP orientation about world z by ``yaw``."""
+    return np.array([0.0, 0.0, yaw])
+
+
+def _wrap(angle: float) -> float:
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def hang_script(task: TaskSpec, goal: Goal, start: F) -> tuple[Script, tuple[SkillSegment, ...]]:
+    """The TCP script that hangs ``goal.mug`` on ``goal.peg``, and its two skills: ``pick``
+    (until the grasp has settled) and ``place`` (to the end, the retreat included).
+
+    Path: above the mug, down, close, up to the carry height, to a point in front of the trunk
+    (never through the tree), down to the peg's height there, to the point where the handle's
+    opening lines up with the peg beyond its tip, along the peg onto it, down until the top bar
+    rests on the peg, open, up out of the mug, back along the peg, up."""
+    scene = task.scene
+    mug, peg = scene.object(goal.mug), scene.object(goal.peg)
+    shape = mug.shape
+    if not (isinstance(shape, BucketShape) and shape.handle is not None):
+        raise BadInputError(f"mug_tree: '{goal.mug}' is not a mug (a bucket with a handle)")
+    handle = shape.handle
+    mug_at = np.asarray(mug.pose[:3], float)
+    R_WO = quat_to_matrix(np.asarray(mug.pose[3:], float))
+    mug_yaw = math.atan2(R_WO[1, 0], R_WO[0, 0])
+    R_WP = quat_to_matrix(np.asarray(peg.pose[3:], float))
+    out = R_WP[:, 2]
+    # The mug's y along the peg (the handle's opening faces along it): the mug's yaw is the
+    # peg's heading plus or minus 90 deg, whichever turns the hand least. The TCP's yaw equals
+    # the mug's, which puts the fingers' closing line (TCP y) along the mug's y.
+    heading = math.atan2(out[1], out[0])
+    hang_yaw = min((heading + 0.5 * math.pi, heading - 0.5 * math.pi), key=lambda a: abs(_wrap(a - mug_yaw)))
+    hang_yaw = mug_yaw + _wrap(hang_yaw - mug_yaw)
+    grasp_dz = 0.5 * shape.height - GRASP_BELOW_RIM_M  # the TCP on the mug's axis, below the rim
+    opening_O = np.array([shape.radius_at(handle.center_z) + 0.5 * (handle.reach - handle.thickness), 0.0, handle.center_z])
+    c, s_ = math.cos(hang_yaw), math.sin(hang_yaw)
+    R_hang = np.array([[c, -s_, 0.0], [s_, c, 0.0], [0.0, 0.0, 1.0]])
+    tcp_at_opening = R_hang @ (np.array([0.0, 0.0, grasp_dz]) - opening_O)  # TCP minus opening centre, in W
+    root = np.asarray(peg.pose[:3], float) - 0.5 * PEG_LENGTH * out
+    through = root + THREAD_DEPTH * PEG_LENGTH * out + tcp_at_opening  # TCP with the peg through the opening
+    ahead = through + (1.0 - THREAD_DEPTH) * PEG_LENGTH * out + APPROACH_BEYOND_TIP_M * out
+    drop = 0.5 * handle.height - handle.thickness - PEG_RADIUS - 0.004  # the top bar down onto the peg
+    rested = through - [0.0, 0.0, drop]
+    trunk = np.asarray(scene.object("tree").pose[:2], float)
+    yaw = tree_yaw(scene)
+    front = np.array([*(trunk - STAGING_M * np.array([math.cos(yaw), math.sin(yaw)])), ahead[2]])
+    carry_z = max(float(ahead[2]), CARRY_Z)
+    grasp = mug_at + np.array([0.0, 0.0, grasp_dz])
+    turn = GRASP_TURN_RAD * (1.0 if _wrap(hang_yaw - heading) > 0 else -1.0)
+    rot_grasp, rot_hang = np.array([0.0, 0.0, mug_yaw + turn]), np.array([0.0, 0.0, hang_yaw + turn])
+
+    script = Script(start)
+    script.move("approach", grasp + [0.0, 0.0, 0.1], 1.4, rotvec=rot_grasp).move("descend", grasp, 0.8).close(0.5)
+    pick_end = script.duration_s
+    script.move("lift", [grasp[0], grasp[1], carry_z], 0.9)
+    script.move("carry", [front[0], front[1], carry_z], 1.1, rotvec=0.5 * (rot_grasp + rot_hang))
+    script.move("down", front, 0.6, rotvec=rot_hang)
+    script.move("to_peg", ahead, 0.9)
+    script.move("thread", through, 1.2)
+    script.move("lower", rested, 0.6).open(0.6)
+    script.move("clear", rested + [0.0, 0.0, 0.05], 0.6)
+    script.move("back", rested + [0.0, 0.0, 0.05] + 0.1 * np.array([out[0], out[1], 0.0]), 0.7)
+    script.move("retreat", rested + [0.0, 0.0, 0.15] + 0.1 * np.array([out[0], out[1], 0.0]), 0.6)
+    horizon = task.clock.num_frames
+    split = min(horizon - 1, int(math.ceil(pick_end * task.clock.fps)))
+    segments = (
+        SkillSegment("pick", 0, split, (goal.mug,), goal.mug),
+        SkillSegment("place", split, horizon, (goal.mug, goal.peg), goal.peg),
+    )
+    return script, segments
