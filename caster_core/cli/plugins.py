@@ -127,13 +127,18 @@ def check(
 ) -> None:
     """Run the contract suite against plugins; exit 1 when any check fails or a plugin is broken.
 
-    A plugin whose extras are not installed fails when named, and is skipped by --all."""
+    A NAME that plugins of several kinds share checks each of them (KIND/NAME picks one). A
+    plugin whose extras are not installed fails when named, and is skipped by --all."""
     from caster_core.testing import check_plugin
 
     registry = state(ctx).registry
     if all_plugins == (name is not None):
         raise BadInputError("give a plugin NAME or --all (not both)", "for example: caster plugins check cem")
-    entries = registry.entries() if all_plugins else [registry.find(name)]  # type: ignore[arg-type]
+    if all_plugins:
+        entries = registry.entries()
+    else:  # a NAME that several kinds share (a sampler and an effect model) checks each of them
+        same = [e for e in registry.entries() if e.name == name] if name and "/" not in name else []
+        entries = same if len(same) > 1 else [registry.find(name)]  # type: ignore[arg-type]
     failed = 0
     for entry in entries:
         label = f"{entry.kind.value}/{entry.name}"

@@ -26,7 +26,7 @@ PAGES = [
     DOCS / "write-a-plugin.md",
     *(DOCS / "interfaces" / f"{name}.md" for name in (
         "README", "validator", "depth_estimator", "segmenter", "tracker", "feature_extractor",
-        "simulator", "twin_builder", "relation_proposer", "task_suite", "executor",
+        "simulator", "twin_builder", "relation_proposer", "task_suite", "executor", "temporal_segmenter",
     )),
 ]
 FENCE = re.compile(r"^```([^\n]*)\n(.*?)^```[ \t]*$", re.S | re.M)
@@ -93,7 +93,7 @@ def test_relative_links_resolve(page: Path) -> None:
 
 
 KIND_PAGES = ("validator", "depth_estimator", "segmenter", "tracker", "feature_extractor", "simulator",
-              "twin_builder", "relation_proposer", "task_suite", "executor")
+              "twin_builder", "relation_proposer", "task_suite", "executor", "temporal_segmenter")
 
 
 @pytest.mark.parametrize("kind", KIND_PAGES)

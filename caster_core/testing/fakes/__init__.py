@@ -15,7 +15,9 @@ def fake_specs() -> list[PluginSpec]:
         features,
         perception,
         simulator,
+        skills,
         tasks,
+        temporal,
         validator,
         video,
     )
@@ -28,7 +30,10 @@ def fake_specs() -> list[PluginSpec]:
         perception.FAKE_TRACKER,
         features.FAKE_FEATURE_EXTRACTOR,
         simulator.FAKE_SIMULATOR,
+        skills.FAKE_SKILL_SAMPLER,
+        skills.FAKE_EFFECT_MODEL,
         tasks.FAKE_TASK_SUITE,
         tasks.FAKE_RELATION_PROPOSER,
         tasks.FAKE_TWIN_BUILDER,
+        temporal.FAKE_TEMPORAL_SEGMENTER,
     ]

@@ -12,8 +12,10 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import NDArray
 
+from caster_core.demos import Demonstration, SkillSegment
 from caster_core.plugin import PluginSpec
 from caster_core.specs import SceneSpec, TaskSpec
+from caster_core.testing.fakes.broken_skills import BROKEN_SKILL_SPECS, SKILL_INTENDED_FAILURES
 from caster_core.testing.fakes.features import (
     FAKE_FEATURE_EXTRACTOR,
     FakeFeatureExtractor,
@@ -35,6 +37,7 @@ from caster_core.testing.fakes.tasks import (
     FakeTaskSuite,
     FakeTwinBuilder,
 )
+from caster_core.testing.fakes.temporal import FAKE_TEMPORAL_SEGMENTER, FakeTemporalSegmenter
 from caster_core.testing.fakes.validator import FAKE_VALIDATOR, FakeValidator
 from caster_core.types import (
     FeatureReference,
@@ -271,6 +274,88 @@ BROKEN_CAMERA_FRAME_TWIN_BUILDER = _broken(
 )
 
 
+# --- temporal segmenters ---------------------------------------------------------------------
+
+
+class BrokenOverlappingTemporalSegmenter(FakeTemporalSegmenter):
+    """Ends each segment one frame into the next (an inclusive end)."""
+
+    def segment(self, demo: Demonstration, objects: Mapping[str, str]) -> tuple[SkillSegment, ...]:
+        segments = super().segment(demo, objects)
+        return tuple(replace(s, end=min(s.end + 1, demo.num_frames)) for s in segments)
+
+
+class BrokenNondeterministicTemporalSegmenter(FakeTemporalSegmenter):
+    """Moves every cut between two segments by an unseeded random 0.05-0.4 s."""
+
+    def segment(self, demo: Demonstration, objects: Mapping[str, str]) -> tuple[SkillSegment, ...]:
+        segments = super().segment(demo, objects)
+        rng = np.random.default_rng()
+        cuts = {s.end for s in segments if s.end < demo.num_frames} & {s.start for s in segments}
+        moved = {cut: cut + max(1, round(float(rng.uniform(0.05, 0.4)) * demo.fps)) for cut in cuts}
+        return tuple(replace(s, start=moved.get(s.start, s.start), end=moved.get(s.end, s.end)) for s in segments)
+
+
+class BrokenStrideTemporalSegmenter(FakeTemporalSegmenter):
+    """Reports the cuts as positions in the camera stream, not as clock frames."""
+
+    def segment(self, demo: Demonstration, objects: Mapping[str, str]) -> tuple[SkillSegment, ...]:
+        camera = demo.cameras[0]
+
+        def position(frame: int) -> int:
+            return camera.nearest(frame - 1) + 1 if frame >= demo.num_frames else camera.nearest(frame)
+
+        return tuple(replace(s, start=position(s.start), end=position(s.end)) for s in super().segment(demo, objects))
+
+
+class BrokenFirstPickTemporalSegmenter(FakeTemporalSegmenter):
+    """Stops at the first release: a demonstration is taken to hold one pick and place."""
+
+    def segment(self, demo: Demonstration, objects: Mapping[str, str]) -> tuple[SkillSegment, ...]:
+        first = super().segment(demo, objects)[:2]
+        return first[:-1] + tuple(replace(s, end=demo.num_frames) for s in first[-1:])
+
+
+class BrokenReachTemporalSegmenter(FakeTemporalSegmenter):
+    """Without a grasp, calls the whole demonstration a pick of the object the TCP came nearest."""
+
+    def segment(self, demo: Demonstration, objects: Mapping[str, str]) -> tuple[SkillSegment, ...]:
+        segments = super().segment(demo, objects)
+        movable = {o.name: np.asarray(o.pose[:3], float) for o in demo.task.scene.objects if o.name in objects and not o.fixed}
+        if segments or not movable:
+            return segments
+        lowest = demo.ee_poses[int(np.argmin(demo.ee_poses[:, 2])), :3]
+        name = min(sorted(movable), key=lambda n: float(np.linalg.norm(movable[n] - lowest)))
+        return (SkillSegment("pick", 0, demo.num_frames, (name,), name),)
+
+
+class BrokenSceneNamesTemporalSegmenter(FakeTemporalSegmenter):
+    """Names entities from the task's scene, not from the objects it was given."""
+
+    def segment(self, demo: Demonstration, objects: Mapping[str, str]) -> tuple[SkillSegment, ...]:
+        return super().segment(demo, demo.task.object_descriptions())
+
+
+BROKEN_OVERLAPPING_TEMPORAL_SEGMENTER = _broken(
+    FAKE_TEMPORAL_SEGMENTER, "broken_fake_temporal_overlapping", BrokenOverlappingTemporalSegmenter, "segments overlap by a frame.",
+)
+BROKEN_NONDETERMINISTIC_TEMPORAL_SEGMENTER = _broken(
+    FAKE_TEMPORAL_SEGMENTER, "broken_fake_temporal_nondeterministic", BrokenNondeterministicTemporalSegmenter, "random cuts.",
+)
+BROKEN_STRIDE_TEMPORAL_SEGMENTER = _broken(
+    FAKE_TEMPORAL_SEGMENTER, "broken_fake_temporal_stride", BrokenStrideTemporalSegmenter, "camera positions as clock frames.",
+)
+BROKEN_FIRST_PICK_TEMPORAL_SEGMENTER = _broken(
+    FAKE_TEMPORAL_SEGMENTER, "broken_fake_temporal_first_pick", BrokenFirstPickTemporalSegmenter, "only the first pick and place.",
+)
+BROKEN_REACH_TEMPORAL_SEGMENTER = _broken(
+    FAKE_TEMPORAL_SEGMENTER, "broken_fake_temporal_reach", BrokenReachTemporalSegmenter, "a pick without a grasp.",
+)
+BROKEN_SCENE_NAMES_TEMPORAL_SEGMENTER = _broken(
+    FAKE_TEMPORAL_SEGMENTER, "broken_fake_temporal_scene_names", BrokenSceneNamesTemporalSegmenter, "names objects it was not given.",
+)
+
+
 INTENDED_FAILURES: dict[str, str] = {
     BROKEN_NONDETERMINISTIC_VALIDATOR.name: "validator.deterministic",
     BROKEN_PERCENT_VALIDATOR.name: "validator.returns_verdict_in_range",
@@ -286,10 +371,17 @@ INTENDED_FAILURES: dict[str, str] = {
     BROKEN_KEYERROR_TASK_SUITE.name: "task_suite.unknown_name_is_a_clear_error",
     BROKEN_TABLE_RELATION_PROPOSER.name: "relation_proposer.relations_name_task_objects",
     BROKEN_CAMERA_FRAME_TWIN_BUILDER.name: "twin_builder.places_objects_where_seen",
+    **SKILL_INTENDED_FAILURES,
+    BROKEN_OVERLAPPING_TEMPORAL_SEGMENTER.name: "temporal_segmenter.segments_well_formed",
+    BROKEN_NONDETERMINISTIC_TEMPORAL_SEGMENTER.name: "temporal_segmenter.deterministic",
+    BROKEN_STRIDE_TEMPORAL_SEGMENTER.name: "temporal_segmenter.boundaries_near_truth",
+    BROKEN_FIRST_PICK_TEMPORAL_SEGMENTER.name: "temporal_segmenter.skills_match_truth",
+    BROKEN_REACH_TEMPORAL_SEGMENTER.name: "temporal_segmenter.no_grasp_gives_no_segments",
+    BROKEN_SCENE_NAMES_TEMPORAL_SEGMENTER.name: "temporal_segmenter.entities_among_given_objects",
 }
 """Broken fake's spec name -> the one check it must fail."""
 
 BROKEN_SPECS: tuple[PluginSpec, ...] = tuple(
     spec for spec in globals().copy().values() if isinstance(spec, PluginSpec) and spec.name in INTENDED_FAILURES
-)
+) + BROKEN_SKILL_SPECS
 """Every broken fake's spec."""

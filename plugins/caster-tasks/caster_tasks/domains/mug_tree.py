@@ -38,7 +38,7 @@ from caster_core.geometry import matrix_to_quat, quat_to_matrix
 from caster_core.kinematics import RobotKinematics
 from caster_core.scene import BoxShape, BucketShape, CameraSpec, CapsuleShape, CylinderShape, HandleSpec, ObjectSpec, SceneSpec, TableSpec
 from caster_core.specs import ClockSpec, ConstraintsSpec, TaskSpec
-from caster_tasks.references import Script, home_tcp, script_trajectory
+from caster_tasks.references import GRIPPER_RAMP_S, Script, home_tcp, script_trajectory
 
 F = NDArray[np.float64]
 
@@ -264,7 +264,7 @@ def _wrap(angle: float) -> float:
 
 def hang_script(task: TaskSpec, goal: Goal, start: F) -> tuple[Script, tuple[SkillSegment, ...]]:
     """The TCP script that hangs ``goal.mug`` on ``goal.peg``, and its two skills: ``pick``
-    (until the grasp has settled) and ``place`` (to the end, the retreat included).
+    (until the gripper command has closed) and ``place`` (to the end, the retreat included).
 
     Path: above the mug, down, close, up to the carry height, to a point in front of the trunk
     (never through the tree), down to the peg's height there, to the point where the handle's
@@ -307,7 +307,7 @@ def hang_script(task: TaskSpec, goal: Goal, start: F) -> tuple[Script, tuple[Ski
 
     script = Script(start)
     script.move("approach", grasp + [0.0, 0.0, 0.1], 1.4, rotvec=rot_grasp).move("descend", grasp, 0.8).close(0.5)
-    pick_end = script.duration_s
+    pick_end = script.grasps[-1][0] + GRIPPER_RAMP_S  # the command has closed the gripper
     script.move("lift", [grasp[0], grasp[1], carry_z], 0.9)
     script.move("carry", [front[0], front[1], carry_z], 1.1, rotvec=0.5 * (rot_grasp + rot_hang))
     script.move("down", front, 0.6, rotvec=rot_hang)

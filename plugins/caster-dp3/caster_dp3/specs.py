@@ -1,0 +1,83 @@
+"""Specs of the ``dp3_diffusion`` skill sampler and effect model. Light: imports neither torch
+nor the implementation, so listing, schemas and ``caster pipeline validate`` work without the
+extra.
+
+Config block (both kinds take the same one)::
+
+    {plugin: dp3_diffusion}                      # the CPU configuration
+    {plugin: dp3_diffusion, preset: published}   # the published sizes, for a GPU
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from caster_core.plugin import Kind, PluginSpec
+from caster_dp3.config import DP3Config
+
+__all__ = ["CHECK_CONFIG", "DP3_EFFECT_MODEL", "DP3_SKILL_SAMPLER", "INSTALL", "check_config"]
+
+INSTALL = "pip install -e 'plugins/caster-dp3[models]'"
+
+CHECK_CONFIG: dict[str, Any] = {
+    "num_points": 64,
+    "pool_factor": 1.0,
+    "encoder_hidden": (32, 64),
+    "encoder_dim": 32,
+    "step_embed_dim": 16,
+    "channels": (32,),
+    "effect_hidden": 64,
+    "effect_blocks": 2,
+    "train_timesteps": 100,
+    "beta_max": 0.2,
+    "prediction": "sample",
+    "ddim_steps": 8,
+    "iterations": 300,
+    "batch_size": 16,
+    "lr": 3e-3,
+    "warmup_iterations": 10,
+    "ema_max_decay": 0.0,
+    "normalization_draws": 0,
+    "anchor_probability": 0.0,
+    "moving_probability": 0.0,
+    "view_probability": 0.0,
+    "device": "cpu",
+    "num_threads": 1,
+    "checkpoint_every": 1000,
+}
+"""A tiny, fast configuration for the contract checks: a one-level U-Net of 32 channels, 300
+steps per skill, the denoiser predicting the clean rows (a tiny model learns those in a few
+hundred steps; the noise takes thousands), no augmentation, no moving average, a 100-step
+chain whose betas reach 0.2 (so it ends near pure noise), one torch thread (tiny kernels run
+faster on one). A fit of the two fixture skills takes a few seconds on a 2-core CPU."""
+
+
+def check_config(folder: Path) -> dict[str, Any]:
+    """The contract-check config: :data:`CHECK_CONFIG` (``folder`` is not needed)."""
+    return dict(CHECK_CONFIG)
+
+
+_SUMMARY = "per skill, a DP3-style diffusion model conditioned on the entities' point cloud (max-pooled per-point MLP) and the start row"
+
+DP3_SKILL_SAMPLER = PluginSpec(
+    kind=Kind.SKILL_SAMPLER,
+    name="dp3_diffusion",
+    factory="caster_dp3.sampler:DP3SkillSampler",
+    config=DP3Config,
+    summary=f"Samples H x 10 action trajectories: {_SUMMARY}, a 1-D conditional U-Net, DDIM sampling.",
+    install_hint=INSTALL,
+    check_config=check_config,
+)
+"""The ``dp3_diffusion`` skill sampler."""
+
+DP3_EFFECT_MODEL = PluginSpec(
+    kind=Kind.EFFECT_MODEL,
+    name="dp3_diffusion",
+    factory="caster_dp3.effects:DP3EffectModel",
+    config=DP3Config,
+    summary=f"Predicts E x 9 effect rows: {_SUMMARY}, a FiLM residual MLP denoiser, DDIM sampling.",
+    install_hint=INSTALL,
+    check_config=check_config,
+)
+"""The ``dp3_diffusion`` effect model."""
