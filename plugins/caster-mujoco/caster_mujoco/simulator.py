@@ -49,9 +49,9 @@ import numpy as np
 from mujoco import rollout as mj_rollout
 from numpy.typing import NDArray
 
+from caster_core.demos import CameraStream, Recording
 from caster_core.errors import BadInputError
 from caster_core.geometry import normalize_quat
-from caster_core.demos import CameraStream, Recording
 from caster_core.rollouts import check_rollout_targets, frame_ends
 from caster_core.snapshots import pack_snapshot, unpack_snapshot
 from caster_core.specs import SceneSpec

@@ -36,7 +36,17 @@ from caster_core.demos import SkillSegment
 from caster_core.errors import BadInputError
 from caster_core.geometry import matrix_to_quat, quat_to_matrix
 from caster_core.kinematics import RobotKinematics
-from caster_core.scene import BoxShape, BucketShape, CameraSpec, CapsuleShape, CylinderShape, HandleSpec, ObjectSpec, SceneSpec, TableSpec
+from caster_core.scene import (
+    BoxShape,
+    BucketShape,
+    CameraSpec,
+    CapsuleShape,
+    CylinderShape,
+    HandleSpec,
+    ObjectSpec,
+    SceneSpec,
+    TableSpec,
+)
 from caster_core.specs import ClockSpec, ConstraintsSpec, TaskSpec
 from caster_tasks.references import GRIPPER_RAMP_S, Script, home_tcp, script_trajectory
 
