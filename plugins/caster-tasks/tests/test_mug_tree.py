@@ -80,8 +80,8 @@ def test_demos_record_writes_demonstrations_and_refuses_failures(tmp_path, capsy
     summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert summary["written"] == [2]
     demo, truth = load_demo(tmp_path / "seed_0002"), load_truth(tmp_path / "seed_0002")
-    assert demo.goal == "hang(mug_short, peg_low_1)" and demo.num_frames == 361
-    assert [c.name for c in demo.cameras] == ["front"] and demo.cameras[0].rgb.shape == (91, 240, 320, 3)
+    assert demo.goal == "hang(mug_short, peg_low_1)" and demo.num_frames == 481
+    assert [c.name for c in demo.cameras] == ["front"] and demo.cameras[0].rgb.shape == (121, 240, 320, 3)
     assert 0.05 < demo.gripper_width[truth.segments[1].start + 5] < 0.065  # the fingers rest on the 6 cm mug
     assert demo.gripper_width[0] == pytest.approx(0.08, abs=1e-3)
     assert main(["demos", "record", "mug_tree", "--seeds", "3", "--goal", "hang(mug_tall, peg_low_2)",

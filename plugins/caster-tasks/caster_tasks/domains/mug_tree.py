@@ -126,6 +126,22 @@ def _pose7(X: F) -> tuple[float, ...]:
     return (*(float(v) for v in X[:3, 3]), *(float(v) for v in matrix_to_quat(X[:3, :3])))
 
 
+def _mug_spots(rng: np.random.Generator, count: int, taken: list[tuple[F, float]], side: float) -> list[F] | None:
+    """``count`` mug positions on the table's ``side`` (the sign of y) half, ``MUG_SPACING_M``
+    apart and clear of ``taken`` (centre, clearance) places; whole sets are drawn again when one
+    does not fit (None after 50 tries)."""
+    for _ in range(50):
+        spots: list[F] = []
+        for _ in range(200):
+            xy = np.array([rng.uniform(0.28, 0.62), side * rng.uniform(0.0, 0.36)])
+            if (all(np.linalg.norm(xy - other) > clearance + 0.075 for other, clearance in taken)
+                    and all(np.linalg.norm(xy - other) > MUG_SPACING_M for other in spots)):
+                spots.append(xy)
+                if len(spots) == count:
+                    return spots
+    return None
+
+
 class MugTreeDomain:
     """Layouts, goals and the scripted teleoperator of the mug tree (module docstring)."""
 
@@ -147,48 +163,45 @@ class MugTreeDomain:
         """The layout of ``seed`` in ``variant`` (same arguments, same scene)."""
         self._check_variant(variant)
         rng = np.random.default_rng([int(seed), VARIANTS.index(variant), 20261221])
-        table = TableSpec(size=(1.2, 0.8), center=(0.5, 0.0), height=0.0, friction=1.0)
+        # A large top, so that the cameras see table and not the floor beyond it.
+        table = TableSpec(size=(1.8, 1.8), center=(0.5, 0.0), height=0.0, friction=1.0)
         if variant == "gc":
             side = rng.choice([-1.0, 1.0])
             tree_xy = np.array([rng.uniform(0.50, 0.58), side * rng.uniform(0.30, 0.32)])
         else:
             tree_xy = np.array([rng.uniform(0.50, 0.60), rng.uniform(0.06, 0.20)])
         tree_yaw = float(rng.uniform(-math.radians(20.0), math.radians(20.0)))
-        wood = (0.45, 0.3, 0.18, 1.0)
+        trunk_rgba, base_rgba, peg_rgba = (0.12, 0.12, 0.13, 1.0), (0.5, 0.5, 0.53, 1.0), (0.86, 0.7, 0.24, 1.0)
         objects = [
             ObjectSpec(name="tree_base", shape=CylinderShape(type="cylinder", radius=0.06, height=0.016),
-                       pose=(float(tree_xy[0]), float(tree_xy[1]), 0.008, 1.0, 0.0, 0.0, 0.0), mass_kg=1.0, rgba=wood, fixed=True),
+                       pose=(float(tree_xy[0]), float(tree_xy[1]), 0.008, 1.0, 0.0, 0.0, 0.0), mass_kg=1.0, rgba=base_rgba, fixed=True),
             ObjectSpec(name="tree", shape=CylinderShape(type="cylinder", radius=TRUNK_RADIUS, height=TRUNK_HEIGHT - 0.016),
                        pose=(float(tree_xy[0]), float(tree_xy[1]), 0.016 + 0.5 * (TRUNK_HEIGHT - 0.016), 1.0, 0.0, 0.0, 0.0),
-                       mass_kg=1.0, rgba=wood, fixed=True),
+                       mass_kg=1.0, rgba=trunk_rgba, fixed=True),
         ]
         for peg, (height, azimuth) in PEGS.items():
             objects.append(ObjectSpec(name=peg, shape=CapsuleShape(type="capsule", radius=PEG_RADIUS, length=PEG_LENGTH),
                                       pose=_pose7(peg_frame(tree_xy, tree_yaw, height, azimuth)), mass_kg=0.05,
-                                      rgba=(0.55, 0.38, 0.22, 1.0), fixed=True))
+                                      rgba=peg_rgba, fixed=True))
         mugs = ["mug_short", "mug_tall"] + (["mug_short_2", "mug_tall_2"] if variant == "lh" else [])
-        placed: list[tuple[F, float]] = [(tree_xy, 0.2)]
+        placed: list[tuple[F, float]] = [(tree_xy, 0.175)]
         if variant == "gc":
             box_at = tree_xy + np.array([rng.uniform(-0.04, 0.04), -np.sign(tree_xy[1]) * 0.17])
             objects.append(ObjectSpec(name="obstacle", shape=BoxShape(type="box", size=(0.06, 0.06, 0.16)),
                                       pose=(float(box_at[0]), float(box_at[1]), 0.08, *_yaw_quat(float(rng.uniform(-0.5, 0.5)))),
                                       mass_kg=0.6, rgba=(0.3, 0.6, 0.35, 1.0)))
             placed.append((box_at, 0.09))
-        for name in mugs:
+        spots = _mug_spots(rng, len(mugs), placed, -float(np.sign(tree_xy[1])))
+        if spots is None:
+            raise BadInputError(f"mug_tree: seed {seed} ({variant}): no free places for {len(mugs)} mugs", "try another seed")
+        for name, xy in zip(mugs, spots):
             shape = mug_shape(mug_kind(name))
-            for _ in range(500):
-                xy = np.array([rng.uniform(0.32, 0.58), -np.sign(tree_xy[1]) * rng.uniform(0.0, 0.32)])
-                if all(np.linalg.norm(xy - other) > clearance + 0.075 for other, clearance in placed):
-                    break
-            else:
-                raise BadInputError(f"mug_tree: seed {seed} ({variant}): no free place for '{name}'", "try another seed")
-            placed.append((xy, 0.06))
             yaw = float(rng.uniform(-math.radians(50.0), math.radians(50.0)))
             objects.append(ObjectSpec(name=name, shape=shape, pose=(float(xy[0]), float(xy[1]), 0.5 * shape.height, *_yaw_quat(yaw)),
                                       mass_kg=0.25, friction=1.0, rgba=MUGS[mug_kind(name)][5]))
         cameras = (
-            CameraSpec(name="front", width=320, height=240, fovy_deg=50.0, position=(1.15, -0.05, 0.55), look_at=(0.45, 0.0, 0.12)),
-            CameraSpec(name="side", width=320, height=240, fovy_deg=50.0, position=(0.45, -0.85, 0.55), look_at=(0.5, 0.0, 0.12)),
+            CameraSpec(name="front", width=320, height=240, fovy_deg=45.0, position=(1.05, -0.05, 0.95), look_at=(0.45, 0.0, 0.06)),
+            CameraSpec(name="side", width=320, height=240, fovy_deg=45.0, position=(0.45, -0.62, 1.0), look_at=(0.47, 0.02, 0.06)),
         )
         return SceneSpec(table=table, objects=tuple(objects), cameras=cameras)
 
@@ -212,11 +225,11 @@ class MugTreeDomain:
                 raise BadInputError(f"mug_tree: goal {goal}: no {what} '{name}' in layout {seed} ({variant})",
                                     f"objects: {', '.join(names)}")
         others = tuple(n for n in names if n.startswith("mug") and n != parsed.mug) + (("obstacle",) if "obstacle" in names else ())
-        descriptions = {"tree": "the wooden trunk of the mug tree", "tree_base": "the round wooden base of the mug tree",
+        descriptions = {"tree": "the black trunk of the mug tree", "tree_base": "the grey round base of the mug tree",
                         "obstacle": "a green box"}
         for peg in PEGS:
             level, side = peg.split("_")[1:]
-            descriptions[peg] = f"the {level} {'right' if side == '1' else 'left'} peg of the mug tree"
+            descriptions[peg] = f"the {level} {'right' if side == '1' else 'left'} gold peg of the mug tree"
         for name in names:
             if name.startswith("mug"):
                 descriptions[name] = f"a {'short red' if mug_kind(name) == 'mug_short' else 'tall blue'} mug"
@@ -226,7 +239,7 @@ class MugTreeDomain:
             "name": f"mug_tree_{variant}_{seed}", "prompt": f"hang the {descriptions[parsed.mug]} on {descriptions[parsed.peg]}",
             "scene": scene, "targets": [parsed.mug], "context": [parsed.peg], "irrelevant": list(others),
             "descriptions": descriptions, "success": success, "constraints": ConstraintsSpec(max_force_n=20.0, joint_limits=True),
-            "clock": ClockSpec(num_frames=361, fps=24.0), "horizon_s": 12.0,
+            "clock": ClockSpec(num_frames=481, fps=24.0), "horizon_s": 12.0,
         })
 
     # --- the scripted teleoperator --------------------------------------------------------------
@@ -245,6 +258,8 @@ CARRY_Z = 0.22
 GRASP_TURN_RAD = 0.25 * math.pi
 """The fingers' closing line turned this far from the mug's y, away from the handle: it keeps
 the hand clear of the trunk and the finger off the handle."""
+MUG_SPACING_M = 0.16
+"""Least distance between two mugs' axes on the table (m): the turned hand fits between them."""
 GRASP_BELOW_RIM_M = 0.02
 """The TCP's depth below the rim in the grasp (m)."""
 THREAD_DEPTH = 0.62
@@ -277,8 +292,8 @@ def hang_script(task: TaskSpec, goal: Goal, start: F) -> tuple[Script, tuple[Ski
     (until the gripper command has closed) and ``place`` (to the end, the retreat included).
 
     Path: above the mug, down, close, up to the carry height, to a point in front of the trunk
-    (never through the tree), down to the peg's height there, to the point where the handle's
-    opening lines up with the peg beyond its tip, along the peg onto it, down until the top bar
+    (never through the tree), down to the peg's height there, to a point 8 cm further out than
+    where the handle's opening lines up with the peg beyond its tip, in to that point, along the peg onto it, down until the top bar
     rests on the peg, open, up out of the mug, back along the peg, up."""
     scene = task.scene
     mug, peg = scene.object(goal.mug), scene.object(goal.peg)
@@ -312,7 +327,7 @@ def hang_script(task: TaskSpec, goal: Goal, start: F) -> tuple[Script, tuple[Ski
     front = np.array([*(trunk - STAGING_M * np.array([math.cos(yaw), math.sin(yaw)])), ahead[2]])
     carry_z = max(float(ahead[2]), CARRY_Z)
     grasp = mug_at + np.array([0.0, 0.0, grasp_dz])
-    turn = GRASP_TURN_RAD * (1.0 if _wrap(hang_yaw - heading) > 0 else -1.0)
+    turn = GRASP_TURN_RAD
     rot_grasp, rot_hang = np.array([0.0, 0.0, mug_yaw + turn]), np.array([0.0, 0.0, hang_yaw + turn])
 
     script = Script(start)
@@ -321,7 +336,8 @@ def hang_script(task: TaskSpec, goal: Goal, start: F) -> tuple[Script, tuple[Ski
     script.move("lift", [grasp[0], grasp[1], carry_z], 0.9)
     script.move("carry", [front[0], front[1], carry_z], 1.1, rotvec=0.5 * (rot_grasp + rot_hang))
     script.move("down", front, 0.6, rotvec=rot_hang)
-    script.move("to_peg", ahead, 0.9)
+    outside = ahead + 0.08 * np.array([out[0], out[1], 0.0]) / np.linalg.norm(out[:2])
+    script.move("to_peg", outside, 0.8).move("align", ahead, 0.5)
     script.move("thread", through, 1.2)
     script.move("lower", rested, 0.6).open(0.6)
     script.move("clear", rested + [0.0, 0.0, 0.05], 0.6)

@@ -62,6 +62,8 @@ class Description:
 def to_lab(rgb: NDArray[np.uint8]) -> NDArray[np.float64]:
     """Lab ``(..., 3)`` (OpenCV 8-bit scale) of sRGB ``uint8 (..., 3)``."""
     rgb = np.asarray(rgb, np.uint8)
+    if rgb.size == 0:
+        return np.zeros(rgb.shape, np.float64)
     flat = rgb.reshape(-1, 1, 3)
     return cv2.cvtColor(flat, cv2.COLOR_RGB2LAB).reshape(rgb.shape).astype(np.float64)
 

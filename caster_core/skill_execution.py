@@ -1,0 +1,163 @@
+"""Running learned skills open loop: a goal's skill chain, sampled, checked kinematically, rolled
+out once in the twin.
+
+A goal ``verb(OBJECT, TARGET)`` is done by the chain ``pick[OBJECT]`` then
+``place[OBJECT,TARGET]`` (the skill keys of :class:`caster_core.demos.SkillSegment`). For each
+skill in turn:
+
+1. the entities' points: the first picture of every scene camera, segmented by a Segmenter
+   with the task's descriptions (an entity an earlier skill moved: its points moved by that
+   skill's predicted effect);
+2. the anchor frame ``A``: the anchor's twin pose (moved by the predicted effects as well);
+3. ``samples`` action sequences from the sampler; the first whose TCP waypoints all have an IK
+   solution (warm-started from where the previous skill ended, within the joint limits, no
+   joint jumping more than ``max_joint_step_rad`` between waypoints) is taken. No twin rollout
+   picks it;
+4. the effect model's prediction moves the entities for the next skill.
+
+The taken waypoints are spread over each skill's mean demonstrated duration, joint targets
+interpolated linearly between them on the task clock, the gripper likewise; the whole chain is
+rolled out once in the twin and judged by the task's success predicate.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from caster_core.errors import BadInputError
+from caster_core.geometry import matrix_to_pose, pose_to_matrix
+from caster_core.kinematics import RobotKinematics
+from caster_core.predicates import evaluate_rollout
+from caster_core.scene import initial_poses
+from caster_core.skill_data import fuse_points
+from caster_core.skills import SkillQuery, actions_from_poses, pose_from_9d, poses_from_actions
+from caster_core.specs import TaskSpec
+
+F = NDArray[np.float64]
+
+
+def skill_chain(goal: str) -> list[tuple[str, tuple[str, ...]]]:
+    """``verb(OBJECT, TARGET)`` -> ``[("pick", (OBJECT,)), ("place", (OBJECT, TARGET))]``."""
+    match = re.fullmatch(r"\s*\w+\(\s*(\w+)\s*,\s*(\w+)\s*\)\s*", goal)
+    if not match:
+        raise BadInputError(f"goal {goal!r} is not VERB(OBJECT, TARGET)", "e.g. hang(mug_short, peg_low_1)")
+    thing, target = match.groups()
+    return [("pick", (thing,)), ("place", (thing, target))]
+
+
+def key_of(name: str, entities: Sequence[str]) -> str:
+    return f"{name}[{','.join(entities)}]"
+
+
+def _ik_path(kinematics: RobotKinematics, X_WB: F, X_WT: F, q_start: F, max_step: float) -> tuple[F, bool]:
+    """Joint waypoints ``(H, J)`` for TCP poses ``(H, 4, 4)`` and whether the path passes."""
+    X_BW = np.linalg.inv(X_WB)
+    X_BT = np.stack([matrix_to_pose(X_BW @ x) for x in X_WT])
+    result = kinematics.solve_ik(X_BT, q_start, restarts=0)
+    q = np.asarray(result.q)
+    steps = np.abs(np.diff(np.concatenate([q_start[None], q]), axis=0)).max()
+    return q, bool(np.all(result.success)) and float(steps) <= max_step
+
+
+def run_goal(task: TaskSpec, goal: str, twin: Any, segmenter: Any, sampler: Any, effects: Any, record: Mapping[str, Any], *,
+             samples: int = 32, seed: int = 0, max_joint_step_rad: float = 0.6, video: Path | None = None) -> dict[str, Any]:
+    """Run ``goal``'s skill chain in ``task``'s twin (module docstring); returns ``success``,
+    ``reason``, per skill the sample taken and the effect model's error against the twin
+    (``effect_errors``: entity, cm at its origin, deg)."""
+    scene = task.scene
+    twin.load(scene)
+    views = [twin.render(camera.name) for camera in scene.cameras]
+    descriptions = task.object_descriptions()
+    kinematics = RobotKinematics.load(scene.robot.name)
+    X_WB = pose_to_matrix(np.asarray(scene.robot.base_pose, float))
+    poses = dict(initial_poses(scene))
+    fixed = {o.name for o in scene.objects if o.fixed}
+    rng = np.random.default_rng(seed)
+    q_now = np.asarray(kinematics.home, float)
+    X_WT_now = X_WB @ pose_to_matrix(kinematics.tcp_pose(q_now))
+    grip_now = 0.0
+    moved: dict[str, F] = {}  # entity -> W motion applied to its picture points so far
+    pieces, taken, predicted = [], [], []
+    skills = record["skills"]
+    for name, entities in skill_chain(goal):
+        key = key_of(name, entities)
+        if key not in skills:
+            return {"success": False, "reason": f"no learned skill {key} (learned: {sorted(skills)})", "skills": taken}
+        wanted = {e: descriptions.get(e, e) for e in entities}
+        masks = [segmenter.segment(view, wanted) for view in views]
+        points_W, labels = fuse_points(views, masks, entities, 1024, rng)
+        for k, entity in enumerate(entities):
+            if entity in moved:
+                p = points_W[labels == k].astype(float)
+                points_W[labels == k] = (p @ moved[entity][:3, :3].T + moved[entity][:3, 3]).astype(np.float32)
+        X_WA = poses[entities[-1]]
+        X_AW = np.linalg.inv(X_WA)
+        points_A = (points_W.astype(float) @ X_AW[:3, :3].T + X_AW[:3, 3]).astype(np.float32)
+        if len(points_A) == 0:
+            points_A, labels = np.zeros((1, 3), np.float32), np.zeros(1, np.int64)
+        query = SkillQuery(key, points_A, labels, actions_from_poses(matrix_to_pose(X_AW @ X_WT_now), grip_now))
+        drawn = sampler.sample(query, samples, seed)
+        chosen = None
+        for index, actions in enumerate(drawn):
+            X_AT, grip = poses_from_actions(actions)
+            X_WT = np.einsum("ij,tjk->tik", X_WA, np.stack([pose_to_matrix(p) for p in X_AT]))
+            q_path, ok = _ik_path(kinematics, X_WB, X_WT, q_now, max_joint_step_rad)
+            if ok:
+                chosen = (index, q_path, grip, X_WT)
+                break
+        if chosen is None:
+            return {"success": False, "reason": f"{key}: none of {samples} samples passes the kinematic check", "skills": taken}
+        index, q_path, grip, X_WT = chosen
+        pieces.append((q_path, grip, float(skills[key]["mean_duration_s"])))
+        effect = effects.predict(query, 1, seed)[0]
+        for k, entity in enumerate(entities):
+            if entity in fixed:
+                continue
+            motion = X_WA @ pose_to_matrix(pose_from_9d(effect[k])) @ X_AW
+            poses[entity] = motion @ poses[entity]
+            moved[entity] = motion @ moved.get(entity, np.eye(4))
+            predicted.append((len(pieces) - 1, entity, poses[entity].copy()))
+        taken.append({"skill": key, "sample": index})
+        q_now, X_WT_now, grip_now = q_path[-1], X_WT[-1], float(grip[-1])
+    q, g, ends = _on_clock(pieces, q_now, task)
+    rollout = twin.rollout(q[None], g[None], task.clock.fps)
+    report = evaluate_rollout(task.success, task, rollout)
+    errors = []
+    for piece, entity, X_pred in predicted:
+        i = rollout.object_names.index(entity)
+        X_true = pose_to_matrix(rollout.object_poses[0, ends[piece], i])
+        cos = (np.trace(X_true[:3, :3].T @ X_pred[:3, :3]) - 1.0) / 2.0
+        errors.append({"skill": taken[piece]["skill"], "entity": entity,
+                       "cm": 100.0 * float(np.linalg.norm(X_true[:3, 3] - X_pred[:3, 3])),
+                       "deg": float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))))})
+    if video is not None:
+        twin.save_rollout_video(video, q, g, task.clock.fps, scene.cameras[0].name)
+    return {"success": bool(report.passed[0]), "reason": report.explain(0), "skills": taken, "effect_errors": errors}
+
+
+def _on_clock(pieces: Sequence[tuple[F, F, float]], q_last: F, task: TaskSpec) -> tuple[F, F, list[int]]:
+    """Joint targets ``(T, J)`` and gripper targets ``(T,)`` on the task clock: each piece's
+    waypoints spread over its duration, linear in between, the last held; and each piece's
+    last frame."""
+    fps, T = task.clock.fps, task.clock.num_frames
+    times, qs, gs, ends = [], [], [], []
+    t0 = 0.0
+    for q_path, grip, duration in pieces:
+        H = len(q_path)
+        times.append(t0 + np.linspace(0.0, duration, H) if not times else t0 + np.linspace(duration / H, duration, H))
+        qs.append(q_path)
+        gs.append(grip)
+        t0 += duration
+        ends.append(min(T - 1, int(round(t0 * fps))))
+    t = np.concatenate(times)
+    q_way, g_way = np.concatenate(qs), np.concatenate(gs)
+    clock = np.arange(T) / fps
+    q = np.stack([np.interp(clock, t, q_way[:, j]) for j in range(q_way.shape[1])], axis=1)
+    g = np.interp(clock, t, g_way)
+    return q, np.clip(g, 0.0, 1.0), ends
