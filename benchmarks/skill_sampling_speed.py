@@ -14,7 +14,7 @@ timed (``measured``).
 
 Prints readable lines, then as its last line one JSON object.
 
-    .venv/bin/python benchmarks/skill_sampling_speed.py [--samples 32] [--repeats 5] [--threads 2] [--full-training]
+    .venv/bin/python benchmarks/skill_sampling_speed.py [--samples 32] [--repeats 5] [--threads 2] [--ddim-steps N] [--full-training]
 """
 
 from __future__ import annotations
@@ -52,12 +52,13 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=5, help="timed sample calls (the median is reported)")
     parser.add_argument("--threads", type=int, default=2, help="torch CPU threads")
     parser.add_argument("--fit-iterations", type=int, default=100, help="steps of the brief fit before sampling")
+    parser.add_argument("--ddim-steps", type=int, default=None, help="DDIM steps when sampling (default: the config's)")
     parser.add_argument("--full-training", action="store_true", help="also time a fit of the default iterations")
     args = parser.parse_args()
 
-    defaults = DP3Config()
+    defaults = DP3Config() if args.ddim_steps is None else DP3Config(ddim_steps=args.ddim_steps)
     examples = tuple(e for e in skill_examples(per_skill=6, horizon=32, num_points=1000, seed=0) if e.skill == REACH_KEY)
-    config = {"device": "cpu", "num_threads": args.threads}
+    config = {"device": "cpu", "num_threads": args.threads, "ddim_steps": defaults.ddim_steps}
     with tempfile.TemporaryDirectory(prefix="dp3-bench-") as tmp:
         sampler, brief_s = fit_seconds({**config, "iterations": args.fit_iterations, "warmup_iterations": 10}, examples, Path(tmp) / "brief")
         per_step_s = brief_s / args.fit_iterations

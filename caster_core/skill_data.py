@@ -43,7 +43,8 @@ F = NDArray[np.float64]
 class ExtractionSettings:
     """``horizon`` action rows per example; at most ``max_points`` points per entity and view
     set; ``icp_iterations`` per start; ``icp_turns_deg`` the turns about each anchor axis that
-    ICP also starts from; a fit replaces the start guess only when it lowers the mean distance by
+    ICP also starts from; an entity the gripper does not hold in the segment (it can be pushed,
+    not spun) turns at most ``icp_max_unheld_turn_deg`` from its guess; a fit replaces the start guess only when it lowers the mean distance by
     ``icp_min_gain_m`` and 30 % (symmetric objects fit nearly as well turned); ``seed`` of the
     point subsample; ``trim_still_tail_s``: a segment ends that long after the TCP and the
     gripper command last moved (a demonstration's idle end is not part of its last skill;
@@ -52,8 +53,9 @@ class ExtractionSettings:
     horizon: int = 32
     max_points: int = 1024
     icp_iterations: int = 25
-    icp_turns_deg: tuple[float, ...] = (-60.0, -30.0, 30.0, 60.0)
+    icp_turns_deg: tuple[float, ...] = (-90.0, -67.5, -45.0, -22.5, 22.5, 45.0, 67.5, 90.0)
     icp_min_gain_m: float = 0.002
+    icp_max_unheld_turn_deg: float = 20.0
     trim_still_tail_s: float | None = 0.25
     seed: int = 0
 
@@ -106,13 +108,11 @@ def icp(source: F, target: F, init: F, iterations: int, trim: float = 0.8) -> tu
     ``init`` (each step fits the best ``trim`` share of nearest-neighbour pairs by SVD); returns
     it and the final mean distance (m) of those pairs."""
     T = np.array(init, dtype=np.float64)
-    residual = np.inf
     for _ in range(iterations):
         moved = source @ T[:3, :3].T + T[:3, 3]
         index, dist = _nearest(moved, target)
         keep = np.argsort(dist)[: max(3, int(trim * len(dist)))]
         a, b = moved[keep], target[index[keep]]
-        residual = float(dist[keep].mean())
         ca, cb = a.mean(axis=0), b.mean(axis=0)
         U, _, Vt = np.linalg.svd((a - ca).T @ (b - cb))
         D = np.diag([1.0, 1.0, np.sign(np.linalg.det(Vt.T @ U.T))])
@@ -222,7 +222,7 @@ def examples_from_demo(demo: Demonstration, segments: Sequence[SkillSegment], se
                     release = start + int(later[0]) if later.size else end
                 guess = known.carried(name, start, release) if name == held else np.eye(4)
                 motion_W, residual = _fit_motion(points_W[labels == k], views, end_views, end_masks, name, guess,
-                                                 X_WA, settings, rng)
+                                                 X_WA, settings, rng, max_turn_deg=None if name == held else settings.icp_max_unheld_turn_deg)
             effects.append(pose_to_9d(matrix_to_pose(X_AW @ motion_W @ X_WA)))
             residuals.append(residual)
         if held is not None:
@@ -246,9 +246,10 @@ def _motion_of(effect_row: F, X_WA: F) -> F:
 
 def _fit_motion(start_points: F, views: Sequence[Observation], end_views: Sequence[Observation],
                 end_masks: Sequence[Mapping[str, NDArray[np.bool_]]], name: str, guess: F, X_WA: F,
-                settings: ExtractionSettings, rng: np.random.Generator) -> tuple[F, float]:
+                settings: ExtractionSettings, rng: np.random.Generator, max_turn_deg: float | None = None) -> tuple[F, float]:
     """The ``W`` motion of entity ``name`` from its ``start_points`` to its points in the end
-    views, by ICP from ``guess`` and turns of it about the anchor's axes."""
+    views, by ICP from ``guess`` and turns of it about the anchor's axes; a fit that turns the
+    entity more than ``max_turn_deg`` away from the guess is not taken."""
     end_points, _ = fuse_points(end_views, end_masks, [name], settings.max_points, rng)
     if len(start_points) < 10 or len(end_points) < 10:
         return guess, float("nan")
@@ -258,7 +259,8 @@ def _fit_motion(start_points: F, views: Sequence[Observation], end_views: Sequen
     best, best_residual = guess, np.inf
     for init in starts:
         T, residual = icp(source, target, init, settings.icp_iterations)
-        if residual < best_residual:
+        turn = np.degrees(np.arccos(np.clip((np.trace(T[:3, :3] @ guess[:3, :3].T) - 1.0) / 2.0, -1.0, 1.0)))
+        if residual < best_residual and (max_turn_deg is None or turn <= max_turn_deg):
             best, best_residual = T, residual
     # A symmetric object (a mug turned about its axis) fits nearly as well turned; keep the
     # guess unless a fit explains the end clearly better.

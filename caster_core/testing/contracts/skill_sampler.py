@@ -27,8 +27,8 @@ from caster_core.testing.skill_fixtures import final_positions
 
 LEARN_TOLERANCE_M = 0.03
 """Largest median distance (m) from the sampled final TCP positions to the queried training
-example's final position in :func:`learns_training_data` (the examples' finals lie up to
-0.25 m apart, so a sampler that ignores the points misses by more)."""
+example's final position in :func:`learns_training_data` (the reach examples' finals lie up
+to 0.22 m apart, so a sampler that ignores the points misses by more)."""
 
 LEARN_CASES = 3
 """Training examples per skill that :func:`learns_training_data` queries."""

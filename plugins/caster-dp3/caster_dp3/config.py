@@ -7,7 +7,8 @@ Two configurations (see docs/skill-models/dp3_diffusion.md):
   samples 32 trajectories in well under 2 s;
 - ``preset: published``: the published DP3-style configuration (2048 points, a 128-d encoder,
   U-Net channels 128/256/512, DDIM 50 steps, AdamW 7e-5, ...), for a GPU. Fields set next to
-  ``preset`` still override it.
+  ``preset`` still override it. Fields marked "published preset" are this plugin's choice for
+  that preset (step count, batch, augmentation chances, the effect MLP), not published numbers.
 """
 
 from __future__ import annotations
@@ -64,7 +65,7 @@ class DP3Config(PluginConfig):
     preset: Literal["cpu", "published"] = Field(
         default="cpu",
         description="cpu: the defaults below (a 2-core CPU trains and samples them); published: the published DP3-style sizes "
-                    "and optimiser (every field marked 'published: X'). Fields given next to it override it.",
+                    "and optimiser (every field marked 'published' below). Fields given next to it override it.",
     )
     # --- points and encoder
     num_points: int = Field(default=512, ge=8, description="Points the model sees, chosen by farthest point sampling (published: 2048).")
@@ -87,8 +88,8 @@ class DP3Config(PluginConfig):
     kernel_size: int = Field(default=5, ge=1, description="Skill sampler: the U-Net's convolution kernel (odd) (published: 5).")
     groups: int = Field(default=8, ge=1, description="Groups of the GroupNorm layers; must divide every channel count (published: 8).")
     # --- the effect denoiser
-    effect_hidden: int = Field(default=256, ge=8, description="Effect model: width of the residual MLP denoiser (published: 512).")
-    effect_blocks: int = Field(default=3, ge=1, description="Effect model: FiLM-conditioned residual blocks of the denoiser (published: 4).")
+    effect_hidden: int = Field(default=256, ge=8, description="Effect model: width of the residual MLP denoiser (published preset: 512).")
+    effect_blocks: int = Field(default=3, ge=1, description="Effect model: FiLM-conditioned residual blocks of the denoiser (published preset: 4).")
     # --- diffusion
     train_timesteps: int = Field(
         default=1000, ge=2,
@@ -128,7 +129,7 @@ class DP3Config(PluginConfig):
     # --- augmentation in the anchor frame
     anchor_probability: float = Field(
         default=1.0, ge=0, le=1,
-        description="Chance per example of turning and shifting everything in A (points, start, actions, effects) (published: 1.0).",
+        description="Chance per example of turning and shifting everything in A (points, start, actions, effects) (published preset: 1.0).",
     )
     anchor_turn_deg: float = Field(default=10.0, ge=0, description="That turn about A's z: uniform in +-this (degrees) (published: 10).")
     anchor_shift_m: float = Field(default=0.05, ge=0, description="That shift: uniform in +-this per axis (m) (published: 0.05).")
@@ -138,7 +139,7 @@ class DP3Config(PluginConfig):
                     "always, or never. The start row moves with them; the actions are warped from that move at the first "
                     "row to none at the last.",
     )
-    moving_probability: float = Field(default=0.5, ge=0, le=1, description="Chance per example of that move (published: 1.0).")
+    moving_probability: float = Field(default=0.5, ge=0, le=1, description="Chance per example of that move (published preset: 1.0).")
     moving_workspace_xy_m: tuple[float, float, float, float] | None = Field(
         default=None,
         description="xmin, xmax, ymin, ymax in A: the moved entities' centroid goes to a uniform xy in this box before the "
@@ -153,7 +154,7 @@ class DP3Config(PluginConfig):
     )
     view_probability: float = Field(
         default=0.25, ge=0, le=1,
-        description="Chance per example of keeping only the points a random virtual camera sees (z-buffer) (published: 0.5).",
+        description="Chance per example of keeping only the points a random virtual camera sees (z-buffer) (published preset: 0.5).",
     )
     view_elevation_deg: tuple[float, float] = Field(default=(20.0, 70.0), description="That camera's elevation above A's xy plane: uniform in this range (degrees).")
     view_distance_m: float = Field(default=1.0, gt=0, description="That camera's distance from the points' centroid (m).")
