@@ -125,7 +125,7 @@ def run_goal(task: TaskSpec, goal: str, twin: Any, segmenter: Any, sampler: Any,
             predicted.append((len(pieces) - 1, entity, poses[entity].copy()))
         taken.append({"skill": key, "sample": index})
         q_now, X_WT_now, grip_now = q_path[-1], X_WT[-1], float(grip[-1])
-    q, g, ends = _on_clock(pieces, q_now, task)
+    q, g, ends = _on_clock(pieces, task)
     rollout = twin.rollout(q[None], g[None], task.clock.fps)
     report = evaluate_rollout(task.success, task, rollout)
     errors = []
@@ -141,7 +141,7 @@ def run_goal(task: TaskSpec, goal: str, twin: Any, segmenter: Any, sampler: Any,
     return {"success": bool(report.passed[0]), "reason": report.explain(0), "skills": taken, "effect_errors": errors}
 
 
-def _on_clock(pieces: Sequence[tuple[F, F, float]], q_last: F, task: TaskSpec) -> tuple[F, F, list[int]]:
+def _on_clock(pieces: Sequence[tuple[F, F, float]], task: TaskSpec) -> tuple[F, F, list[int]]:
     """Joint targets ``(T, J)`` and gripper targets ``(T,)`` on the task clock: each piece's
     waypoints spread over its duration, linear in between, the last held; and each piece's
     last frame."""
