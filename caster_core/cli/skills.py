@@ -178,7 +178,7 @@ def evaluate(
     segmenter: str = typer.Option(None, "--segmenter", help="Segmenter for the entities' points (default: the one the skills were trained with)."),
     videos: int = typer.Option(2, "--videos", min=0, help="Write the rollout videos of this many layouts."),
 ) -> None:
-    """Hang each held-out layout's mug with the learned skills, open loop, and judge it in the twin."""
+    """Run learned skills open loop in held-out layouts; judge them in the twin."""
     from caster_core.skill_execution import run_goal
 
     registry = state(ctx).registry
