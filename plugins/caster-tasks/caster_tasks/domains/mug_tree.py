@@ -17,10 +17,11 @@ Variants (:data:`VARIANTS`): ``sc`` new configurations (the tree and the mugs mo
 ``gc`` geometric constraints (``sc`` plus a box next to the tree and the tree at the table's
 side edge), ``lh`` long horizon (``sc`` with four mugs, two of each height).
 
-The scripted teleoperator hangs one mug per pick: top grasp across the mug's body (the fingers
-closing along the mug's y, so the hand stays clear of the handle), lift, carry to where the
-handle's opening lines up with the peg beyond its tip, slide the handle onto the peg along the
-peg's axis, lower until the handle's top bar rests on the peg, open, and back out upwards.
+The scripted teleoperator hangs one mug per pick: top grasp across the mug's body (the
+fingers' closing line turned 45 deg from the mug's y, the same for every peg), lift, carry
+round the front of the tree to where the handle's opening lines up with the peg beyond its
+tip, slide the handle onto the peg along the peg's axis, lower until the handle's top bar
+rests on the peg, open, and back out (:func:`hang_script`).
 """
 
 from __future__ import annotations
@@ -47,7 +48,7 @@ from caster_core.scene import (
     SceneSpec,
     TableSpec,
 )
-from caster_core.specs import ClockSpec, ConstraintsSpec, TaskSpec
+from caster_core.specs import ClockSpec, ConstraintsSpec, EmptyConfig, TaskSpec
 from caster_tasks.references import GRIPPER_RAMP_S, Script, home_tcp, script_trajectory
 
 F = NDArray[np.float64]
@@ -147,8 +148,8 @@ class MugTreeDomain:
 
     name = "mug_tree"
 
-    def __init__(self, config: object | None = None) -> None:
-        self.config = config
+    def __init__(self, config: EmptyConfig | None = None) -> None:
+        self.config = config or EmptyConfig()
 
     def variants(self) -> tuple[str, ...]:
         return VARIANTS
