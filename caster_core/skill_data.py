@@ -30,13 +30,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from caster_core.demos import Demonstration, SkillSegment
-from caster_core.geometry import matrix_to_pose, pose_to_matrix, quat_from_rotvec, quat_to_matrix
+from caster_core.geometry import matrix_to_pose, matrix_to_quat, pose_to_matrix, quat_angle, quat_from_rotvec, quat_to_matrix
 from caster_core.pointclouds import pixel_points_W
 from caster_core.scene import initial_poses
 from caster_core.skills import SkillExample, actions_from_poses, pose_to_9d
 from caster_core.types import Observation
 
 F = NDArray[np.float64]
+IDENTITY_QUAT = np.array([1.0, 0.0, 0.0, 0.0])
 
 
 @dataclass(frozen=True)
@@ -120,7 +121,7 @@ def icp(source: F, target: F, init: F, iterations: int, trim: float = 0.8) -> tu
         step = np.eye(4)
         step[:3, :3], step[:3, 3] = R, cb - R @ ca
         T = step @ T
-        if np.linalg.norm(step[:3, 3]) < 1e-5 and np.arccos(np.clip((np.trace(R) - 1) / 2, -1, 1)) < 1e-4:
+        if np.linalg.norm(step[:3, 3]) < 1e-5 and float(quat_angle(matrix_to_quat(R), IDENTITY_QUAT)) < 1e-4:
             break
     moved = source @ T[:3, :3].T + T[:3, 3]
     _, dist = _nearest(moved, target)
@@ -145,14 +146,15 @@ class DemoScene:
         self.poses = dict(initial_poses(demo.task.scene))
         self.fixed = {o.name for o in demo.task.scene.objects if o.fixed}
 
-    def carried(self, name: str, start: int, end: int) -> F:
-        """``(4, 4)`` where the gripper-attached transform moves ``name`` (at rest at ``start``)
-        by ``end``: ``X_WT(end) X_WT(start)^-1``."""
+    def carried(self, start: int, end: int) -> F:
+        """``(4, 4)`` the ``W`` motion the gripper-attached transform gives a held object from
+        ``start`` to ``end``: ``X_WT(end) X_WT(start)^-1``."""
         return self.X_WT[end] @ np.linalg.inv(self.X_WT[start])
 
-    def advance(self, segment: SkillSegment, held: str | None, motion: F) -> None:
-        if held is not None and held not in self.fixed:
-            self.poses[held] = motion @ self.poses[held]
+    def move(self, name: str, motion: F) -> None:
+        """Apply ``motion`` (a ``W`` motion) to ``name``'s known pose (fixed objects stay)."""
+        if name not in self.fixed:
+            self.poses[name] = motion @ self.poses[name]
 
 
 def commanded_tcp(demo: Demonstration) -> F:
@@ -220,13 +222,13 @@ def examples_from_demo(demo: Demonstration, segments: Sequence[SkillSegment], se
                     opened = np.flatnonzero(demo.gripper_targets[start:end + 1] < 0.5)
                     later = opened[opened > 0]
                     release = start + int(later[0]) if later.size else end
-                guess = known.carried(name, start, release) if name == held else np.eye(4)
+                guess = known.carried(start, release) if name == held else np.eye(4)
                 motion_W, residual = _fit_motion(points_W[labels == k], views, end_views, end_masks, name, guess,
                                                  X_WA, settings, rng, max_turn_deg=None if name == held else settings.icp_max_unheld_turn_deg)
             effects.append(pose_to_9d(matrix_to_pose(X_AW @ motion_W @ X_WA)))
             residuals.append(residual)
         if held is not None:
-            known.advance(segment, held, _motion_of(effects[0], X_WA))
+            known.move(held, _motion_of(effects[0], X_WA))
         example = SkillExample(
             skill=segment.key, entities=entities, points=points_A if len(points_A) else np.zeros((1, 3), np.float32),
             point_entity=labels if len(labels) else np.zeros(1, np.int64), X_WA=matrix_to_pose(X_WA), start=start_row,
@@ -259,7 +261,7 @@ def _fit_motion(start_points: F, views: Sequence[Observation], end_views: Sequen
     best, best_residual = guess, np.inf
     for init in starts:
         T, residual = icp(source, target, init, settings.icp_iterations)
-        turn = np.degrees(np.arccos(np.clip((np.trace(T[:3, :3] @ guess[:3, :3].T) - 1.0) / 2.0, -1.0, 1.0)))
+        turn = np.degrees(float(quat_angle(matrix_to_quat(T[:3, :3]), matrix_to_quat(guess[:3, :3]))))
         if residual < best_residual and (max_turn_deg is None or turn <= max_turn_deg):
             best, best_residual = T, residual
     # A symmetric object (a mug turned about its axis) fits nearly as well turned; keep the

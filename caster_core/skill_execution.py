@@ -31,7 +31,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from caster_core.errors import BadInputError
-from caster_core.geometry import matrix_to_pose, pose_to_matrix
+from caster_core.geometry import matrix_to_pose, matrix_to_quat, pose_to_matrix, quat_angle
 from caster_core.kinematics import RobotKinematics
 from caster_core.predicates import evaluate_rollout
 from caster_core.scene import initial_poses
@@ -132,10 +132,9 @@ def run_goal(task: TaskSpec, goal: str, twin: Any, segmenter: Any, sampler: Any,
     for piece, entity, X_pred in predicted:
         i = rollout.object_names.index(entity)
         X_true = pose_to_matrix(rollout.object_poses[0, ends[piece], i])
-        cos = (np.trace(X_true[:3, :3].T @ X_pred[:3, :3]) - 1.0) / 2.0
         errors.append({"skill": taken[piece]["skill"], "entity": entity,
                        "cm": 100.0 * float(np.linalg.norm(X_true[:3, 3] - X_pred[:3, 3])),
-                       "deg": float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))))})
+                       "deg": float(np.degrees(quat_angle(matrix_to_quat(X_true[:3, :3]), matrix_to_quat(X_pred[:3, :3]))))})
     if video is not None:
         twin.save_rollout_video(video, q, g, task.clock.fps, scene.cameras[0].name)
     return {"success": bool(report.passed[0]), "reason": report.explain(0), "skills": taken, "effect_errors": errors}

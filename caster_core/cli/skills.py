@@ -50,7 +50,7 @@ def _mask_scores(masks: dict[str, np.ndarray], truth: dict[str, np.ndarray]) -> 
 def _effect_error(example: Any, segment: Any, truth: Any) -> list[tuple[str, float, float]]:
     """Per moving entity the effect label's error against the twin: (name, cm at the object's
     origin, deg)."""
-    from caster_core.geometry import pose_to_matrix
+    from caster_core.geometry import matrix_to_quat, pose_to_matrix, quat_angle
     from caster_core.skills import pose_from_9d
 
     out = []
@@ -65,8 +65,7 @@ def _effect_error(example: Any, segment: Any, truth: Any) -> list[tuple[str, flo
         est_A = pose_to_matrix(pose_from_9d(example.effects[k]))
         origin = np.linalg.inv(X_WA) @ X0[:, 3]
         cm = 100.0 * float(np.linalg.norm((true_A @ origin)[:3] - (est_A @ origin)[:3]))
-        cos = (np.trace(true_A[:3, :3].T @ est_A[:3, :3]) - 1.0) / 2.0
-        out.append((name, cm, float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))))))
+        out.append((name, cm, float(np.degrees(quat_angle(matrix_to_quat(true_A[:3, :3]), matrix_to_quat(est_A[:3, :3]))))))
     return out
 
 

@@ -16,9 +16,10 @@ from caster_core.testing.contracts.skill_common import (
     examples,
     first_of,
     fitted,
-    fresh_fit,
     keys,
+    require_deterministic,
     require_rows,
+    require_save_load,
     require_unknown_skill_error,
 )
 from caster_core.testing.skill_fixtures import apply_effect
@@ -57,31 +58,13 @@ def predictions_have_shape(ctx: CheckContext) -> None:
 @contract(Kind.EFFECT_MODEL)
 def deterministic(ctx: CheckContext) -> None:
     """Same examples and seed -> the same predictions, twice and from a second fit; another seed differs."""
-    found = examples()
-    first, second = fitted(ctx), fresh_fit(ctx, "second")
-    for key in keys(found):
-        query = SkillQuery.of(first_of(found, key))
-        a = np.asarray(first.predict(query, 4, 7))
-        require(np.array_equal(a, np.asarray(first.predict(query, 4, 7))), f"'{key}': two predict calls with seed 7 differ")
-        require(np.array_equal(a, np.asarray(second.predict(query, 4, 7))), f"'{key}': two fits with the same seed predict differently")
-        require(not np.array_equal(a, np.asarray(first.predict(query, 4, 8))), f"'{key}': seeds 7 and 8 give the same predictions")
+    require_deterministic(ctx, lambda model, query, n, seed: model.predict(query, n, seed), "predict")
 
 
 @contract(Kind.EFFECT_MODEL)
 def save_load_round_trip(ctx: CheckContext) -> None:
     """save, then load into a fresh instance: the same skills and the same predictions."""
-    model = fitted(ctx)
-    path = ctx.folder / "effects.file"
-    model.save(path)
-    require(path.is_file(), f"save did not write the file {path}")
-    loaded = ctx.build()
-    loaded.load(path)
-    require(tuple(loaded.skills()) == tuple(model.skills()), f"loaded skills {tuple(loaded.skills())}, saved {tuple(model.skills())}")
-    found = examples()
-    for key in keys(found):
-        query = SkillQuery.of(first_of(found, key))
-        same = np.array_equal(np.asarray(model.predict(query, 3, 5)), np.asarray(loaded.predict(query, 3, 5)))
-        require(same, f"'{key}': the loaded effect model predicts differently from the saved one")
+    require_save_load(ctx, lambda model, query, n, seed: model.predict(query, n, seed), "effects.file", "predict")
 
 
 @contract(Kind.EFFECT_MODEL)

@@ -91,3 +91,35 @@ def require_unknown_skill_error(call: Callable[[SkillQuery], Any], known: tuple[
     except Exception as exc:  # noqa: BLE001 - any other error is the failure reported
         raise ContractFailure(f"{what}: raised {type(exc).__name__}: {exc}, not a BadInputError naming the skill") from exc
     raise ContractFailure(f"{what}: no error for the unknown skill '{UNKNOWN_KEY}'")
+
+
+Draw = Callable[[Any, SkillQuery, int, int], Any]
+"""How a check asks a model for rows: ``draw(model, query, count, seed)`` (``sample`` or ``predict``)."""
+
+
+def require_deterministic(ctx: CheckContext, draw: Draw, what: str) -> None:
+    """The same rows from two calls with one seed and from a second fit; other rows for another seed."""
+    found = examples()
+    first, second = fitted(ctx), fresh_fit(ctx, "second")
+    for key in keys(found):
+        query = SkillQuery.of(first_of(found, key))
+        a = np.asarray(draw(first, query, 4, 7))
+        require(np.array_equal(a, np.asarray(draw(first, query, 4, 7))), f"'{key}': two {what} calls with seed 7 differ")
+        require(np.array_equal(a, np.asarray(draw(second, query, 4, 7))), f"'{key}': two fits with the same seed {what} differently")
+        require(not np.array_equal(a, np.asarray(draw(first, query, 4, 8))), f"'{key}': seeds 7 and 8 give the same {what} rows")
+
+
+def require_save_load(ctx: CheckContext, draw: Draw, file_name: str, what: str) -> None:
+    """save, then load into a fresh instance: the same skills and the same rows."""
+    model = fitted(ctx)
+    path = ctx.folder / file_name
+    model.save(path)
+    require(path.is_file(), f"save did not write the file {path}")
+    loaded = ctx.build()
+    loaded.load(path)
+    require(tuple(loaded.skills()) == tuple(model.skills()), f"loaded skills {tuple(loaded.skills())}, saved {tuple(model.skills())}")
+    found = examples()
+    for key in keys(found):
+        query = SkillQuery.of(first_of(found, key))
+        same = np.array_equal(np.asarray(draw(model, query, 3, 5)), np.asarray(draw(loaded, query, 3, 5)))
+        require(same, f"'{key}': the loaded model's {what} differs from the saved one's")

@@ -18,9 +18,10 @@ from caster_core.testing.contracts.skill_common import (
     examples,
     first_of,
     fitted,
-    fresh_fit,
     keys,
+    require_deterministic,
     require_rows,
+    require_save_load,
     require_unknown_skill_error,
 )
 from caster_core.testing.skill_fixtures import final_positions
@@ -59,31 +60,13 @@ def samples_have_shape(ctx: CheckContext) -> None:
 @contract(Kind.SKILL_SAMPLER)
 def deterministic(ctx: CheckContext) -> None:
     """Same examples and seed -> the same samples, twice and from a second fit; another sample seed differs."""
-    found = examples()
-    first, second = fitted(ctx), fresh_fit(ctx, "second")
-    for key in keys(found):
-        query = SkillQuery.of(first_of(found, key))
-        a = np.asarray(first.sample(query, 4, 7))
-        require(np.array_equal(a, np.asarray(first.sample(query, 4, 7))), f"'{key}': two sample calls with seed 7 differ")
-        require(np.array_equal(a, np.asarray(second.sample(query, 4, 7))), f"'{key}': two fits with the same seed sample differently")
-        require(not np.array_equal(a, np.asarray(first.sample(query, 4, 8))), f"'{key}': seeds 7 and 8 give the same samples")
+    require_deterministic(ctx, lambda model, query, n, seed: model.sample(query, n, seed), "sample")
 
 
 @contract(Kind.SKILL_SAMPLER)
 def save_load_round_trip(ctx: CheckContext) -> None:
     """save, then load into a fresh instance: the same skills and the same samples."""
-    sampler = fitted(ctx)
-    path = ctx.folder / "sampler.file"
-    sampler.save(path)
-    require(path.is_file(), f"save did not write the file {path}")
-    loaded = ctx.build()
-    loaded.load(path)
-    require(tuple(loaded.skills()) == tuple(sampler.skills()), f"loaded skills {tuple(loaded.skills())}, saved {tuple(sampler.skills())}")
-    found = examples()
-    for key in keys(found):
-        query = SkillQuery.of(first_of(found, key))
-        same = np.array_equal(np.asarray(sampler.sample(query, 3, 5)), np.asarray(loaded.sample(query, 3, 5)))
-        require(same, f"'{key}': the loaded sampler samples differently from the saved one")
+    require_save_load(ctx, lambda model, query, n, seed: model.sample(query, n, seed), "sampler.file", "sample")
 
 
 @contract(Kind.SKILL_SAMPLER)
