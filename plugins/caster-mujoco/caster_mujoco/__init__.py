@@ -2,7 +2,8 @@
 
 Importing the package imports nothing heavy; the plugin spec is in :mod:`caster_mujoco.specs`.
 On Linux it defaults ``MUJOCO_GL`` to ``egl`` (headless offscreen rendering) when the variable
-is unset, because MuJoCo reads it once, when ``mujoco`` is first imported.
+is unset or blank (MuJoCo takes a blank value for GLFW, which needs a display), because MuJoCo
+reads it once, when ``mujoco`` is first imported.
 """
 
 from __future__ import annotations
@@ -11,4 +12,5 @@ import os
 import sys
 
 if sys.platform.startswith("linux"):
-    os.environ.setdefault("MUJOCO_GL", "egl")
+    if not os.environ.get("MUJOCO_GL", "").strip():
+        os.environ["MUJOCO_GL"] = "egl"

@@ -8,6 +8,7 @@ config asks for them (they dominate the CPU cost); reflections and multisampling
 from __future__ import annotations
 
 import os
+import sys
 from collections.abc import Callable
 from typing import Any
 
@@ -25,17 +26,35 @@ _FULL = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
 _GEOM = int(mujoco.mjtObj.mjOBJ_GEOM)
 
 
-def _backend_seen() -> str:
-    """The MUJOCO_GL value MuJoCo chose its GL back end by (read when ``mujoco`` was first imported)."""
+_GLFW_VALUES = ("", "glfw", "enable", "enabled", "on", "true", "1")
+
+
+def _backend_seen() -> str | None:
+    """The lower-cased MUJOCO_GL value MuJoCo chose its GL back end by (read when ``mujoco`` was
+    first imported), or ``None`` when these bindings do not say."""
     try:
         from mujoco.rendering.classic import gl_context
-
-        seen = getattr(gl_context, "_MUJOCO_GL", None)
     except ImportError:
-        seen = None
+        return None
+    seen = getattr(gl_context, "_MUJOCO_GL", None)
+    return seen if isinstance(seen, str) else None
+
+
+def _describe(seen: str | None) -> str:
     if seen is None:
         return os.environ.get("MUJOCO_GL", "(unset)")
-    return repr(seen) if seen else "(unset when mujoco was imported: glfw, which needs a display)"
+    return repr(seen) if seen else "(blank when mujoco was imported: glfw, which needs a display)"
+
+
+def _check_display(seen: str | None) -> None:
+    """GLFW without a display aborts the whole process on the second context; refuse it first."""
+    if seen in _GLFW_VALUES and sys.platform.startswith("linux") and not (
+        os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
+    ):
+        raise PluginLoadError(
+            f"mujoco renders through GLFW here (MUJOCO_GL={_describe(seen)}) but there is no display",
+            "set MUJOCO_GL=egl (or osmesa) before anything imports mujoco, or run with a DISPLAY",
+        )
 
 
 def colour_pass_depth(renderer: Any, model: mujoco.MjModel) -> Callable[[NDArray[np.float32]], None] | None:
@@ -97,11 +116,13 @@ class SceneRenderer:
     def _renderer(self, width: int, height: int) -> Any:
         key = (width, height)
         if key not in self._renderers:
+            seen = _backend_seen()
+            _check_display(seen)
             try:
                 renderer = mujoco.Renderer(self.built.model, height=height, width=width)
             except Exception as exc:  # noqa: BLE001 - GL back ends fail in many ways (missing libraries, no device)
                 raise PluginLoadError(
-                    f"mujoco cannot open an offscreen GL context (MUJOCO_GL={_backend_seen()}): {type(exc).__name__}: {exc}",
+                    f"mujoco cannot open an offscreen GL context (MUJOCO_GL={_describe(seen)}): {type(exc).__name__}: {exc}",
                     "apt-get install libegl1 libgl1-mesa-dri and keep MUJOCO_GL=egl, or install libosmesa6 and set "
                     "MUJOCO_GL=osmesa (set it before anything imports mujoco)",
                 ) from exc

@@ -87,6 +87,30 @@ def test_mujoco_gl_defaults_to_egl_on_linux() -> None:
     assert run.stdout.strip() == ("egl" if sys.platform.startswith("linux") else "None")
     kept = _python("import os, caster_mujoco; print(os.environ.get('MUJOCO_GL'))", MUJOCO_GL="osmesa")
     assert kept.stdout.strip() == "osmesa"
+    if sys.platform.startswith("linux"):  # blank means GLFW to MuJoCo, so it is treated as unset
+        blank = _python("import os, caster_mujoco; print(os.environ.get('MUJOCO_GL'))", MUJOCO_GL=" ")
+        assert blank.stdout.strip() == "egl"
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the display check is for Linux")
+def test_glfw_without_a_display_is_a_clear_error_not_an_abort() -> None:
+    code = (
+        "from caster_core.errors import PluginLoadError\n"
+        "from caster_core.testing.fixtures import tiny_scene\n"
+        "from caster_mujoco.specs import MUJOCO\n"
+        "sim = MUJOCO.create({}); sim.load(tiny_scene())\n"
+        "for _ in range(2):\n"  # GLFW's second failed context used to abort the process
+        "    try:\n"
+        "        sim.render('front')\n"
+        "    except PluginLoadError as exc:\n"
+        "        print(exc, '|', exc.hint)\n"
+    )
+    environment = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY", "MUJOCO_GL")}
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
+                         env=environment | {"MUJOCO_GL": "glfw"})
+    assert run.returncode == 0, run.stderr
+    lines = run.stdout.strip().splitlines()
+    assert len(lines) == 2 and all("no display" in line and "MUJOCO_GL=egl" in line for line in lines)
 
 
 def test_no_gl_backend_is_a_clear_error() -> None:
