@@ -135,9 +135,11 @@ class RobotKinematics:
         self.joint_names: tuple[str, ...] = tuple(model.names[i] for i in range(1, model.njoints))
         lower = np.array(model.lowerPositionLimit, dtype=np.float64)
         upper = np.array(model.upperPositionLimit, dtype=np.float64)
+        speed = np.array(model.velocityLimit, dtype=np.float64)
         lower.setflags(write=False)
         upper.setflags(write=False)
-        self._lower, self._upper = lower, upper
+        speed.setflags(write=False)
+        self._lower, self._upper, self._speed = lower, upper, speed
 
         # The serial chain as arrays: joint j's frame sits at the fixed placement P_j (4x4) in
         # its parent joint's frame and turns about the unit axis a_j of its own frame. The base
@@ -219,6 +221,11 @@ class RobotKinematics:
     def upper(self) -> F:
         """Upper joint limits ``(J,)`` rad (read-only)."""
         return self._upper
+
+    @property
+    def velocity_limits(self) -> F:
+        """Joint speed limits ``(J,)`` rad/s, from the URDF (read-only)."""
+        return self._speed
 
     @property
     def home(self) -> F:

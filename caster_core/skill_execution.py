@@ -9,14 +9,16 @@ skill in turn:
    with the task's descriptions (an entity an earlier skill moved: its points moved by that
    skill's predicted effect);
 2. the anchor frame ``A``: the anchor's twin pose (moved by the predicted effects as well);
-3. ``samples`` action sequences from the sampler; the first whose TCP waypoints all have an IK
-   solution (warm-started from where the previous skill ended, within the joint limits, no
-   joint jumping more than ``max_joint_step_rad`` between waypoints) is taken. No twin rollout
+3. ``samples`` action sequences from the sampler; the first that passes the kinematic check is
+   taken: every TCP waypoint has an IK solution (warm-started from where the previous skill
+   ended, within the joint limits) and the joint-linear path between waypoints keeps the TCP
+   within 2 cm of the sampled path (a jump to another IK branch does not). No twin rollout
    picks it;
 4. the effect model's prediction moves the entities for the next skill.
 
-The taken waypoints are spread over each skill's mean demonstrated duration, joint targets
-interpolated linearly between them on the task clock, the gripper likewise; the whole chain is
+The taken waypoints are spread over each skill's mean demonstrated duration (``duration / H``
+apart, further where a joint would pass its velocity limit), joint targets interpolated
+linearly between them on the task clock from the robot's home, the gripper likewise; the whole chain is
 rolled out once in the twin and judged by the task's success predicate.
 """
 
@@ -55,18 +57,33 @@ def key_of(name: str, entities: Sequence[str]) -> str:
     return f"{name}[{','.join(entities)}]"
 
 
-def _ik_path(kinematics: RobotKinematics, X_WB: F, X_WT: F, q_start: F, max_step: float) -> tuple[F, bool]:
-    """Joint waypoints ``(H, J)`` for TCP poses ``(H, 4, 4)`` and whether the path passes."""
+def ik_path(kinematics: RobotKinematics, X_WB: F, X_WT: F, q_start: F, path_tolerance_m: float = 0.02) -> tuple[F, bool]:
+    """Joint waypoints ``(H, J)`` for TCP poses ``(H, 4, 4)`` in ``W``, solved in turn from
+    ``q_start``, and whether the path passes: every waypoint solved within the joint limits,
+    and the joint-linear path between consecutive waypoints keeping the TCP within
+    ``path_tolerance_m`` of the straight line between them at its midpoint (a jump to another
+    IK branch sweeps the hand away)."""
     X_BW = np.linalg.inv(X_WB)
     X_BT = np.stack([matrix_to_pose(X_BW @ x) for x in X_WT])
     result = kinematics.solve_ik(X_BT, q_start, restarts=0)
     q = np.asarray(result.q)
-    steps = np.abs(np.diff(np.concatenate([q_start[None], q]), axis=0)).max()
-    return q, bool(np.all(result.success)) and float(steps) <= max_step
+    path = np.concatenate([np.asarray(q_start, float)[None], q])
+    reached = kinematics.tcp_pose(path)[:, :3]
+    halfway = kinematics.tcp_pose(0.5 * (path[:-1] + path[1:]))[:, :3]
+    deviation = np.linalg.norm(halfway - 0.5 * (reached[:-1] + reached[1:]), axis=1)
+    return q, bool(np.all(result.success)) and bool(np.all(deviation <= path_tolerance_m))
+
+
+def retimed(q_path: F, q_from: F, spacing_s: float, velocity_limits: F) -> F:
+    """``(H,)`` times (s, from the piece's start) of waypoints ``q_path`` ``(H, J)`` reached in
+    turn from ``q_from``: ``spacing_s`` apart, or longer where a joint would pass its
+    velocity limit."""
+    steps = np.abs(np.diff(np.concatenate([np.asarray(q_from, float)[None], q_path]), axis=0))
+    return np.cumsum(np.maximum(spacing_s, (steps / velocity_limits).max(axis=1)))
 
 
 def run_goal(task: TaskSpec, goal: str, twin: Any, segmenter: Any, sampler: Any, effects: Any, record: Mapping[str, Any], *,
-             samples: int = 32, seed: int = 0, max_joint_step_rad: float = 0.6, video: Path | None = None) -> dict[str, Any]:
+             samples: int = 32, seed: int = 0, video: Path | None = None) -> dict[str, Any]:
     """Run ``goal``'s skill chain in ``task``'s twin (module docstring); returns ``success``,
     ``reason``, per skill the sample taken and the effect model's error against the twin
     (``effect_errors``: entity, cm at its origin, deg)."""
@@ -79,7 +96,7 @@ def run_goal(task: TaskSpec, goal: str, twin: Any, segmenter: Any, sampler: Any,
     poses = dict(initial_poses(scene))
     fixed = {o.name for o in scene.objects if o.fixed}
     rng = np.random.default_rng(seed)
-    q_now = np.asarray(kinematics.home, float)
+    q_now = q_home = np.asarray(kinematics.home, float)
     X_WT_now = X_WB @ pose_to_matrix(kinematics.tcp_pose(q_now))
     grip_now = 0.0
     moved: dict[str, F] = {}  # entity -> W motion applied to its picture points so far
@@ -103,18 +120,19 @@ def run_goal(task: TaskSpec, goal: str, twin: Any, segmenter: Any, sampler: Any,
             points_A, labels = np.zeros((1, 3), np.float32), np.zeros(1, np.int64)
         query = SkillQuery(key, points_A, labels, actions_from_poses(matrix_to_pose(X_AW @ X_WT_now), grip_now))
         drawn = sampler.sample(query, samples, seed)
+        duration = float(skills[key]["mean_duration_s"])
         chosen = None
         for index, actions in enumerate(drawn):
             X_AT, grip = poses_from_actions(actions)
             X_WT = np.einsum("ij,tjk->tik", X_WA, np.stack([pose_to_matrix(p) for p in X_AT]))
-            q_path, ok = _ik_path(kinematics, X_WB, X_WT, q_now, max_joint_step_rad)
+            q_path, ok = ik_path(kinematics, X_WB, X_WT, q_now)
             if ok:
                 chosen = (index, q_path, grip, X_WT)
                 break
         if chosen is None:
             return {"success": False, "reason": f"{key}: none of {samples} samples passes the kinematic check", "skills": taken}
         index, q_path, grip, X_WT = chosen
-        pieces.append((q_path, grip, float(skills[key]["mean_duration_s"])))
+        pieces.append((retimed(q_path, q_now, duration / len(q_path), kinematics.velocity_limits), q_path, grip))
         effect = effects.predict(query, 1, seed)[0]
         for k, entity in enumerate(entities):
             if entity in fixed:
@@ -125,7 +143,7 @@ def run_goal(task: TaskSpec, goal: str, twin: Any, segmenter: Any, sampler: Any,
             predicted.append((len(pieces) - 1, entity, poses[entity].copy()))
         taken.append({"skill": key, "sample": index})
         q_now, X_WT_now, grip_now = q_path[-1], X_WT[-1], float(grip[-1])
-    q, g, ends = _on_clock(pieces, task)
+    q, g, ends = _on_clock(pieces, task, q_home, 0.0)
     rollout = twin.rollout(q[None], g[None], task.clock.fps)
     report = evaluate_rollout(task.success, task, rollout)
     errors = []
@@ -140,19 +158,18 @@ def run_goal(task: TaskSpec, goal: str, twin: Any, segmenter: Any, sampler: Any,
     return {"success": bool(report.passed[0]), "reason": report.explain(0), "skills": taken, "effect_errors": errors}
 
 
-def _on_clock(pieces: Sequence[tuple[F, F, float]], task: TaskSpec) -> tuple[F, F, list[int]]:
-    """Joint targets ``(T, J)`` and gripper targets ``(T,)`` on the task clock: each piece's
-    waypoints spread over its duration, linear in between, the last held; and each piece's
-    last frame."""
+def _on_clock(pieces: Sequence[tuple[F, F, F]], task: TaskSpec, q_start: F, grip_start: float) -> tuple[F, F, list[int]]:
+    """Joint targets ``(T, J)`` and gripper targets ``(T,)`` on the task clock, from ``q_start``
+    at time 0 through each piece's waypoints at its times (``(times (H,), q (H, J), grip (H,))``,
+    from the piece's start), linear in between, the last held; and each piece's last frame."""
     fps, T = task.clock.fps, task.clock.num_frames
-    times, qs, gs, ends = [], [], [], []
+    times, qs, gs, ends = [np.zeros(1)], [np.asarray(q_start, float)[None]], [np.array([grip_start])], []
     t0 = 0.0
-    for q_path, grip, duration in pieces:
-        H = len(q_path)
-        times.append(t0 + np.linspace(0.0, duration, H) if not times else t0 + np.linspace(duration / H, duration, H))
+    for at, q_path, grip in pieces:
+        times.append(t0 + at)
         qs.append(q_path)
         gs.append(grip)
-        t0 += duration
+        t0 += float(at[-1])
         ends.append(min(T - 1, int(round(t0 * fps))))
     t = np.concatenate(times)
     q_way, g_way = np.concatenate(qs), np.concatenate(gs)

@@ -54,9 +54,9 @@ PUBLISHED: dict[str, Any] = {
 }
 """What ``preset: published`` sets (every field it does not name keeps its default)."""
 
-RUNTIME_FIELDS = frozenset({"preset", "device", "num_threads", "checkpoint_every", "progress_every"})
-"""Fields that change how a model runs or reports, not what it learns: they are left out of
-the fingerprint that checkpoints and saved files are matched by."""
+RUNTIME_FIELDS = frozenset({"preset", "device", "num_threads", "checkpoint_every", "progress_every", "inpaint_start", "ddim_steps"})
+"""Fields that change how a model runs, samples or reports, not what it learns: they are left
+out of the fingerprint that checkpoints and saved files are matched by."""
 
 
 class DP3Config(PluginConfig):
@@ -104,6 +104,12 @@ class DP3Config(PluginConfig):
                     "clean rows, which a tiny model learns in far fewer steps) (published: epsilon).",
     )
     ddim_steps: int = Field(default=10, ge=1, description="Denoising steps when sampling (DDIM, deterministic given the initial noise) (published: 50).")
+    inpaint_start: bool = Field(
+        default=True,
+        description="Skill sampler: pin every sample's first action row to the query's start row while denoising, for skills "
+                    "whose training examples all begin at their start row (SkillExample's rows do: evenly over the segment, "
+                    "the first at its start); trajectories then begin where the robot is. Sampling only: not part of what is learned.",
+    )
     clip_sample: float | None = Field(
         default=1.0, gt=0,
         description="Clip each step's predicted clean sample to [-clip, clip] in the normalised space ([-1, 1] spans the "

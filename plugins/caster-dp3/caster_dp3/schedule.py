@@ -6,8 +6,8 @@ beta_max]``. Training (DDPM) draws a step ``t`` and noise ``eps`` per example, m
 ``x_t = sqrt(alpha_bar_t) x_0 + sqrt(1 - alpha_bar_t) eps`` and regresses, by mean squared
 error, ``eps`` (``prediction: epsilon``, the default) or ``x_0`` itself (``prediction:
 sample``). Sampling is DDIM with eta 0: ``steps`` evenly spaced steps from ``T - 1`` down to
-0, each estimating ``x_0`` (clipped when asked) and the noise, then stepping to the next, the
-last to ``x_0``.
+0, each estimating ``x_0`` (clipped when asked; its first row replaced by a known one when
+asked) and the noise, then stepping to the next, the last to ``x_0``.
 """
 
 from __future__ import annotations
@@ -61,8 +61,12 @@ class NoiseSchedule:
         return sorted({int(round(v)) for v in np.linspace(self.steps - 1, 0, count)}, reverse=True)
 
     @torch.no_grad()
-    def ddim_sample(self, denoiser: Denoiser, noise: torch.Tensor, count: int, clip: float | None) -> torch.Tensor:
-        """Denoise ``noise`` (``x_T``) in ``count`` DDIM steps; returns ``x_0``."""
+    def ddim_sample(self, denoiser: Denoiser, noise: torch.Tensor, count: int, clip: float | None,
+                    first_row: torch.Tensor | None = None) -> torch.Tensor:
+        """Denoise ``noise`` (``x_T``, ``(B, R, C)``) in ``count`` DDIM steps; returns ``x_0``.
+        ``first_row`` ``(C,)``, when given, is inpainted: every step's clean estimate gets it as
+        its row 0 before the step is taken, so the result starts there and the denoiser sees the
+        other rows next to it (the trajectory is drawn from where it must begin)."""
         x = noise
         table = self.alpha_bar
         visits = self.ddim_steps(count)
@@ -78,7 +82,10 @@ class NoiseSchedule:
                 x0 = out
             if clip is not None:
                 x0 = x0.clamp(-clip, clip)
-            if clip is not None or self.prediction == "sample":
+            if first_row is not None:
+                x0 = x0.clone()
+                x0[:, 0] = first_row
+            if clip is not None or self.prediction == "sample" or first_row is not None:
                 eps = (x - ab ** 0.5 * x0) / (1 - ab) ** 0.5
             x = ab_next ** 0.5 * x0 + (1 - ab_next) ** 0.5 * eps
         return x

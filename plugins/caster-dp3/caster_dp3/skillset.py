@@ -3,7 +3,8 @@ fitting them, drawing from them, and the file they are saved in.
 
 A query's points are resampled to ``num_points`` by farthest point sampling (deterministic),
 encoded once, and ``num_samples`` chains start from seeded Gaussian noise (drawn on the CPU,
-so a seed means the same noise on every device) and are denoised by DDIM. The rows come back
+so a seed means the same noise on every device) and are denoised by DDIM, action chains with
+their first row pinned to the query's start (``inpaint_start``). The rows come back
 denormalised, float64, their 6D rotations re-orthonormalised (Gram-Schmidt) and, for actions,
 the gripper clipped to [0, 1].
 """
@@ -118,8 +119,10 @@ class DiffusionSkills:
             start = trained.start_stats.normalize(query.start[None]).astype(np.float32)
             cond = net.condition(points, torch.as_tensor(labels[pick][None], device=self.device), torch.as_tensor(start, device=self.device))
             cond = cond.expand(num_samples, -1)
+            first = trained.first_row(query.start) if self.config.inpaint_start else None
             x0 = self._schedule.ddim_sample(lambda x, t: net(x, t, cond), noise.to(self.device), self.config.ddim_steps,
-                                            self.config.clip_sample)
+                                            self.config.clip_sample,
+                                            None if first is None else torch.as_tensor(first, dtype=torch.float32, device=self.device))
         rows = trained.row_stats.denormalize(x0.double().cpu().numpy())
         rows[..., 3:9] = rotation_to_6d(rotation_from_6d(rows[..., 3:9]))
         if self.target == "actions":

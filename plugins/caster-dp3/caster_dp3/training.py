@@ -134,12 +134,20 @@ class TrainedSkill:
     moving: bool
     weights: dict[str, torch.Tensor]
     fingerprint: str
+    first_row_is_start: bool = False  # every example's first action row was its start row
+
+    def first_row(self, start: NDArray[np.float64]) -> NDArray[np.float64] | None:
+        """The normalised first row a sample of this skill must have for the ``start`` row
+        ``(10,)``, or ``None`` where the skill's rows do not begin at the start."""
+        if self.target != "actions" or not self.first_row_is_start:
+            return None
+        return self.row_stats.normalize(np.asarray(start, dtype=np.float64)[None])[0]
 
     def to_state(self) -> dict[str, Any]:
         return {
             "key": self.key, "entities": list(self.entities), "target": self.target, "rows": self.rows, "columns": self.columns,
             "point_stats": self.point_stats.to_state(), "start_stats": self.start_stats.to_state(), "row_stats": self.row_stats.to_state(), "moving": self.moving,
-            "weights": self.weights, "fingerprint": self.fingerprint,
+            "weights": self.weights, "fingerprint": self.fingerprint, "first_row_is_start": self.first_row_is_start,
         }
 
     @classmethod
@@ -149,7 +157,7 @@ class TrainedSkill:
             columns=int(state["columns"]), point_stats=MinMax.from_state(state["point_stats"]),
             start_stats=MinMax.from_state(state["start_stats"]),
             row_stats=MinMax.from_state(state["row_stats"]), moving=bool(state["moving"]), weights=state["weights"],
-            fingerprint=state["fingerprint"],
+            fingerprint=state["fingerprint"], first_row_is_start=bool(state.get("first_row_is_start", False)),
         )
 
     def build(self, config: DP3Config, device: str) -> SkillNet:
@@ -292,7 +300,9 @@ def train_skill(data: SkillData, config: DP3Config, model_fingerprint: str, seed
             progress({"skill": data.key, "iteration": step, "iterations": config.iterations, "loss": last_loss,
                       "elapsed_s": time.perf_counter() - began})
     weights = {name: value.detach().cpu().clone() for name, value in ema.state_dict().items()}
-    return TrainedSkill(data.key, data.entities, data.target, rows, columns, *stats, moving, weights, fingerprint)
+    first_row_is_start = data.target == "actions" and bool(np.allclose(data.actions[:, 0], data.starts, atol=1e-6))
+    return TrainedSkill(data.key, data.entities, data.target, rows, columns, *stats, moving, weights, fingerprint,
+                        first_row_is_start)
 
 
 def _moves_held(data: SkillData, config: DP3Config) -> bool:

@@ -261,6 +261,16 @@ def test_samples_are_valid_rows_and_queries_are_resampled(tmp_path):
     assert np.allclose(np.einsum("...ji,...jk->...ik", R, R), np.eye(3), atol=1e-9)
     assert np.allclose(out[..., 3:9], rotation_to_6d(R))
     assert ((out[..., 9] >= 0) & (out[..., 9] <= 1)).all()
+    # every carry example begins at its start row, so samples begin at the query's start
+    assert sampler._trained["carry[mug,peg]"].first_row_is_start
+    moved = np.concatenate([example.start[:3] + [0.03, -0.02, 0.01], example.start[3:]])
+    pinned = sampler.sample(SkillQuery(example.skill, example.points, example.point_entity, moved), 4, 1)
+    np.testing.assert_allclose(pinned[:, 0], np.broadcast_to(moved, (4, 10)), atol=1e-6)
+    sampler.save(tmp_path / "sampler.bin")
+    loose = DP3_SKILL_SAMPLER.create({**config, "inpaint_start": False})  # a sampling setting: the file loads
+    loose.load(tmp_path / "sampler.bin")
+    free = loose.sample(SkillQuery(example.skill, example.points, example.point_entity, moved), 4, 1)
+    assert np.abs(free[:, 0, :3] - moved[:3]).max() > 1e-3
     effects = DP3_EFFECT_MODEL.create(config)
     effects.fit(examples, 0, tmp_path / "effects")
     predicted = effects.predict(SkillQuery.of(example), 3, 2)
