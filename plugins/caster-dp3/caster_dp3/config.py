@@ -103,12 +103,20 @@ class DP3Config(PluginConfig):
         description="What the denoiser is trained to output: epsilon (the noise; DDPM's parameterisation) or sample (the "
                     "clean rows, which a tiny model learns in far fewer steps) (published: epsilon).",
     )
+    action_normalization: Literal["column", "step"] = Field(
+        default="column",
+        description="Skill sampler: min-max the action rows per column over every row (column), or per row index and column "
+                    "(step), so that rows every example shares in the anchor frame (a grasp, a hang) span a range of their own "
+                    "and come back to the demonstrated precision (published: column).",
+    )
     ddim_steps: int = Field(default=10, ge=1, description="Denoising steps when sampling (DDIM, deterministic given the initial noise) (published: 50).")
     inpaint_start: bool = Field(
         default=True,
         description="Skill sampler: pin every sample's first action row to the query's start row while denoising, for skills "
                     "whose training examples all begin at their start row (SkillExample's rows do: evenly over the segment, "
-                    "the first at its start); trajectories then begin where the robot is. Sampling only: not part of what is learned.",
+                    "the first at its start); trajectories then begin where the robot is. A start outside the training range is shown to "
+                    "the denoiser clipped to clip_sample, and the sample's first row is the start itself. Sampling only: not part of "
+                    "what is learned.",
     )
     clip_sample: float | None = Field(
         default=1.0, gt=0,

@@ -120,10 +120,16 @@ class DiffusionSkills:
             cond = net.condition(points, torch.as_tensor(labels[pick][None], device=self.device), torch.as_tensor(start, device=self.device))
             cond = cond.expand(num_samples, -1)
             first = trained.first_row(query.start) if self.config.inpaint_start else None
+            if first is not None and self.config.clip_sample is not None:
+                # a start outside the training range (a column every example starts with alike, under per-step
+                # statistics, maps far out) is shown to the denoiser at the range's edge; row 0 is set exactly below
+                first = np.clip(first, -self.config.clip_sample, self.config.clip_sample)
             x0 = self._schedule.ddim_sample(lambda x, t: net(x, t, cond), noise.to(self.device), self.config.ddim_steps,
                                             self.config.clip_sample,
                                             None if first is None else torch.as_tensor(first, dtype=torch.float32, device=self.device))
         rows = trained.row_stats.denormalize(x0.double().cpu().numpy())
+        if first is not None:
+            rows[:, 0] = query.start
         rows[..., 3:9] = rotation_to_6d(rotation_from_6d(rows[..., 3:9]))
         if self.target == "actions":
             rows[..., 9] = np.clip(rows[..., 9], 0.0, 1.0)

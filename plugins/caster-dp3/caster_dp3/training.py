@@ -141,7 +141,9 @@ class TrainedSkill:
         ``(10,)``, or ``None`` where the skill's rows do not begin at the start."""
         if self.target != "actions" or not self.first_row_is_start:
             return None
-        return self.row_stats.normalize(np.asarray(start, dtype=np.float64)[None])[0]
+        first = MinMax(self.row_stats.low.reshape(-1, self.columns)[0], self.row_stats.high.reshape(-1, self.columns)[0],
+                       self.row_stats.min_half_range)  # the row statistics are per column or per row and column
+        return first.normalize(np.asarray(start, dtype=np.float64))
 
     def to_state(self) -> dict[str, Any]:
         return {
@@ -166,13 +168,14 @@ class TrainedSkill:
         return net.to(device).eval()
 
 
-def _statistics(data: SkillData, augmenter: Augmenter, draws: int, rng: np.random.Generator) -> tuple[MinMax, MinMax, MinMax]:
+def _statistics(data: SkillData, augmenter: Augmenter, config: DP3Config, rng: np.random.Generator) -> tuple[MinMax, MinMax, MinMax]:
     """Min-max per axis of the points, of the start and action rows together (the start is an
-    action row), and of the learned rows, over the examples and ``draws`` augmented copies of
-    each."""
+    action row), and of the learned rows (effects per entity and column, actions per column or
+    per row and column: ``config.action_normalization``), over the examples and
+    ``config.normalization_draws`` augmented copies of each."""
     points, starts, actions, rows = [data.points.reshape(-1, 3)], [data.starts], [data.actions], [data.rows]
     if augmenter.active:
-        for _ in range(draws):
+        for _ in range(config.normalization_draws):
             for k in range(len(data.rows)):
                 item, _ = augmenter(data.item(k), rng)
                 points.append(item.points)
@@ -180,7 +183,8 @@ def _statistics(data: SkillData, augmenter: Augmenter, draws: int, rng: np.rando
                 actions.append(item.actions[None])  # type: ignore[index]
                 rows.append(data.rows_of(item)[None])
     start_stats = MinMax.of(np.concatenate([np.concatenate(starts)[:, None], np.concatenate(actions)], axis=1), row_ndim=1)
-    row_stats = MinMax.of(np.concatenate(rows), row_ndim=2 if data.target == "effects" else 1)
+    per_row = data.target == "effects" or config.action_normalization == "step"
+    row_stats = MinMax.of(np.concatenate(rows), row_ndim=2 if per_row else 1)
     return MinMax.of(np.concatenate(points), row_ndim=1), start_stats, row_stats
 
 
@@ -239,7 +243,7 @@ def train_skill(data: SkillData, config: DP3Config, model_fingerprint: str, seed
     fingerprint = hashlib.sha256(f"{model_fingerprint}:{data.fingerprint}:{data.target}:{seed}".encode()).hexdigest()[:16]
     moving = _moves_held(data, config)
     augmenter = Augmenter(config, len(data.entities), moving)
-    stats = _statistics(data, augmenter, config.normalization_draws, np.random.default_rng([own_seed, 1]))
+    stats = _statistics(data, augmenter, config, np.random.default_rng([own_seed, 1]))
     rows, columns = data.rows.shape[1:]
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(own_seed % (2**63))

@@ -277,6 +277,20 @@ def test_samples_are_valid_rows_and_queries_are_resampled(tmp_path):
     assert predicted.shape == (3, 2, 9) and np.isfinite(predicted).all()
 
 
+def test_step_normalization_returns_rows_every_example_shares(tmp_path):
+    _torch()
+    examples = _carry_examples()  # every carry ends at the same pose in the anchor frame
+    query = SkillQuery.of(examples[0])
+    for mode, shape in (("column", (10,)), ("step", (examples[0].horizon, 10))):
+        sampler = DP3_SKILL_SAMPLER.create({**TINY, "action_normalization": mode})
+        sampler.fit(examples, 0, tmp_path / mode)
+        assert sampler._trained[query.skill].row_stats.low.shape == shape
+    out = sampler.sample(query, 4, 1)
+    # within the statistics' least half-range (0.1 mm) of the shared last row, however briefly trained
+    assert np.abs(out[:, -1, :9] - examples[0].actions[-1, :9]).max() <= 1e-4 + 1e-9
+    np.testing.assert_allclose(out[:, 0], np.broadcast_to(query.start, (4, 10)), atol=1e-6)  # the start, from row 0's statistics
+
+
 def test_bad_input_is_named(tmp_path):
     _torch()
     examples = _carry_examples()
