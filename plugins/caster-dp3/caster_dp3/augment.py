@@ -77,11 +77,20 @@ def move_everything(item: Item, R: F, t: F) -> Item:
     return replace(item, points=points, start=start, actions=actions, effects=effects)
 
 
-def move_entities(item: Item, moving: Sequence[int], angle: float, shift: F) -> Item:
+def shared_from(actions: NDArray[np.floating], tolerance_m: float) -> int:
+    """The first row index at which every example's positions agree within ``tolerance_m``
+    (per axis, max minus min over the examples), for ``actions`` ``(K, H, 10)``; ``H - 1`` when
+    no row is shared."""
+    spread = np.ptp(np.asarray(actions)[:, :, :3], axis=0).max(axis=1)  # (H,)
+    shared = np.flatnonzero(spread <= tolerance_m)
+    return int(shared[0]) if shared.size else spread.shape[0] - 1
+
+
+def move_entities(item: Item, moving: Sequence[int], angle: float, shift: F, settle_row: int | None = None) -> Item:
     """``item`` after its ``moving`` entities turn by ``angle`` about z through their centroid
     ``c`` and shift by ``shift`` (``T: p -> Rz (p - c) + c + shift``); the start row moves by
-    ``T``, action row ``i`` of ``H`` by ``T`` scaled by ``1 - i / (H - 1)`` (angle and shift),
-    and the moving entities' effects become ``X T^-1``."""
+    ``T``, action row ``i`` by ``T`` scaled by ``max(0, 1 - i / settle_row)`` (angle and shift;
+    ``settle_row`` defaults to the last row), and the moving entities' effects become ``X T^-1``."""
     mask = np.isin(item.labels, np.asarray(moving))
     if not mask.any():
         return item
@@ -94,7 +103,8 @@ def move_entities(item: Item, moving: Sequence[int], angle: float, shift: F) -> 
     actions = None
     if item.actions is not None:
         rows = item.actions.shape[0]
-        weight = 1.0 - np.arange(rows) / max(rows - 1, 1)
+        settle = rows - 1 if settle_row is None else settle_row
+        weight = np.clip(1.0 - np.arange(rows) / max(settle, 1), 0.0, 1.0)
         Rs = np.stack([rot_z(angle * w) for w in weight])
         ts = centre + weight[:, None] * shift - np.einsum("hij,j->hi", Rs, centre)
         actions = _move_rows(item.actions, Rs, ts)
@@ -161,9 +171,10 @@ class Augmenter:
     the moving-object one applies to this skill. Every call draws the same number of random
     numbers, whatever is applied, so a seeded stream stays aligned."""
 
-    def __init__(self, config: DP3Config, num_entities: int, moving: bool) -> None:
+    def __init__(self, config: DP3Config, num_entities: int, moving: bool, settle_row: int | None = None) -> None:
         self.config = config
         self.moving = tuple(range(num_entities - 1)) if moving else ()
+        self.settle_row = settle_row
 
     @property
     def active(self) -> bool:
@@ -184,7 +195,7 @@ class Augmenter:
                 x0, x1, y0, y1 = c.moving_workspace_xy_m
                 centre = item.points[np.isin(item.labels, self.moving)].mean(axis=0)
                 offset[:2] += np.array([x0 + place[0] * (x1 - x0), y0 + place[1] * (y1 - y0)]) - centre[:2]
-            item = move_entities(item, self.moving, float(turn[0]), offset)
+            item = move_entities(item, self.moving, float(turn[0]), offset, self.settle_row)
         if chances[1] < c.anchor_probability:
             item = move_everything(item, rot_z(float(turn[1])), shift[1])
         keep = np.ones(len(item.points), dtype=bool)

@@ -159,6 +159,14 @@ class DP3Config(PluginConfig):
         description="xmin, xmax, ymin, ymax in A: the moved entities' centroid goes to a uniform xy in this box before the "
                     "shift; null = it keeps its xy.",
     )
+    moving_settle: Literal["last_row", "shared_rows"] = Field(
+        default="shared_rows",
+        description="Where the moving-object warp of the action rows has faded to none: at the last row, or at the first of the "
+                    "rows every example of the skill shares (positions within moving_settle_tolerance_m; the last row when none "
+                    "is shared), so a pose the demonstrations agree on (lined up with a peg, over a grasp) and what follows it "
+                    "stay where they put them.",
+    )
+    moving_settle_tolerance_m: float = Field(default=0.01, gt=0, description="moving_settle shared_rows: how close (m, per axis) the examples' positions must be for a row to count as shared.")
     moving_turn_deg: float = Field(default=36.0, ge=0, description="The moved entities' turn about z through their centroid: uniform in +-this (published: 36).")
     moving_shift_m: float = Field(default=0.05, ge=0, description="Their shift: uniform in +-this per axis (m) (published: 0.05).")
     held_tolerance_m: float = Field(

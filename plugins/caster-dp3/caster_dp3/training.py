@@ -26,7 +26,7 @@ import torch
 from numpy.typing import NDArray
 
 from caster_core.skills import SkillExample
-from caster_dp3.augment import Augmenter, Item, held_entities
+from caster_dp3.augment import Augmenter, Item, held_entities, shared_from
 from caster_dp3.config import DP3Config
 from caster_dp3.fps import resample_indices
 from caster_dp3.network import SkillNet, build_net
@@ -242,7 +242,8 @@ def train_skill(data: SkillData, config: DP3Config, model_fingerprint: str, seed
     own_seed = skill_seed(seed, data.key)
     fingerprint = hashlib.sha256(f"{model_fingerprint}:{data.fingerprint}:{data.target}:{seed}".encode()).hexdigest()[:16]
     moving = _moves_held(data, config)
-    augmenter = Augmenter(config, len(data.entities), moving)
+    settle = shared_from(data.actions, config.moving_settle_tolerance_m) if config.moving_settle == "shared_rows" else None
+    augmenter = Augmenter(config, len(data.entities), moving, settle)
     stats = _statistics(data, augmenter, config, np.random.default_rng([own_seed, 1]))
     rows, columns = data.rows.shape[1:]
     with torch.random.fork_rng(devices=[]):

@@ -15,7 +15,7 @@ from caster_core.errors import BadInputError, ConfigError
 from caster_core.skills import SkillExample, SkillQuery, rotation_from_6d, rotation_to_6d
 from caster_core.testing.hidden import caster_without
 from caster_core.testing.skill_fixtures import PUSH_KEY, REACH_KEY, apply_effect, skill_examples
-from caster_dp3.augment import Augmenter, Item, held_entities, move_entities, move_everything, rot_z, visible_mask
+from caster_dp3.augment import Augmenter, Item, held_entities, move_entities, move_everything, rot_z, shared_from, visible_mask
 from caster_dp3.config import PUBLISHED, DP3Config, model_fingerprint
 from caster_dp3.fps import farthest_point_indices, resample_indices
 from caster_dp3.normalize import MinMax
@@ -119,6 +119,19 @@ def test_moving_object_warp_keeps_where_the_skill_ends():
     assert np.allclose(moved.actions[-1], item.actions[-1])  # the last row is where it was
     # the mug still ends where it did: X' (T p) = X p
     assert np.allclose(apply_effect(moved.effects[0], moved.points[mug]), apply_effect(item.effects[0], item.points[mug]))
+
+
+def test_moving_object_warp_settles_where_the_examples_agree():
+    examples = _carry_examples(horizon=8)
+    spread_apart = np.stack([e.actions for e in examples])
+    spread_apart[:, 5, :3] = spread_apart[0, 5, :3]  # row 5 shared (a grasp, a hang), the others not
+    assert shared_from(spread_apart, 0.01) == 5
+    assert shared_from(np.repeat(spread_apart[:1], 3, axis=0), 0.01) == 0  # all rows shared
+    assert shared_from(spread_apart[:, :5], 0.01) == 4  # none shared: the last row
+    item = _item(examples[0])
+    moved = move_entities(item, [0], np.deg2rad(20.0), np.array([0.05, 0.0, -0.02]), settle_row=3)
+    assert not np.allclose(moved.actions[2], item.actions[2])  # still warped (a third of the move)
+    assert np.allclose(moved.actions[3:], item.actions[3:])  # from the settle row on, as demonstrated
 
 
 def test_held_entities_tells_carrying_from_reaching_and_pushing():
