@@ -77,6 +77,10 @@ def move_everything(item: Item, R: F, t: F) -> Item:
     return replace(item, points=points, start=start, actions=actions, effects=effects)
 
 
+STILL_TOLERANCE_M = 1e-3
+"""An action row within this distance (m) of its start row counts as still at the start."""
+
+
 def shared_from(actions: NDArray[np.floating], tolerance_m: float) -> int:
     """The first row index at which every example's positions agree within ``tolerance_m``
     (per axis, max minus min over the examples), for ``actions`` ``(K, H, 10)``; ``H - 1`` when
@@ -89,8 +93,9 @@ def shared_from(actions: NDArray[np.floating], tolerance_m: float) -> int:
 def move_entities(item: Item, moving: Sequence[int], angle: float, shift: F, settle_row: int | None = None) -> Item:
     """``item`` after its ``moving`` entities turn by ``angle`` about z through their centroid
     ``c`` and shift by ``shift`` (``T: p -> Rz (p - c) + c + shift``); the start row moves by
-    ``T``, action row ``i`` by ``T`` scaled by ``max(0, 1 - i / settle_row)`` (angle and shift;
-    ``settle_row`` defaults to the last row), and the moving entities' effects become ``X T^-1``."""
+    ``T``, action row ``i`` by ``T`` scaled by a weight that is 1 for the rows still at the start
+    and falls linearly to 0 at ``settle_row`` (the last row by default), angle and shift alike;
+    the moving entities' effects become ``X T^-1``."""
     mask = np.isin(item.labels, np.asarray(moving))
     if not mask.any():
         return item
@@ -104,7 +109,10 @@ def move_entities(item: Item, moving: Sequence[int], angle: float, shift: F, set
     if item.actions is not None:
         rows = item.actions.shape[0]
         settle = rows - 1 if settle_row is None else settle_row
-        weight = np.clip(1.0 - np.arange(rows) / max(settle, 1), 0.0, 1.0)
+        # rows still at the start (the arm waits while the gripper closes) move with it in full
+        away = np.linalg.norm(item.actions[:, :3] - item.start[:3], axis=1) > STILL_TOLERANCE_M
+        still = min(int(np.argmax(away)) if away.any() else rows, settle) - 1
+        weight = np.clip((settle - np.arange(rows)) / max(settle - max(still, 0), 1), 0.0, 1.0)
         Rs = np.stack([rot_z(angle * w) for w in weight])
         ts = centre + weight[:, None] * shift - np.einsum("hij,j->hi", Rs, centre)
         actions = _move_rows(item.actions, Rs, ts)

@@ -132,6 +132,11 @@ def test_moving_object_warp_settles_where_the_examples_agree():
     moved = move_entities(item, [0], np.deg2rad(20.0), np.array([0.05, 0.0, -0.02]), settle_row=3)
     assert not np.allclose(moved.actions[2], item.actions[2])  # still warped (a third of the move)
     assert np.allclose(moved.actions[3:], item.actions[3:])  # from the settle row on, as demonstrated
+    waiting = dataclasses.replace(item, actions=np.concatenate([np.repeat(item.actions[:1], 2, axis=0), item.actions[:-2]]))
+    shift = np.array([0.05, 0.0, -0.02])
+    moved = move_entities(waiting, [0], 0.0, shift, settle_row=4)  # rows 0-2 wait at the start
+    assert np.allclose(moved.actions[:3, :3], waiting.actions[:3, :3] + shift)  # they move in full, with the start
+    assert np.allclose(moved.actions[3, :3], waiting.actions[3, :3] + shift / 2)
 
 
 def test_held_entities_tells_carrying_from_reaching_and_pushing():
