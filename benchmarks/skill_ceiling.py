@@ -28,7 +28,7 @@ from caster_core.demos import demo_folders, load_demo
 from caster_core.plugin import Kind
 from caster_core.registry import Registry
 from caster_core.skill_data import ExtractionSettings, examples_from_demo
-from caster_core.skill_execution import run_goal
+from caster_core.skill_execution import run_goal, skill_table
 from caster_core.skills import SkillExample, SkillQuery
 
 
@@ -61,7 +61,7 @@ def main() -> None:
         demo = load_demo(folder)
         segments = cutter.segment(demo, demo.task.object_descriptions())
         examples = [d.example for d in examples_from_demo(demo, segments, masker, ExtractionSettings(horizon=args.horizon))]
-        record = {"skills": {e.skill: {"mean_duration_s": e.duration_s, "entities": list(e.entities)} for e in examples}}
+        record = {"skills": skill_table(examples)}
         oracle = DemonstrationOracle(examples)
         result = run_goal(demo.task, demo.goal, twin, masker, oracle, oracle, record, samples=1, seed=demo.seed)
         results.append({"domain": demo.domain, "seed": demo.seed, "goal": demo.goal, "success": bool(result["success"]), "reason": result["reason"]})

@@ -30,14 +30,21 @@ import numpy as np
 from numpy.typing import NDArray
 
 from caster_core.demos import Demonstration, SkillSegment
-from caster_core.geometry import matrix_to_pose, matrix_to_quat, pose_to_matrix, quat_angle, quat_from_rotvec, quat_to_matrix
+from caster_core.geometry import (
+    IDENTITY_POSE,
+    matrix_to_pose,
+    matrix_to_quat,
+    pose_to_matrix,
+    quat_angle,
+    quat_from_rotvec,
+    quat_to_matrix,
+)
 from caster_core.pointclouds import pixel_points_W
 from caster_core.scene import initial_poses
 from caster_core.skills import SkillExample, actions_from_poses, pose_to_9d
 from caster_core.types import Observation
 
 F = NDArray[np.float64]
-IDENTITY_QUAT = np.array([1.0, 0.0, 0.0, 0.0])
 
 
 @dataclass(frozen=True)
@@ -121,7 +128,7 @@ def icp(source: F, target: F, init: F, iterations: int, trim: float = 0.8) -> tu
         step = np.eye(4)
         step[:3, :3], step[:3, 3] = R, cb - R @ ca
         T = step @ T
-        if np.linalg.norm(step[:3, 3]) < 1e-5 and float(quat_angle(matrix_to_quat(R), IDENTITY_QUAT)) < 1e-4:
+        if np.linalg.norm(step[:3, 3]) < 1e-5 and float(quat_angle(matrix_to_quat(R), IDENTITY_POSE[3:])) < 1e-4:
             break
     moved = source @ T[:3, :3].T + T[:3, 3]
     _, dist = _nearest(moved, target)

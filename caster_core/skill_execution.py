@@ -38,7 +38,7 @@ from caster_core.kinematics import RobotKinematics
 from caster_core.predicates import evaluate_rollout
 from caster_core.scene import initial_poses
 from caster_core.skill_data import fuse_points
-from caster_core.skills import SkillQuery, actions_from_poses, pose_from_9d, poses_from_actions
+from caster_core.skills import SkillExample, SkillQuery, actions_from_poses, pose_from_9d, poses_from_actions
 from caster_core.specs import TaskSpec
 
 F = NDArray[np.float64]
@@ -80,6 +80,20 @@ def retimed(q_path: F, q_from: F, spacing_s: float, velocity_limits: F) -> F:
     velocity limit."""
     steps = np.abs(np.diff(np.concatenate([np.asarray(q_from, float)[None], q_path]), axis=0))
     return np.cumsum(np.maximum(spacing_s, (steps / velocity_limits).max(axis=1)))
+
+
+def skill_table(examples: Sequence[SkillExample]) -> dict[str, dict[str, Any]]:
+    """Per skill key what execution needs of its examples: their count, the entities and the
+    mean demonstrated duration (s); the ``skills`` entry of ``skills.json``."""
+    table: dict[str, dict[str, Any]] = {}
+    durations: dict[str, list[float]] = {}
+    for example in examples:
+        entry = table.setdefault(example.skill, {"examples": 0, "entities": list(example.entities)})
+        entry["examples"] += 1
+        durations.setdefault(example.skill, []).append(example.duration_s)
+    for key, entry in table.items():
+        entry["mean_duration_s"] = float(np.mean(durations[key]))
+    return table
 
 
 def run_goal(task: TaskSpec, goal: str, twin: Any, segmenter: Any, sampler: Any, effects: Any, record: Mapping[str, Any], *,

@@ -86,6 +86,7 @@ def train(
     """Learn a sampler and an effect model per skill from demonstrations."""
     from caster_core.demos import demo_folders, load_demo, load_truth
     from caster_core.skill_data import ExtractionSettings, examples_from_demo
+    from caster_core.skill_execution import skill_table
 
     registry = state(ctx).registry
     folders = demo_folders(demos)
@@ -127,13 +128,7 @@ def train(
         model.fit(examples, seed, out / "checkpoints" / name, progress)
         model.save(out / file)
         timings[f"{name}_fit_s"] = round(time.perf_counter() - t0, 1)
-    skills: dict[str, dict[str, Any]] = {}
-    for example in examples:
-        entry = skills.setdefault(example.skill, {"examples": 0, "entities": list(example.entities), "durations_s": []})
-        entry["examples"] += 1
-        entry["durations_s"].append(example.duration_s)
-    for entry in skills.values():
-        entry["mean_duration_s"] = float(np.mean(entry.pop("durations_s")))
+    skills = skill_table(examples)
     record = {
         "format": 1, "demos": [str(f) for f in folders], "horizon": horizon, "seed": seed,
         "plugins": {"temporal_segmenter": temporal_segmenter, "segmenter": segmenter,
