@@ -10,16 +10,18 @@ skill in turn:
    skill's predicted effect);
 2. the anchor frame ``A``: the anchor's twin pose (moved by the predicted effects as well);
 3. ``samples`` action sequences from the sampler; the first that passes the kinematic check is
-   taken: every TCP waypoint has an IK solution (warm-started from where the previous skill
-   ended, within the joint limits) and the joint-linear path between waypoints keeps the TCP
-   within 2 cm of the sampled path (a jump to another IK branch does not). No twin rollout
-   picks it;
+   taken: the straight Cartesian path through its TCP waypoints (cut into steps of at most
+   1 cm and 0.05 rad, as the demonstrations' scripts move) has an IK solution at every step,
+   solved in turn from where the previous skill ended, within the joint limits, and the
+   joint-linear motion between steps keeps the TCP within 5 mm of the straight line (a jump
+   to another IK branch does not). No twin rollout picks it;
 4. the effect model's prediction moves the entities for the next skill.
 
 The taken waypoints are spread over each skill's mean demonstrated duration (``duration / H``
-apart, further where a joint would pass its velocity limit), joint targets interpolated
-linearly between them on the task clock from the robot's home, the gripper likewise; the whole chain is
-rolled out once in the twin and judged by the task's success predicate.
+apart, the steps between them evenly, slower where a joint would pass its velocity limit),
+joint targets interpolated linearly between the steps on the task clock from the robot's home,
+the gripper likewise; the whole chain is rolled out once in the twin and judged by the task's
+success predicate.
 """
 
 from __future__ import annotations
@@ -33,7 +35,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 from caster_core.errors import BadInputError
-from caster_core.geometry import matrix_to_pose, matrix_to_quat, pose_to_matrix, quat_angle
+from caster_core.geometry import (
+    matrix_to_pose,
+    matrix_to_quat,
+    pose_to_matrix,
+    quat_angle,
+    quat_from_rotvec,
+    quat_to_matrix,
+    rotvec_from_quat,
+)
 from caster_core.kinematics import RobotKinematics
 from caster_core.predicates import evaluate_rollout
 from caster_core.scene import initial_poses
@@ -57,29 +67,58 @@ def key_of(name: str, entities: Sequence[str]) -> str:
     return f"{name}[{','.join(entities)}]"
 
 
-def ik_path(kinematics: RobotKinematics, X_WB: F, X_WT: F, q_start: F, path_tolerance_m: float = 0.02) -> tuple[F, bool]:
-    """Joint waypoints ``(H, J)`` for TCP poses ``(H, 4, 4)`` in ``W``, solved in turn from
-    ``q_start``, and whether the path passes: every waypoint solved within the joint limits,
-    and the joint-linear path between consecutive waypoints keeping the TCP within
+def cartesian_path(X_WT_from: F, X_WT: F, max_step_m: float = 0.01, max_step_rad: float = 0.05) -> tuple[F, F]:
+    """The straight TCP path through waypoints ``X_WT`` ``(H, 4, 4)`` from ``X_WT_from``
+    ``(4, 4)``: positions linear, rotations along the geodesic, each segment cut into equal
+    steps of at most ``max_step_m`` and ``max_step_rad``. Returns the poses ``(N, 4, 4)``
+    (ending exactly on every waypoint) and where each lies, ``(N,)`` in waypoint units (``k``
+    is waypoint ``k``, ``-1`` the start, ``k - 0.5`` halfway to ``k``)."""
+    poses, along = [], []
+    previous = np.asarray(X_WT_from, float)
+    for k, target in enumerate(np.asarray(X_WT, float)):
+        turn = rotvec_from_quat(matrix_to_quat(previous[:3, :3].T @ target[:3, :3]))
+        shift = target[:3, 3] - previous[:3, 3]
+        steps = max(1, int(np.ceil(max(np.linalg.norm(shift) / max_step_m, np.linalg.norm(turn) / max_step_rad))))
+        for fraction in np.arange(1, steps + 1) / steps:
+            X = np.eye(4)
+            X[:3, :3] = previous[:3, :3] @ quat_to_matrix(quat_from_rotvec(fraction * turn))
+            X[:3, 3] = previous[:3, 3] + fraction * shift
+            poses.append(X)
+            along.append(k - 1 + fraction)
+        poses[-1] = target
+        previous = target
+    return np.stack(poses), np.asarray(along)
+
+
+def ik_path(kinematics: RobotKinematics, X_WB: F, X_WT: F, q_start: F, path_tolerance_m: float = 0.005) -> tuple[F, F, bool]:
+    """Joint path for TCP waypoints ``X_WT`` ``(H, 4, 4)`` in ``W``, reached from ``q_start``
+    along :func:`cartesian_path` (as the demonstrations' scripts move: straight in Cartesian
+    space), solved in turn. Returns the joint positions ``(N, J)``, where each lies in waypoint
+    units ``(N,)``, and whether the path passes: every pose solved within the joint limits, and
+    the joint-linear motion between consecutive poses keeping the TCP within
     ``path_tolerance_m`` of the straight line between them at its midpoint (a jump to another
     IK branch sweeps the hand away)."""
+    X_WT_from = X_WB @ pose_to_matrix(kinematics.tcp_pose(q_start))
+    X_dense, along = cartesian_path(X_WT_from, X_WT)
     X_BW = np.linalg.inv(X_WB)
-    X_BT = np.stack([matrix_to_pose(X_BW @ x) for x in X_WT])
+    X_BT = np.stack([matrix_to_pose(X_BW @ x) for x in X_dense])
     result = kinematics.solve_ik(X_BT, q_start, restarts=0)
     q = np.asarray(result.q)
     path = np.concatenate([np.asarray(q_start, float)[None], q])
     reached = kinematics.tcp_pose(path)[:, :3]
     halfway = kinematics.tcp_pose(0.5 * (path[:-1] + path[1:]))[:, :3]
     deviation = np.linalg.norm(halfway - 0.5 * (reached[:-1] + reached[1:]), axis=1)
-    return q, bool(np.all(result.success)) and bool(np.all(deviation <= path_tolerance_m))
+    return q, along, bool(np.all(result.success)) and bool(np.all(deviation <= path_tolerance_m))
 
 
-def retimed(q_path: F, q_from: F, spacing_s: float, velocity_limits: F) -> F:
-    """``(H,)`` times (s, from the piece's start) of waypoints ``q_path`` ``(H, J)`` reached in
-    turn from ``q_from``: ``spacing_s`` apart, or longer where a joint would pass its
-    velocity limit."""
+def retimed(q_path: F, along: F, q_from: F, spacing_s: float, velocity_limits: F) -> F:
+    """``(N,)`` times (s, from the piece's start) of joint path ``q_path`` ``(N, J)`` reached
+    in turn from ``q_from``, its points lying at ``along`` in waypoint units (:func:`ik_path`):
+    waypoints ``spacing_s`` apart, points in between spread evenly, slower where a joint would
+    pass its velocity limit."""
+    nominal = spacing_s * np.diff(np.concatenate([[-1.0], along]))
     steps = np.abs(np.diff(np.concatenate([np.asarray(q_from, float)[None], q_path]), axis=0))
-    return np.cumsum(np.maximum(spacing_s, (steps / velocity_limits).max(axis=1)))
+    return np.cumsum(np.maximum(nominal, (steps / velocity_limits).max(axis=1)))
 
 
 def skill_table(examples: Sequence[SkillExample]) -> dict[str, dict[str, Any]]:
@@ -139,14 +178,16 @@ def run_goal(task: TaskSpec, goal: str, twin: Any, segmenter: Any, sampler: Any,
         for index, actions in enumerate(drawn):
             X_AT, grip = poses_from_actions(actions)
             X_WT = np.einsum("ij,tjk->tik", X_WA, np.stack([pose_to_matrix(p) for p in X_AT]))
-            q_path, ok = ik_path(kinematics, X_WB, X_WT, q_now)
+            q_path, along, ok = ik_path(kinematics, X_WB, X_WT, q_now)
             if ok:
-                chosen = (index, q_path, grip, X_WT)
+                chosen = (index, q_path, along, grip, X_WT)
                 break
         if chosen is None:
             return {"success": False, "reason": f"{key}: none of {samples} samples passes the kinematic check", "skills": taken}
-        index, q_path, grip, X_WT = chosen
-        pieces.append((retimed(q_path, q_now, duration / len(q_path), kinematics.velocity_limits), q_path, grip))
+        index, q_path, along, grip, X_WT = chosen
+        grip_path = np.interp(along, np.arange(-1, len(grip)), np.concatenate([[grip_now], grip]))
+        times = retimed(q_path, along, q_now, duration / len(grip), kinematics.velocity_limits)
+        pieces.append((times, q_path, grip_path))
         effect = effects.predict(query, 1, seed)[0]
         for k, entity in enumerate(entities):
             if entity in fixed:

@@ -35,6 +35,7 @@ PUBLISHED: dict[str, Any] = {
     "effect_hidden": 512,
     "effect_blocks": 4,
     "prediction": "epsilon",
+    "action_normalization": "column",
     "ddim_steps": 50,
     "beta_min": 1e-4,
     "beta_max": 0.02,
@@ -82,7 +83,7 @@ class DP3Config(PluginConfig):
     # --- the action denoiser (skill sampler)
     step_embed_dim: int = Field(default=64, ge=4, description="Size of the diffusion-step embedding (published: 128).")
     channels: tuple[int, ...] = Field(
-        default=(64, 128, 256), min_length=1,
+        default=(32, 64, 128), min_length=1,
         description="Skill sampler: channels of the 1-D U-Net's levels; the sequence halves between levels (published: 128, 256, 512).",
     )
     kernel_size: int = Field(default=5, ge=1, description="Skill sampler: the U-Net's convolution kernel (odd) (published: 5).")
@@ -99,12 +100,12 @@ class DP3Config(PluginConfig):
     beta_min: float = Field(default=1e-4, gt=0, lt=1, description="Lower clip of the squared-cosine betas (published: 1e-4).")
     beta_max: float = Field(default=0.02, gt=0, lt=1, description="Upper clip of the squared-cosine betas (published: 0.02).")
     prediction: Literal["epsilon", "sample"] = Field(
-        default="epsilon",
+        default="sample",
         description="What the denoiser is trained to output: epsilon (the noise; DDPM's parameterisation) or sample (the "
                     "clean rows, which a tiny model learns in far fewer steps) (published: epsilon).",
     )
     action_normalization: Literal["column", "step"] = Field(
-        default="column",
+        default="step",
         description="Skill sampler: min-max the action rows per column over every row (column), or per row index and column "
                     "(step), so that rows every example shares in the anchor frame (a grasp, a hang) span a range of their own "
                     "and come back to the demonstrated precision (published: column).",
@@ -114,9 +115,10 @@ class DP3Config(PluginConfig):
         default=True,
         description="Skill sampler: pin every sample's first action row to the query's start row while denoising, for skills "
                     "whose training examples all begin at their start row (SkillExample's rows do: evenly over the segment, "
-                    "the first at its start); trajectories then begin where the robot is. A start outside the training range is shown to "
-                    "the denoiser clipped to clip_sample, and the sample's first row is the start itself. Sampling only: not part of "
-                    "what is learned.",
+                    "the first at its start); trajectories then begin where the robot is. The leading rows every example reaches by "
+                    "the same move from its start (waiting while the gripper closes, a straight lift) get their pose the same way: "
+                    "that move from the query's start. A start outside the training range is shown to the denoiser clipped to "
+                    "clip_sample, and the sample holds the exact rows. Sampling only: not part of what is learned.",
     )
     clip_sample: float | None = Field(
         default=1.0, gt=0,
@@ -124,7 +126,7 @@ class DP3Config(PluginConfig):
                     "training data); null = no clip.",
     )
     # --- training
-    iterations: int = Field(default=3000, ge=1, description="Optimiser steps per skill (published preset: 60000, a GPU budget).")
+    iterations: int = Field(default=1000, ge=1, description="Optimiser steps per skill (published preset: 60000, a GPU budget).")
     batch_size: int = Field(default=32, ge=1, description="Examples per step, each freshly augmented (published preset: 128).")
     lr: float = Field(default=1e-3, gt=0, description="AdamW learning rate, reached after the warm-up, then cosine decay to 0 (published: 7e-5).")
     adam_betas: tuple[float, float] = Field(default=(0.95, 0.999), description="AdamW betas (published: 0.95, 0.999).")
@@ -142,18 +144,18 @@ class DP3Config(PluginConfig):
     )
     # --- augmentation in the anchor frame
     anchor_probability: float = Field(
-        default=1.0, ge=0, le=1,
+        default=0.0, ge=0, le=1,
         description="Chance per example of turning and shifting everything in A (points, start, actions, effects) (published preset: 1.0).",
     )
     anchor_turn_deg: float = Field(default=10.0, ge=0, description="That turn about A's z: uniform in +-this (degrees) (published: 10).")
     anchor_shift_m: float = Field(default=0.05, ge=0, description="That shift: uniform in +-this per axis (m) (published: 0.05).")
     moving_object: Literal["auto", "always", "never"] = Field(
-        default="auto",
+        default="always",
         description="Move the non-anchor entities: auto = only for skills in whose every example they move with the TCP (held), "
                     "always, or never. The start row moves with them; the actions are warped from that move at the first "
                     "row to none at the last.",
     )
-    moving_probability: float = Field(default=0.5, ge=0, le=1, description="Chance per example of that move (published preset: 1.0).")
+    moving_probability: float = Field(default=1.0, ge=0, le=1, description="Chance per example of that move (published preset: 1.0).")
     moving_workspace_xy_m: tuple[float, float, float, float] | None = Field(
         default=None,
         description="xmin, xmax, ymin, ymax in A: the moved entities' centroid goes to a uniform xy in this box before the "
@@ -167,15 +169,19 @@ class DP3Config(PluginConfig):
                     "stay where they put them.",
     )
     moving_settle_tolerance_m: float = Field(default=0.01, gt=0, description="moving_settle shared_rows: how close (m, per axis) the examples' positions must be for a row to count as shared.")
-    moving_turn_deg: float = Field(default=36.0, ge=0, description="The moved entities' turn about z through their centroid: uniform in +-this (published: 36).")
-    moving_shift_m: float = Field(default=0.05, ge=0, description="Their shift: uniform in +-this per axis (m) (published: 0.05).")
+    moving_turn_deg: float = Field(
+        default=0.0, ge=0,
+        description="The moved entities' turn about A's z through their centroid: uniform in +-this (degrees) (published: 36). "
+                    "0 by default: A's z is the vertical only for some anchors (a peg's runs along the peg).",
+    )
+    moving_shift_m: float = Field(default=0.1, ge=0, description="Their shift: uniform in +-this per axis (m) (published: 0.05).")
     held_tolerance_m: float = Field(
         default=0.02, gt=0,
         description="moving_object auto: how close (m) the TCP's motion must carry each non-anchor entity's centroid to where its "
                     "effect puts it, in every example, for the entity to count as held.",
     )
     view_probability: float = Field(
-        default=0.25, ge=0, le=1,
+        default=0.0, ge=0, le=1,
         description="Chance per example of keeping only the points a random virtual camera sees (z-buffer) (published preset: 0.5).",
     )
     view_elevation_deg: tuple[float, float] = Field(default=(20.0, 70.0), description="That camera's elevation above A's xy plane: uniform in this range (degrees).")

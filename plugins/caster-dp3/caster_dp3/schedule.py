@@ -62,11 +62,12 @@ class NoiseSchedule:
 
     @torch.no_grad()
     def ddim_sample(self, denoiser: Denoiser, noise: torch.Tensor, count: int, clip: float | None,
-                    first_row: torch.Tensor | None = None) -> torch.Tensor:
+                    known: tuple[torch.Tensor, torch.Tensor] | None = None) -> torch.Tensor:
         """Denoise ``noise`` (``x_T``, ``(B, R, C)``) in ``count`` DDIM steps; returns ``x_0``.
-        ``first_row`` ``(C,)``, when given, is inpainted: every step's clean estimate gets it as
-        its row 0 before the step is taken, so the result starts there and the denoiser sees the
-        other rows next to it (the trajectory is drawn from where it must begin)."""
+        ``known`` (values ``(R, C)``, bool mask ``(R, C)``), when given, is inpainted: every
+        step's clean estimate takes the known entries before the step is taken, so the result
+        holds them and the denoiser sees the other entries next to them (the trajectory is
+        drawn from where it must begin)."""
         x = noise
         table = self.alpha_bar
         visits = self.ddim_steps(count)
@@ -82,10 +83,9 @@ class NoiseSchedule:
                 x0 = out
             if clip is not None:
                 x0 = x0.clamp(-clip, clip)
-            if first_row is not None:
-                x0 = x0.clone()
-                x0[:, 0] = first_row
-            if clip is not None or self.prediction == "sample" or first_row is not None:
+            if known is not None:
+                x0 = torch.where(known[1], known[0], x0)
+            if clip is not None or self.prediction == "sample" or known is not None:
                 eps = (x - ab ** 0.5 * x0) / (1 - ab) ** 0.5
             x = ab_next ** 0.5 * x0 + (1 - ab_next) ** 0.5 * eps
         return x

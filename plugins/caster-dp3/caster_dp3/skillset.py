@@ -4,8 +4,9 @@ fitting them, drawing from them, and the file they are saved in.
 A query's points are resampled to ``num_points`` by farthest point sampling (deterministic),
 encoded once, and ``num_samples`` chains start from seeded Gaussian noise (drawn on the CPU,
 so a seed means the same noise on every device) and are denoised by DDIM, action chains with
-their first row pinned to the query's start (``inpaint_start``). The rows come back
-denormalised, float64, their 6D rotations re-orthonormalised (Gram-Schmidt) and, for actions,
+their first row pinned to the query's start and the pose of the leading rows every example
+reached by the same move from its start given by that move from the query's start
+(``inpaint_start``). The rows come back denormalised, float64, their 6D rotations re-orthonormalised (Gram-Schmidt) and, for actions,
 the gripper clipped to [0, 1].
 """
 
@@ -119,17 +120,20 @@ class DiffusionSkills:
             start = trained.start_stats.normalize(query.start[None]).astype(np.float32)
             cond = net.condition(points, torch.as_tensor(labels[pick][None], device=self.device), torch.as_tensor(start, device=self.device))
             cond = cond.expand(num_samples, -1)
-            first = trained.first_row(query.start) if self.config.inpaint_start else None
-            if first is not None and self.config.clip_sample is not None:
+            known = trained.known_rows(query.start) if self.config.inpaint_start else None
+            shown = None
+            if known is not None:
                 # a start outside the training range (a column every example starts with alike, under per-step
-                # statistics, maps far out) is shown to the denoiser at the range's edge; row 0 is set exactly below
-                first = np.clip(first, -self.config.clip_sample, self.config.clip_sample)
+                # statistics, maps far out) is shown to the denoiser at the range's edge; the rows are set exactly below
+                values = trained.row_stats.normalize(known[0])  # statistics per column, or per row and column
+                if self.config.clip_sample is not None:
+                    values = np.clip(values, -self.config.clip_sample, self.config.clip_sample)
+                shown = (torch.as_tensor(values, dtype=torch.float32, device=self.device), torch.as_tensor(known[1], device=self.device))
             x0 = self._schedule.ddim_sample(lambda x, t: net(x, t, cond), noise.to(self.device), self.config.ddim_steps,
-                                            self.config.clip_sample,
-                                            None if first is None else torch.as_tensor(first, dtype=torch.float32, device=self.device))
+                                            self.config.clip_sample, shown)
         rows = trained.row_stats.denormalize(x0.double().cpu().numpy())
-        if first is not None:
-            rows[:, 0] = query.start
+        if known is not None:
+            rows = np.where(known[1], known[0], rows)
         rows[..., 3:9] = rotation_to_6d(rotation_from_6d(rows[..., 3:9]))
         if self.target == "actions":
             rows[..., 9] = np.clip(rows[..., 9], 0.0, 1.0)

@@ -25,8 +25,8 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 
-from caster_core.skills import SkillExample
-from caster_dp3.augment import Augmenter, Item, held_entities, shared_from
+from caster_core.skills import SkillExample, rotation_from_6d, rotation_to_6d
+from caster_dp3.augment import STILL_TOLERANCE_M, Augmenter, Item, held_entities, shared_from
 from caster_dp3.config import DP3Config
 from caster_dp3.fps import resample_indices
 from caster_dp3.network import SkillNet, build_net
@@ -135,21 +135,32 @@ class TrainedSkill:
     weights: dict[str, torch.Tensor]
     fingerprint: str
     first_row_is_start: bool = False  # every example's first action row was its start row
+    start_moves: tuple[tuple[float, ...], ...] = ()  # per leading row every example moves alike from its start: shift (3,), turn (6D)
 
-    def first_row(self, start: NDArray[np.float64]) -> NDArray[np.float64] | None:
-        """The normalised first row a sample of this skill must have for the ``start`` row
-        ``(10,)``, or ``None`` where the skill's rows do not begin at the start."""
+    def known_rows(self, start: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.bool_]] | None:
+        """What a sample of this skill must hold for the ``start`` row ``(10,)``: rows ``(R, C)``
+        and the mask ``(R, C)`` of their known entries (row 0 in full; the pose of the next rows
+        every example moved alike from its start, that move applied to this start); ``None``
+        where the skill's rows do not begin at the start."""
         if self.target != "actions" or not self.first_row_is_start:
             return None
-        first = MinMax(self.row_stats.low.reshape(-1, self.columns)[0], self.row_stats.high.reshape(-1, self.columns)[0],
-                       self.row_stats.min_half_range)  # the row statistics are per column or per row and column
-        return first.normalize(np.asarray(start, dtype=np.float64))
+        start = np.asarray(start, dtype=np.float64)
+        rows = np.broadcast_to(start, (self.rows, self.columns)).copy()
+        mask = np.zeros((self.rows, self.columns), dtype=bool)
+        mask[0] = True
+        R_start = rotation_from_6d(start[3:9])
+        for i, move in enumerate(self.start_moves[1:], start=1):
+            rows[i, :3] = start[:3] + np.asarray(move[:3])
+            rows[i, 3:9] = rotation_to_6d(R_start @ rotation_from_6d(np.asarray(move[3:9])))
+            mask[i, :9] = True
+        return rows, mask
 
     def to_state(self) -> dict[str, Any]:
         return {
             "key": self.key, "entities": list(self.entities), "target": self.target, "rows": self.rows, "columns": self.columns,
             "point_stats": self.point_stats.to_state(), "start_stats": self.start_stats.to_state(), "row_stats": self.row_stats.to_state(), "moving": self.moving,
             "weights": self.weights, "fingerprint": self.fingerprint, "first_row_is_start": self.first_row_is_start,
+            "start_moves": [list(move) for move in self.start_moves],
         }
 
     @classmethod
@@ -160,6 +171,7 @@ class TrainedSkill:
             start_stats=MinMax.from_state(state["start_stats"]),
             row_stats=MinMax.from_state(state["row_stats"]), moving=bool(state["moving"]), weights=state["weights"],
             fingerprint=state["fingerprint"], first_row_is_start=bool(state.get("first_row_is_start", False)),
+            start_moves=tuple(tuple(float(v) for v in move) for move in state.get("start_moves", [])),
         )
 
     def build(self, config: DP3Config, device: str) -> SkillNet:
@@ -307,7 +319,24 @@ def train_skill(data: SkillData, config: DP3Config, model_fingerprint: str, seed
     weights = {name: value.detach().cpu().clone() for name, value in ema.state_dict().items()}
     first_row_is_start = data.target == "actions" and bool(np.allclose(data.actions[:, 0], data.starts, atol=1e-6))
     return TrainedSkill(data.key, data.entities, data.target, rows, columns, *stats, moving, weights, fingerprint,
-                        first_row_is_start)
+                        first_row_is_start, start_moves(data) if first_row_is_start else ())
+
+
+def start_moves(data: SkillData) -> tuple[tuple[float, ...], ...]:
+    """The leading action rows every example reaches by the same move from its start row
+    (shift within ``STILL_TOLERANCE_M``, turn within 1e-3 per 6D entry, both in ``A``): the arm
+    waiting while the gripper closes, then lifting straight up. Per such row the shift (3,)
+    and the turn ``R_start^T R`` (6D); row 0 (no move) included. Row 0 alone from a single
+    example (one example agrees with itself everywhere)."""
+    if len(data.starts) < 2:
+        return (tuple(float(v) for v in np.concatenate([np.zeros(3), rotation_to_6d(np.eye(3))])),)
+    R_start = rotation_from_6d(data.starts[:, None, 3:9])
+    shifts = data.actions[..., :3] - data.starts[:, None, :3]
+    turns = rotation_to_6d(np.swapaxes(R_start, -1, -2) @ rotation_from_6d(data.actions[..., 3:9]))  # (K, H, 6)
+    alike = (np.ptp(shifts, axis=0).max(axis=-1) <= STILL_TOLERANCE_M) & (np.ptp(turns, axis=0).max(axis=-1) <= 1e-3)
+    count = int(np.argmin(alike)) if not alike.all() else len(alike)
+    moves = np.concatenate([shifts[0, :count], turns[0, :count]], axis=-1)
+    return tuple(tuple(float(v) for v in row) for row in moves)
 
 
 def _moves_held(data: SkillData, config: DP3Config) -> bool:

@@ -181,7 +181,8 @@ def test_published_preset_and_overrides():
     again = DP3Config.model_validate(json.loads(published.model_dump_json()))
     assert again == published
     cpu = DP3Config()
-    assert (cpu.num_points, cpu.channels, cpu.prediction) == (512, (64, 128, 256), "epsilon")
+    assert (cpu.num_points, cpu.channels, cpu.prediction, cpu.iterations, cpu.action_normalization) == (512, (32, 64, 128), "sample", 1000, "step")
+    assert (published.prediction, published.action_normalization) == ("epsilon", "column")
     assert model_fingerprint(cpu) == model_fingerprint(DP3Config(device="cpu", num_threads=2, progress_every=7))
     assert model_fingerprint(cpu) != model_fingerprint(DP3Config(lr=2e-3))
     with pytest.raises(ValueError, match="groups 8 must divide"):
@@ -307,6 +308,32 @@ def test_step_normalization_returns_rows_every_example_shares(tmp_path):
     # within the statistics' least half-range (0.1 mm) of the shared last row, however briefly trained
     assert np.abs(out[:, -1, :9] - examples[0].actions[-1, :9]).max() <= 1e-4 + 1e-9
     np.testing.assert_allclose(out[:, 0], np.broadcast_to(query.start, (4, 10)), atol=1e-6)  # the start, from row 0's statistics
+
+
+def test_rows_every_example_moves_alike_from_its_start_are_kept(tmp_path):
+    _torch()
+    from caster_dp3.training import SkillData, start_moves
+
+    examples = []
+    for example in _carry_examples(horizon=10):  # each: wait two rows, lift 3 then 6 cm, then carry on
+        actions = example.actions.copy()
+        actions[2:, :] = example.actions[:-2]
+        actions[:2] = example.start
+        actions[2:4, :9] = example.start[:9]
+        actions[2:4, 2] += [0.03, 0.06]
+        actions[:, 9] = np.r_[0.5, np.ones(9)]
+        examples.append(dataclasses.replace(example, actions=actions, start=np.r_[example.start[:9], 0.5]))
+    moves = start_moves(SkillData.of(examples, "actions", 64, 0.02))
+    np.testing.assert_allclose(np.array(moves)[:, :3], [[0, 0, 0], [0, 0, 0], [0, 0, 0.03], [0, 0, 0.06]], atol=1e-12)
+    assert len(start_moves(SkillData.of(examples[:1], "actions", 64, 0.02))) == 1  # one example agrees with itself everywhere
+    sampler = DP3_SKILL_SAMPLER.create(TINY)
+    sampler.fit(examples, 0, tmp_path)
+    start = examples[0].start.copy()
+    start[:3] += [0.2, -0.1, 0.05]  # far outside where the examples start
+    out = sampler.sample(SkillQuery(examples[0].skill, examples[0].points, examples[0].point_entity, start), 3, 0)
+    np.testing.assert_allclose(out[:, :4, :3], np.broadcast_to(start[:3] + np.array(moves)[:, :3], (3, 4, 3)), atol=1e-9)
+    np.testing.assert_allclose(out[:, :4, 3:9], np.broadcast_to(start[3:9], (3, 4, 6)), atol=1e-9)
+    assert not np.allclose(out[:, 4, :3], start[:3] + [0.0, 0.0, 0.06], atol=1e-3)  # what follows is the model's
 
 
 def test_bad_input_is_named(tmp_path):
