@@ -43,6 +43,7 @@ class Kind(StrEnum):
     TEMPORAL_SEGMENTER = "temporal_segmenter"
     SKILL_SAMPLER = "skill_sampler"
     EFFECT_MODEL = "effect_model"
+    SKELETON_PROPOSER = "skeleton_proposer"
 
 
 ENTRY_POINT_GROUPS: dict[Kind, str] = {
@@ -62,6 +63,7 @@ ENTRY_POINT_GROUPS: dict[Kind, str] = {
     Kind.TEMPORAL_SEGMENTER: "caster.temporal_segmenters",
     Kind.SKILL_SAMPLER: "caster.skill_samplers",
     Kind.EFFECT_MODEL: "caster.effect_models",
+    Kind.SKELETON_PROPOSER: "caster.skeleton_proposers",
 }
 
 CONTRACT_VERSION = 1

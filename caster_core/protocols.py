@@ -20,6 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from caster_core.demos import Demonstration, Recording, SkillSegment
+from caster_core.planning import PlanningProblem, Skeleton
 from caster_core.skills import SkillExample, SkillQuery
 from caster_core.specs import SceneSpec, TaskSpec
 from caster_core.types import (
@@ -376,6 +377,19 @@ class EffectModel(Protocol):
         ...
 
 
+@runtime_checkable
+class SkeletonProposer(Protocol):
+    """Proposes skill skeletons for a goal (:mod:`caster_core.planning`)."""
+
+    def propose(self, problem: PlanningProblem, failed_prefixes: Sequence[Skeleton] = (), limit: int = 8) -> tuple[Skeleton, ...]:
+        """Up to ``limit`` (>= 1) skeletons for ``problem``, best first: each a tuple of the
+        problem's skill calls that contains, for every goal atom ``verb(X, T)``, a call on
+        ``(X, T)`` (any anchor but ``X`` for ``T = ?``); none starting with any of
+        ``failed_prefixes`` (what a planner could not instantiate), none twice. The same
+        arguments give the same skeletons."""
+        ...
+
+
 PROTOCOLS: dict[str, type[Any]] = {
     "video_generator": VideoGenerator,
     "validator": Validator,
@@ -393,5 +407,6 @@ PROTOCOLS: dict[str, type[Any]] = {
     "temporal_segmenter": TemporalSegmenter,
     "skill_sampler": SkillSampler,
     "effect_model": EffectModel,
+    "skeleton_proposer": SkeletonProposer,
 }
 """Protocol per plugin kind."""

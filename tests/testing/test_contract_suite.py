@@ -25,6 +25,7 @@ from caster_core.testing.fakes.perception import (
     FAKE_SEGMENTER,
     FAKE_TRACKER,
 )
+from caster_core.testing.fakes.planning import FAKE_SKELETON_PROPOSER
 from caster_core.testing.fakes.simulator import FAKE_SIMULATOR
 from caster_core.testing.fakes.tasks import (
     FAKE_RELATION_PROPOSER,
@@ -45,6 +46,7 @@ HONEST: tuple[PluginSpec, ...] = (
     FAKE_TASK_SUITE,
     FAKE_RELATION_PROPOSER,
     FAKE_TWIN_BUILDER,
+    FAKE_SKELETON_PROPOSER,
 )
 
 

@@ -11,6 +11,7 @@ from caster_core.testing.contracts import (  # noqa: F401
     relation_proposer,
     segmenter,
     simulator,
+    skeleton_proposer,
     skill_sampler,
     task_suite,
     temporal_segmenter,

@@ -14,6 +14,7 @@ def fake_specs() -> list[PluginSpec]:
     from caster_core.testing.fakes import (
         features,
         perception,
+        planning,
         simulator,
         skills,
         tasks,
@@ -36,4 +37,5 @@ def fake_specs() -> list[PluginSpec]:
         tasks.FAKE_RELATION_PROPOSER,
         tasks.FAKE_TWIN_BUILDER,
         temporal.FAKE_TEMPORAL_SEGMENTER,
+        planning.FAKE_SKELETON_PROPOSER,
     ]

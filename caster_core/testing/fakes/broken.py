@@ -15,6 +15,7 @@ from numpy.typing import NDArray
 from caster_core.demos import Demonstration, SkillSegment
 from caster_core.plugin import PluginSpec
 from caster_core.specs import SceneSpec, TaskSpec
+from caster_core.testing.fakes.broken_planning import BROKEN_PLANNING_SPECS, PLANNING_INTENDED_FAILURES
 from caster_core.testing.fakes.broken_skills import BROKEN_SKILL_SPECS, SKILL_INTENDED_FAILURES
 from caster_core.testing.fakes.features import (
     FAKE_FEATURE_EXTRACTOR,
@@ -372,6 +373,7 @@ INTENDED_FAILURES: dict[str, str] = {
     BROKEN_TABLE_RELATION_PROPOSER.name: "relation_proposer.relations_name_task_objects",
     BROKEN_CAMERA_FRAME_TWIN_BUILDER.name: "twin_builder.places_objects_where_seen",
     **SKILL_INTENDED_FAILURES,
+    **PLANNING_INTENDED_FAILURES,
     BROKEN_OVERLAPPING_TEMPORAL_SEGMENTER.name: "temporal_segmenter.segments_well_formed",
     BROKEN_NONDETERMINISTIC_TEMPORAL_SEGMENTER.name: "temporal_segmenter.deterministic",
     BROKEN_STRIDE_TEMPORAL_SEGMENTER.name: "temporal_segmenter.boundaries_near_truth",
@@ -383,5 +385,5 @@ INTENDED_FAILURES: dict[str, str] = {
 
 BROKEN_SPECS: tuple[PluginSpec, ...] = tuple(
     spec for spec in globals().copy().values() if isinstance(spec, PluginSpec) and spec.name in INTENDED_FAILURES
-) + BROKEN_SKILL_SPECS
+) + BROKEN_SKILL_SPECS + BROKEN_PLANNING_SPECS
 """Every broken fake's spec."""

@@ -1,0 +1,1 @@
+"""Planning with learned skills: skeleton proposers."""
