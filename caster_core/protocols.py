@@ -300,8 +300,10 @@ class Domain(Protocol):
         the success predicate of ``goal``."""
         ...
 
-    def demonstration_goal(self, seed: int) -> str:
-        """The goal the demonstration of seed ``seed`` shows (in the default variant)."""
+    def demonstration_goal(self, seed: int, variant: str | None = None) -> str:
+        """The goal the demonstration of seed ``seed`` shows in ``variant`` (None: the first,
+        the default); one of ``goals(seed, variant)``. Variants whose layouts hold other
+        objects (more of them for a long horizon) may demonstrate other goals."""
         ...
 
     def script(self, task: TaskSpec, goal: str) -> tuple[NDArray[np.float64], NDArray[np.float64], tuple[SkillSegment, ...]]:

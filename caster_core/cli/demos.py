@@ -1,12 +1,12 @@
 """``caster demos``: record scripted teleoperations of a Domain in a physics twin.
 
 ``caster demos record DOMAIN --seeds 0-19 --out DIR`` lays out each seed's scene with the
-domain, runs its scripted teleoperator for the seed's demonstration goal in the simulator
-(capability ``record``: friction grasps, nothing welded), checks the goal's success predicate
-on the rollout and writes one demonstration folder per seed (``DIR/seed_XXXX``, format in
-:mod:`caster_core.demos`). A demonstration whose goal fails in the twin is not written; the
-command then exits 1 after the others. Folders that are already whole are kept (``--overwrite``
-records them again). The last line printed is one JSON object.
+domain, runs its scripted teleoperator for the seed's demonstration goal in that variant in
+the simulator (capability ``record``: friction grasps, nothing welded), checks the goal's
+success predicate on the rollout and writes one demonstration folder per seed
+(``DIR/seed_XXXX``, format in :mod:`caster_core.demos`). A demonstration whose goal fails in
+the twin is not written; the command then exits 1 after the others. Folders that are already
+whole are kept (``--overwrite`` records them again). The last line printed is one JSON object.
 """
 
 from __future__ import annotations
@@ -61,7 +61,7 @@ def record(
         if (folder / DEMO_FILE).is_file() and not overwrite:
             kept.append(seed)
             continue
-        wanted = goal or the_domain.demonstration_goal(seed)
+        wanted = goal or the_domain.demonstration_goal(seed, variant)
         task = the_domain.task(seed, variant, wanted)
         names = [c.name for c in task.scene.cameras] if cameras is None else [c.strip() for c in cameras.split(",") if c.strip()]
         unknown = sorted(set(names) - {c.name for c in task.scene.cameras})

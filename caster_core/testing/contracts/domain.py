@@ -33,16 +33,21 @@ def layouts_reproducible_and_varied(ctx: CheckContext) -> None:
 @contract(Kind.DOMAIN)
 def goals_are_tasks(ctx: CheckContext) -> None:
     """Every variant's layout 0 has goals; each gives a task with a success predicate, and the
-    demonstration goal of a seed is one of its layout's goals."""
+    demonstration goal of a seed in a variant is one of that layout's goals (without a variant:
+    the first variant's)."""
     domain, _, _ = _first(ctx)
-    for variant in domain.variants():
+    variants = domain.variants()
+    for variant in variants:
         goals = domain.goals(0, variant)
         require(len(goals) > 0, f"variant '{variant}': layout 0 has no goals")
         for goal in goals:
             require(domain.task(0, variant, goal).success is not None, f"variant '{variant}': goal {goal} has no success predicate")
     for seed in range(3):
-        require(domain.demonstration_goal(seed) in domain.goals(seed, domain.variants()[0]),
-                f"the demonstration goal of seed {seed} is not among its layout's goals")
+        require(domain.demonstration_goal(seed) == domain.demonstration_goal(seed, variants[0]),
+                f"seed {seed}: demonstration_goal(seed) is not demonstration_goal(seed, '{variants[0]}')")
+        for variant in variants:
+            require(domain.demonstration_goal(seed, variant) in domain.goals(seed, variant),
+                    f"variant '{variant}': the demonstration goal of seed {seed} is not among its layout's goals")
 
 
 @contract(Kind.DOMAIN)

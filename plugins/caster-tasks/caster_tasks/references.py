@@ -52,12 +52,14 @@ GRIPPER_RAMP_S = 0.25
 @dataclass
 class Segment:
     """A move to ``position`` (m, W) and ``rotvec`` (rad, a world-frame turn of the home TCP
-    orientation) taking ``duration_s``."""
+    orientation) taking ``duration_s``. With ``joint_seed`` ``(J,)`` (rad) the move is made in
+    joint space (see :meth:`Script.joint_move`)."""
 
     name: str
     position: F
     rotvec: F
     duration_s: float
+    joint_seed: F | None = None
 
 
 @dataclass
@@ -84,6 +86,18 @@ class Script:
         _, last_rot = self._last()
         rot = last_rot if rotvec is None else np.asarray(rotvec, float)
         self.segments.append(Segment(name, np.asarray(position, float), rot, float(duration_s)))
+        return self
+
+    def joint_move(self, name: str, position: F | list[float] | tuple[float, ...], duration_s: float, rotvec: F,
+                   joint_seed: F | list[float] | tuple[float, ...]) -> Script:
+        """Go to ``position`` and ``rotvec`` in joint space: :func:`script_trajectory` solves
+        the IK of this waypoint from ``joint_seed`` ``(J,)`` (rad) instead of from the path
+        before it, moves the joints there on the cosine profile, and warm-starts the rest of
+        the path from that solution. The way to change IK branch (a wrist that must turn over
+        between a top grasp and a level one) in free space; the TCP path during the move is
+        whatever the joints give, so the space around it must be clear."""
+        self.segments.append(Segment(name, np.asarray(position, float), np.asarray(rotvec, float), float(duration_s),
+                                     np.asarray(joint_seed, float)))
         return self
 
     def wait(self, name: str, duration_s: float) -> Script:
@@ -290,7 +304,7 @@ def _stroke_in_world(sc: Scene) -> F:
     return transform_points(matrix_to_pose(sc.poses[trace.surface]), points_S)
 
 
-class _SlerpScript(Script):
+class SlerpScript(Script):
     """A :class:`Script` whose orientation follows the shortest turn between waypoints (slerp),
     with the same cosine speed profile. The pour's side grasp is not a turn about one axis of
     the home orientation, which is all that the linear rotation-vector interpolation of
@@ -366,7 +380,7 @@ def _pour(sc: Scene, start: F, vessel: str, into: str, tilt_rad: float = 2.1, gr
     lip[2] = target[2] + float(container_cavity(sc.task.scene.object(into)).rim_z) + lip_above_m
     pour_at = lip - tilt @ tcp_to_lip
     above = pour_at + [0.0, 0.0, 0.03]
-    script = _SlerpScript(start)
+    script = SlerpScript(start)
     script.move("approach", grasp - 0.09 * d + [0.0, 0.0, 0.03], approach_s, rotvec=grasp_rot)
     script.move("reach", grasp, 0.6).close(0.5)
     script.move("lift", [grasp[0], grasp[1], max(above[2], grasp[2] + 0.08)], lift_s)
@@ -414,8 +428,10 @@ def home_tcp(task: TaskSpec, kinematics: RobotKinematics) -> F:
 
 def script_trajectory(task: TaskSpec, script: Script, kinematics: RobotKinematics) -> tuple[F, F]:
     """Joint targets ``(T, J)`` and gripper targets ``(T,)`` of ``script`` on ``task``'s clock
-    (IK warm-started along the path from home); raises :class:`CasterError` when the script
-    outlasts ``horizon_s`` or a waypoint has no IK solution."""
+    (IK warm-started along the path from home; a :meth:`Script.joint_move` interpolates the
+    joints to the IK solution from its seed and warm-starts the rest from there); raises
+    :class:`CasterError` when the script outlasts ``horizon_s`` or a waypoint has no IK
+    solution."""
     if script.duration_s > task.horizon_s + 1e-9:
         raise CasterError(f"task '{task.name}': its script takes {script.duration_s:.2f} s, longer than horizon_s = {task.horizon_s} s")
     fps, num_frames = task.clock.fps, task.clock.num_frames
@@ -425,9 +441,31 @@ def script_trajectory(task: TaskSpec, script: Script, kinematics: RobotKinematic
     quats = quat_multiply(quat_from_rotvec(rotvecs), np.broadcast_to(q_home_WT, (num_frames, 4)))
     X_WT = np.concatenate([positions, quats], axis=1)
     X_BT = compose_poses(invert_pose(X_WB), X_WT)
-    result = kinematics.solve_ik(X_BT, kinematics.home, restarts=4)
-    if not result.success.all():
-        bad = np.flatnonzero(~result.success)
+    times = np.arange(num_frames) / fps
+    q = np.zeros((num_frames, kinematics.num_joints))
+    success = np.ones(num_frames, bool)
+    first, q_start, t0 = 0, kinematics.home, 0.0
+    for seg in script.segments:
+        t1 = t0 + seg.duration_s
+        if seg.joint_seed is not None:
+            f0 = min(int(np.searchsorted(times, t0, side="right")) - 1, num_frames - 1)  # the last frame at or before t0
+            f1 = min(int(np.searchsorted(times, t1, side="left")), num_frames - 1)  # the first frame at or after t1
+            if f0 >= first:
+                done = kinematics.solve_ik(X_BT[first:f0 + 1], q_start, restarts=4)
+                q[first:f0 + 1], success[first:f0 + 1] = done.q, done.success
+            end = kinematics.solve_ik(X_BT[f1], seg.joint_seed, restarts=4)
+            s = np.clip((times[f0:f1 + 1] - t0) / max(seg.duration_s, 1e-9), 0.0, 1.0)
+            s = 0.5 * (1.0 - np.cos(np.pi * s))
+            q[f0:f1 + 1] = q[f0] + (end.q[0] - q[f0]) * s[:, None]
+            success[f0:f1 + 1] = True
+            success[f1] = bool(end.success[0])
+            first, q_start = f1 + 1, end.q[0]
+        t0 = t1
+    if first < num_frames:
+        rest = kinematics.solve_ik(X_BT[first:], q_start, restarts=4)
+        q[first:], success[first:] = rest.q, rest.success
+    if not success.all():
+        bad = np.flatnonzero(~success)
         raise CasterError(f"task '{task.name}': no IK solution for the script at frames {bad[:5].tolist()}"
                           f"{' ...' if len(bad) > 5 else ''}", "the scripted waypoints leave the Panda's reach")
-    return result.q, gripper
+    return q, gripper

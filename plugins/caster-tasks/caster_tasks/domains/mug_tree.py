@@ -211,9 +211,10 @@ class MugTreeDomain:
         mugs = [o.name for o in scene.objects if o.name.startswith("mug")]
         return tuple(str(Goal(m, p)) for m in mugs for p in PEGS)
 
-    def demonstration_goal(self, seed: int) -> str:
+    def demonstration_goal(self, seed: int, variant: str | None = None) -> str:
         """Seeds cycle over the pegs (seed mod 4), the short mug on a low peg and the tall mug
-        on a high one: 20 seeds give 5 demonstrations per peg."""
+        on a high one: 20 seeds give 5 demonstrations per peg (the same in every variant: each
+        has both mugs)."""
         peg = sorted(PEGS)[int(seed) % len(PEGS)]
         return str(Goal("mug_short" if "low" in peg else "mug_tall", peg))
 
