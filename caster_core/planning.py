@@ -94,9 +94,8 @@ class GoalAtom:
 def parse_goal(text: str) -> tuple[GoalAtom, ...]:
     """The atoms of ``verb(OBJECT, TARGET) & ...`` in the order written; an object may appear
     in one atom only."""
-    parts = [p for p in text.split("&")]
     atoms = []
-    for part in parts:
+    for part in text.split("&"):
         match = _ATOM.fullmatch(part)
         if not match:
             raise BadInputError(f"goal {text!r}: {part.strip()!r} is not VERB(OBJECT, TARGET)",

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import itertools
 import time
 
 import pytest
@@ -89,4 +88,4 @@ def test_goal_words_are_checked():
     with pytest.raises(BadInputError, match="NAME"):
         SkillCall.parse("pick(mug)")
     assert [str(a) for a in parse_goal("hang(a, ?) & fetch(b, tray)")] == ["hang(a, ?)", "fetch(b, tray)"]
-    assert list(itertools.islice(iter(parse_goal("hang(a, b)")), 1))[0].target == "b"
+    assert parse_goal("hang(a, b)")[0].target == "b" and parse_goal("hang(a, ?)")[0].target is None

@@ -108,10 +108,10 @@ def test_layouts_are_reproducible_and_goals_checked():
     assert domain.demonstration_goal(2, "lh") in domain.goals(2, "lh")
     assert domain.demonstration_goal(0, "lh") == "fetch(block, tray) & fetch(can, tray)"
     assert Goal.parse(" fetch(can,tray)&fetch( block , tray ) ") == Goal((Fetch("can", "tray"), Fetch("block", "tray")))
-    for goal, message in [("put the block away", "is not fetch"), ("fetch(block, tray) &", "'' is not fetch"),
+    for goal, message in [("put the block away", "is not VERB"), ("fetch(block, tray) &", "'' is not VERB"),
                           ("hang(block, tray)", "is not fetch"), ("fetch(block, ?)", "is not fetch"),
                           ("fetch(can, tray)", "no thing 'can'"), ("fetch(block, cabinet)", "'cabinet' is not a target"),
-                          ("fetch(block, tray) & fetch(block, tray)", "more than once")]:
+                          ("fetch(block, tray) & fetch(block, tray)", "more than one atom")]:
         with pytest.raises(BadInputError, match=message):
             domain.task(0, "sc", goal)
     with pytest.raises(BadInputError, match="no variant 'hard'"):

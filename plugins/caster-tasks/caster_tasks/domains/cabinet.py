@@ -44,7 +44,6 @@ Nothing welds: friction grasps hold the handle and the things.
 from __future__ import annotations
 
 import math
-import re
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -54,6 +53,7 @@ from caster_core.demos import SkillSegment
 from caster_core.errors import BadInputError
 from caster_core.geometry import matrix_to_quat, pose_to_matrix, quat_from_rotvec, quat_multiply, rotvec_from_quat
 from caster_core.kinematics import RobotKinematics
+from caster_core.planning import parse_goal
 from caster_core.scene import (
     BasketShape,
     BoxShape,
@@ -165,18 +165,15 @@ class Goal:
 
     @classmethod
     def parse(cls, text: str) -> Goal:
-        fetches = []
-        for part in text.split("&"):
-            match = re.fullmatch(r"\s*fetch\(\s*([A-Za-z_][A-Za-z0-9_]*)\s*,\s*([A-Za-z_][A-Za-z0-9_]*)\s*\)\s*", part)
-            if not match:
-                raise BadInputError(f"cabinet: goal {text!r}: {part.strip()!r} is not fetch(THING, TARGET)",
-                                    "e.g. fetch(block, tray), or several joined by &: fetch(block, tray) & fetch(can, tray)")
-            fetches.append(Fetch(match.group(1), match.group(2)))
-        things = [f.thing for f in fetches]
-        repeated = sorted({t for t in things if things.count(t) > 1})
-        if repeated:
-            raise BadInputError(f"cabinet: goal {text!r} fetches {repeated[0]} more than once", "name each thing once")
-        return cls(tuple(fetches))
+        hint = "e.g. fetch(block, tray), or several joined by &: fetch(block, tray) & fetch(can, tray)"
+        try:
+            atoms = parse_goal(text)
+        except BadInputError as exc:
+            raise BadInputError(f"cabinet: {exc}", hint) from None
+        for atom in atoms:
+            if atom.verb != "fetch" or atom.target is None:
+                raise BadInputError(f"cabinet: goal {text!r}: {str(atom)!r} is not fetch(THING, TARGET)", hint)
+        return cls(tuple(Fetch(a.object, a.target) for a in atoms if a.target is not None))
 
 
 @dataclass(frozen=True)
