@@ -131,3 +131,10 @@ def test_demos_record_shows_the_variants_own_demonstration_goal(tmp_path, capsys
     assert demo.goal == "fetch(block, tray) & fetch(can, tray)"
     assert [s.key for s in truth.segments] == ["open[door,cabinet]", "pick[block]", "place[block,tray]", "pick[can]", "place[can,tray]"]
     assert demo.cameras[0].rgb.shape[1:] == (240, 320, 3)
+    # the contact segmenter finds the same skills on their entities: the handle's grasp opens the door
+    from caster_core.plugin import Kind
+    from caster_core.registry import Registry
+
+    found = Registry.discover().create(Kind.TEMPORAL_SEGMENTER, "contact").segment(demo, demo.task.object_descriptions())
+    assert [s.key for s in found] == [s.key for s in truth.segments]
+    assert max(abs(a.end - b.end) for a, b in zip(found, truth.segments)) <= 1.5 * demo.fps

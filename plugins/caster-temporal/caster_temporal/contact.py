@@ -15,6 +15,11 @@
    go (``X_WO = X_WT(release) X_WT(grasp)^-1 X_WO(grasp)``, at the last frame the fingers were
    still at the held width). ``place`` entities are ``(held, target)``, anchored at the target;
    ``pick`` entities ``(held,)``.
+4. A grasp of a hinged part (a handle on a door; :class:`SceneObjects.articulation`) is one
+   skill from the start (or the previous release) to its release: ``open[part,parent]`` when
+   the TCP's turn about the hinge takes the angle away from 0 (the pose the scene models),
+   ``close[part,parent]`` when it brings it back; the part and what hangs on it stand at the new
+   angle from then on.
 """
 
 from __future__ import annotations
@@ -48,7 +53,7 @@ class ContactSegmenter:
         start = 0
         for k, action in enumerate(actions):
             last = k == len(actions) - 1
-            tcp_grasp = demo.ee_poses[action.grasp]
+            tcp_grasp = demo.ee_poses[action.closing]  # where the fingers began to close: the object has not moved yet
             found = scene.nearest_to_point(tcp_grasp[:3], scene.movable())
             if found is None or found[1] > self.config.max_grasp_distance_m:
                 nearest = "no given movable object" if found is None else f"the nearest, '{found[0]}', is {found[1]:.3f} m away"
@@ -56,6 +61,20 @@ class ContactSegmenter:
                 start = action.release if action.release is not None else T
                 continue
             held = found[0]
+            joint = scene.articulation(held)
+            if joint is not None:  # a handle: the skill turns the joint it hangs on, from the start to the release
+                part, parent = joint
+                before = scene.angles[part]
+                leaving = action.leaving if action.leaving is not None else T - 1
+                scene.set_angle(part, before + scene.turn(part, tcp_grasp, demo.ee_poses[leaving]))
+                name = "open" if abs(scene.angles[part]) > abs(before) else "close"
+                end = T if last or action.release is None else action.release
+                if start < end:
+                    segments.append(SkillSegment(name, start, end, (part, parent), parent))
+                if action.release is None:
+                    break
+                start = action.release
+                continue
             if start < action.grasp:
                 segments.append(SkillSegment("pick", start, action.grasp, (held,), held))
             if action.release is None or action.leaving is None:

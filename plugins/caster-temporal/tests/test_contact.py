@@ -111,3 +111,33 @@ def test_moving_average_keeps_constants_and_length() -> None:
     assert np.allclose(moving_average(np.full(7, 2.0), 5), 2.0)
     assert moving_average(np.arange(3.0), 9).shape == (3,)
     assert np.array_equal(moving_average(np.arange(4.0), 1), np.arange(4.0))
+
+
+def test_a_handle_turns_the_hinge_it_hangs_on() -> None:
+    from caster_core.geometry import matrix_to_pose, pose_to_matrix, quat_from_rotvec, quat_to_matrix
+    from caster_core.scene import HingeSpec, ObjectSpec, SceneSpec, TableSpec
+    from caster_temporal.entities import SceneObjects
+
+    def box(name: str, pose: tuple[float, ...], **more: object) -> ObjectSpec:
+        return ObjectSpec(name=name, shape={"type": "box", "size": (0.1, 0.1, 0.1)}, pose=pose, **more)
+
+    door_hinge = HingeSpec(parent="cabinet", axis=(0.0, 0.0, 1.0), anchor=(-0.05, 0.05, 0.0), range_rad=(0.0, 1.7))
+    handle_play = HingeSpec(parent="door", axis=(1.0, 0.0, 0.0), anchor=(0.0, 0.0, 0.0), range_rad=(-0.005, 0.005))
+    scene = SceneSpec(table=TableSpec(size=(1.0, 1.0), center=(0.5, 0.0)), objects=(
+        box("cabinet", (0.6, 0.0, 0.05, 1, 0, 0, 0), fixed=True),
+        box("door", (0.5, 0.0, 0.05, 1, 0, 0, 0), attached=door_hinge),
+        box("handle", (0.45, -0.03, 0.05, 1, 0, 0, 0), attached=handle_play),
+        box("cube", (0.3, 0.2, 0.05, 1, 0, 0, 0)),
+    ))
+    objects = SceneObjects(scene, ["cabinet", "door", "handle", "cube"])
+    assert objects.articulation("handle") == ("door", "cabinet") == objects.articulation("door")
+    assert objects.articulation("cube") is None and objects.articulation("cabinet") is None
+    grasp = np.array([0.44, -0.03, 0.05, 1.0, 0.0, 0.0, 0.0])
+    turned = pose_to_matrix(grasp)
+    turned[:3, :3] = quat_to_matrix(quat_from_rotvec([0.0, 0.0, 0.6])) @ turned[:3, :3]
+    assert objects.turn("door", grasp, matrix_to_pose(turned)) == pytest.approx(0.6)
+    handle_before = objects.poses["handle"].copy()
+    objects.set_angle("door", 2.5)  # past the range: held at its end
+    assert objects.angles["door"] == 1.7
+    assert not np.allclose(objects.poses["handle"], handle_before)  # the handle went with its door
+    assert np.allclose(objects.poses["cube"][:3, 3], [0.3, 0.2, 0.05])
