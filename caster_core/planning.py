@@ -22,7 +22,7 @@ from types import MappingProxyType
 
 from caster_core.errors import BadInputError
 
-__all__ = ["GoalAtom", "PlanningProblem", "Skeleton", "SkillCall", "format_skeleton", "parse_goal", "starts_with"]
+__all__ = ["GoalAtom", "PlanningProblem", "Skeleton", "SkillCall", "achieves", "format_skeleton", "goal_chains", "parse_goal", "starts_with"]
 
 ANY = "?"
 """A goal atom's target left to the planner."""
@@ -138,3 +138,22 @@ class PlanningProblem:
     def of(cls, goal: str, skill_keys: Iterable[str], entities: Mapping[str, str] | None = None) -> PlanningProblem:
         """From skill keys (``skills.json``'s ``skills``) instead of calls."""
         return cls(goal, tuple(SkillCall.parse(k) for k in skill_keys), entities or {})
+
+
+def achieves(call: SkillCall, atom: GoalAtom) -> bool:
+    """Whether ``call`` achieves ``atom``: it acts on ``(object, target)``, or on ``object`` and
+    any other anchor when the target is open."""
+    return (len(call.entities) == 2 and call.entities[0] == atom.object
+            and (call.anchor == atom.target if atom.target is not None else call.anchor != atom.object))
+
+
+def goal_chains(problem: PlanningProblem) -> tuple[tuple[Skeleton, ...], tuple[SkillCall, ...]]:
+    """Per goal atom the chains that achieve it, in the library's order (the calls on the
+    object alone, a pick, then one call that :func:`achieves` the atom), and the extras: the
+    calls that touch no goal object (opening a door)."""
+    goal_objects = {a.object for a in problem.atoms}
+    chains = []
+    for atom in problem.atoms:
+        lead = tuple(c for c in problem.skills if c.entities == (atom.object,))
+        chains.append(tuple(lead + (c,) for c in problem.skills if achieves(c, atom)))
+    return tuple(chains), tuple(c for c in problem.skills if not goal_objects & set(c.entities))

@@ -5,7 +5,7 @@ hang(mug_b, ?)``."""
 
 from __future__ import annotations
 
-from caster_core.planning import PlanningProblem, Skeleton, SkillCall, format_skeleton, starts_with
+from caster_core.planning import PlanningProblem, Skeleton, SkillCall, achieves, format_skeleton, starts_with
 from caster_core.plugin import Kind
 from caster_core.testing.contracts.base import CheckContext, contract, expect_clear_error, require
 
@@ -21,11 +21,6 @@ def problem(goal: str = GOAL) -> PlanningProblem:
     return PlanningProblem.of(goal, SKILL_KEYS, ENTITIES)
 
 
-def _finishes(skeleton: Skeleton, thing: str, target: str | None) -> bool:
-    return any(len(c.entities) == 2 and c.entities[0] == thing and (c.anchor == target if target else c.anchor != thing)
-               for c in skeleton)
-
-
 def _well_formed(what: str, out: object, case: PlanningProblem, limit: int) -> tuple[Skeleton, ...]:
     require(isinstance(out, tuple), f"{what}: propose returned a {type(out).__name__}, not a tuple")
     assert isinstance(out, tuple)
@@ -37,7 +32,7 @@ def _well_formed(what: str, out: object, case: PlanningProblem, limit: int) -> t
         strange = [c.key for c in skeleton if c not in offered]
         require(not strange, f"{what}: skeleton {k} ({format_skeleton(skeleton)}) calls {strange}, which the library does not offer")
         for atom in case.atoms:
-            require(_finishes(skeleton, atom.object, atom.target),
+            require(any(achieves(c, atom) for c in skeleton),
                     f"{what}: skeleton {k} ({format_skeleton(skeleton)}) has no call that achieves {atom}")
     names = [format_skeleton(s) for s in out]
     require(len(set(names)) == len(names), f"{what}: a skeleton comes twice: {names}")

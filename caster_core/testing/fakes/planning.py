@@ -6,21 +6,10 @@ import itertools
 from collections.abc import Sequence
 
 from caster_core.errors import BadInputError
-from caster_core.planning import PlanningProblem, Skeleton, starts_with
+from caster_core.planning import PlanningProblem, Skeleton, goal_chains, starts_with
 from caster_core.plugin import Kind, PluginSpec
 
-__all__ = ["FAKE_SKELETON_PROPOSER", "FakeSkeletonProposer", "goal_chains"]
-
-
-def goal_chains(problem: PlanningProblem) -> list[list[Skeleton]]:
-    """Per goal atom ``verb(X, T)``: the calls on ``X`` alone, then one call on ``(X, T)`` (any
-    anchor but ``X`` for ``T = ?``), one chain per such call."""
-    chains = []
-    for atom in problem.atoms:
-        lead = tuple(c for c in problem.skills if c.entities == (atom.object,))
-        chains.append([lead + (c,) for c in problem.skills if len(c.entities) == 2 and c.entities[0] == atom.object
-                       and (c.anchor == atom.target if atom.target else c.anchor != atom.object)])
-    return chains
+__all__ = ["FAKE_SKELETON_PROPOSER", "FakeSkeletonProposer"]
 
 
 class FakeSkeletonProposer:
@@ -36,7 +25,7 @@ class FakeSkeletonProposer:
         return tuple(self._listed(problem, failed_prefixes)[:limit])
 
     def _listed(self, problem: PlanningProblem, failed_prefixes: Sequence[Skeleton]) -> list[Skeleton]:
-        chains = goal_chains(problem)
+        chains, _ = goal_chains(problem)
         found: set[Skeleton] = set()
         for order in itertools.permutations(range(len(chains))):
             for choice in itertools.product(*(chains[i] for i in order)):

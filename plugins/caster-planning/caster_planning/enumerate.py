@@ -1,10 +1,10 @@
 """The ``enumerate`` SkeletonProposer: every skeleton the learned skills allow, in a stated
 order, without a model.
 
-For each goal atom ``verb(X, T)`` the library's calls give a chain: the calls on ``X`` alone
-(``pick[X]``; none is fine), then one call on ``(X, T)`` with ``T`` the atom's target, or any
-anchor other than ``X`` when the target is ``?``. Calls that touch no goal object are extras
-(``open[door,cabinet]``). A skeleton is the atoms' chains in some order, each chain unbroken,
+For each goal atom ``verb(X, T)`` the library's calls give chains
+(:func:`caster_core.planning.goal_chains`): the calls on ``X`` alone (``pick[X]``; none is
+fine), then one call on ``(X, T)``, or on ``X`` and any other anchor when the target is ``?``.
+Calls that touch no goal object are extras (``open[door,cabinet]``). A skeleton is the atoms' chains in some order, each chain unbroken,
 with up to ``max_extra_calls`` distinct extras, each placed before a chain.
 
 Order: fewer extras first; then, position by position, an extra before a chain, extras in
@@ -20,25 +20,10 @@ from __future__ import annotations
 from collections.abc import Iterator, Sequence
 
 from caster_core.errors import BadInputError
-from caster_core.planning import PlanningProblem, Skeleton, SkillCall, starts_with
+from caster_core.planning import PlanningProblem, Skeleton, SkillCall, goal_chains, starts_with
 from caster_planning.specs import EnumerateConfig
 
-__all__ = ["EnumerateProposer", "chains_for"]
-
-
-def chains_for(problem: PlanningProblem) -> tuple[tuple[Skeleton, ...], tuple[SkillCall, ...]]:
-    """Per goal atom the chains that achieve it (in order), and the extras."""
-    atoms = problem.atoms
-    goal_objects = {a.object for a in atoms}
-    chains = []
-    for atom in atoms:
-        lead = tuple(c for c in problem.skills if c.entities == (atom.object,))
-        finish = [c for c in problem.skills
-                  if len(c.entities) == 2 and c.entities[0] == atom.object
-                  and (c.anchor == atom.target if atom.target is not None else c.anchor != atom.object)]
-        chains.append(tuple(lead + (c,) for c in finish))
-    extras = tuple(c for c in problem.skills if not goal_objects & set(c.entities))
-    return tuple(chains), extras
+__all__ = ["EnumerateProposer"]
 
 
 class EnumerateProposer:
@@ -61,7 +46,7 @@ class EnumerateProposer:
         return tuple(out)
 
     def _all(self, problem: PlanningProblem, failed: tuple[Skeleton, ...]) -> Iterator[Skeleton]:
-        chains, extras = chains_for(problem)
+        chains, extras = goal_chains(problem)
         if any(not options for options in chains):
             return
 
