@@ -26,7 +26,6 @@ success predicate.
 
 from __future__ import annotations
 
-import re
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -45,6 +44,7 @@ from caster_core.geometry import (
     rotvec_from_quat,
 )
 from caster_core.kinematics import RobotKinematics
+from caster_core.planning import SkillCall, parse_goal
 from caster_core.predicates import evaluate_rollout
 from caster_core.scene import initial_poses
 from caster_core.skill_data import fuse_points
@@ -54,17 +54,13 @@ from caster_core.specs import TaskSpec
 F = NDArray[np.float64]
 
 
-def skill_chain(goal: str) -> list[tuple[str, tuple[str, ...]]]:
-    """``verb(OBJECT, TARGET)`` -> ``[("pick", (OBJECT,)), ("place", (OBJECT, TARGET))]``."""
-    match = re.fullmatch(r"\s*\w+\(\s*(\w+)\s*,\s*(\w+)\s*\)\s*", goal)
-    if not match:
-        raise BadInputError(f"goal {goal!r} is not VERB(OBJECT, TARGET)", "e.g. hang(mug_short, peg_low_1)")
-    thing, target = match.groups()
-    return [("pick", (thing,)), ("place", (thing, target))]
-
-
-def key_of(name: str, entities: Sequence[str]) -> str:
-    return f"{name}[{','.join(entities)}]"
+def skill_chain(goal: str) -> tuple[SkillCall, ...]:
+    """``verb(OBJECT, TARGET)`` -> ``pick[OBJECT]``, ``place[OBJECT,TARGET]``."""
+    atoms = parse_goal(goal)
+    if len(atoms) != 1 or atoms[0].target is None:
+        raise BadInputError(f"goal {goal!r} is not one VERB(OBJECT, TARGET) with a target", "e.g. hang(mug_short, peg_low_1)")
+    atom = atoms[0]
+    return SkillCall("pick", (atom.object,)), SkillCall("place", (atom.object, atom.target))
 
 
 def cartesian_path(X_WT_from: F, X_WT: F, max_step_m: float = 0.01, max_step_rad: float = 0.05) -> tuple[F, F]:
@@ -155,8 +151,8 @@ def run_goal(task: TaskSpec, goal: str, twin: Any, segmenter: Any, sampler: Any,
     moved: dict[str, F] = {}  # entity -> W motion applied to its picture points so far
     pieces, taken, predicted = [], [], []
     skills = record["skills"]
-    for name, entities in skill_chain(goal):
-        key = key_of(name, entities)
+    for call in skill_chain(goal):
+        key, entities = call.key, call.entities
         if key not in skills:
             return {"success": False, "reason": f"no learned skill {key} (learned: {sorted(skills)})", "skills": taken}
         wanted = {e: descriptions.get(e, e) for e in entities}

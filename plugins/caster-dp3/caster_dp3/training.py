@@ -134,15 +134,19 @@ class TrainedSkill:
     moving: bool
     weights: dict[str, torch.Tensor]
     fingerprint: str
-    first_row_is_start: bool = False  # every example's first action row was its start row
     start_moves: tuple[tuple[float, ...], ...] = ()  # per leading row every example moves alike from its start: shift (3,), turn (6D)
+
+    @property
+    def first_row_is_start(self) -> bool:
+        """Whether every example's first action row was its start row."""
+        return bool(self.start_moves)
 
     def known_rows(self, start: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.bool_]] | None:
         """What a sample of this skill must hold for the ``start`` row ``(10,)``: rows ``(R, C)``
         and the mask ``(R, C)`` of their known entries (row 0 in full; the pose of the next rows
         every example moved alike from its start, that move applied to this start); ``None``
         where the skill's rows do not begin at the start."""
-        if self.target != "actions" or not self.first_row_is_start:
+        if not self.start_moves:
             return None
         start = np.asarray(start, dtype=np.float64)
         rows = np.broadcast_to(start, (self.rows, self.columns)).copy()
@@ -159,8 +163,7 @@ class TrainedSkill:
         return {
             "key": self.key, "entities": list(self.entities), "target": self.target, "rows": self.rows, "columns": self.columns,
             "point_stats": self.point_stats.to_state(), "start_stats": self.start_stats.to_state(), "row_stats": self.row_stats.to_state(), "moving": self.moving,
-            "weights": self.weights, "fingerprint": self.fingerprint, "first_row_is_start": self.first_row_is_start,
-            "start_moves": [list(move) for move in self.start_moves],
+            "weights": self.weights, "fingerprint": self.fingerprint, "start_moves": [list(move) for move in self.start_moves],
         }
 
     @classmethod
@@ -170,8 +173,10 @@ class TrainedSkill:
             columns=int(state["columns"]), point_stats=MinMax.from_state(state["point_stats"]),
             start_stats=MinMax.from_state(state["start_stats"]),
             row_stats=MinMax.from_state(state["row_stats"]), moving=bool(state["moving"]), weights=state["weights"],
-            fingerprint=state["fingerprint"], first_row_is_start=bool(state.get("first_row_is_start", False)),
-            start_moves=tuple(tuple(float(v) for v in move) for move in state.get("start_moves", [])),
+            fingerprint=state["fingerprint"],
+            # a file from before start_moves: row 0 alone, where its examples began at their start
+            start_moves=tuple(tuple(float(v) for v in move) for move in state.get("start_moves", [])) or (
+                (NO_MOVE,) if state.get("first_row_is_start") else ()),
         )
 
     def build(self, config: DP3Config, device: str) -> SkillNet:
@@ -317,19 +322,24 @@ def train_skill(data: SkillData, config: DP3Config, model_fingerprint: str, seed
             progress({"skill": data.key, "iteration": step, "iterations": config.iterations, "loss": last_loss,
                       "elapsed_s": time.perf_counter() - began})
     weights = {name: value.detach().cpu().clone() for name, value in ema.state_dict().items()}
-    first_row_is_start = data.target == "actions" and bool(np.allclose(data.actions[:, 0], data.starts, atol=1e-6))
     return TrainedSkill(data.key, data.entities, data.target, rows, columns, *stats, moving, weights, fingerprint,
-                        first_row_is_start, start_moves(data) if first_row_is_start else ())
+                        start_moves(data) if data.target == "actions" else ())
+
+
+NO_MOVE = (0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0)
+"""A row's move from the start when it is the start: no shift, the identity turn (6D)."""
 
 
 def start_moves(data: SkillData) -> tuple[tuple[float, ...], ...]:
     """The leading action rows every example reaches by the same move from its start row
     (shift within ``STILL_TOLERANCE_M``, turn within 1e-3 per 6D entry, both in ``A``): the arm
     waiting while the gripper closes, then lifting straight up. Per such row the shift (3,)
-    and the turn ``R_start^T R`` (6D); row 0 (no move) included. Row 0 alone from a single
-    example (one example agrees with itself everywhere)."""
+    and the turn ``R_start^T R`` (6D); nothing unless every example's first row is its start
+    row, row 0 alone for a single example (one example agrees with itself everywhere)."""
+    if not np.allclose(data.actions[:, 0], data.starts, atol=1e-6):
+        return ()
     if len(data.starts) < 2:
-        return (tuple(float(v) for v in np.concatenate([np.zeros(3), rotation_to_6d(np.eye(3))])),)
+        return (NO_MOVE,)
     R_start = rotation_from_6d(data.starts[:, None, 3:9])
     shifts = data.actions[..., :3] - data.starts[:, None, :3]
     turns = rotation_to_6d(np.swapaxes(R_start, -1, -2) @ rotation_from_6d(data.actions[..., 3:9]))  # (K, H, 6)

@@ -22,16 +22,6 @@ from caster_tasks.specs import CABINET
 pytest.importorskip("mujoco")
 
 
-@pytest.fixture(scope="module")
-def twin():
-    from caster_core.plugin import Kind
-    from caster_core.registry import Registry
-
-    simulator = Registry.discover().create(Kind.SIMULATOR, "mujoco")
-    yield simulator
-    simulator.close()
-
-
 @parametrize_with_contracts(CABINET)
 def test_cabinet_contract(contract) -> None:
     contract()

@@ -15,16 +15,6 @@ from caster_tasks.domains.mug_tree import MugTreeDomain
 pytest.importorskip("mujoco")
 
 
-@pytest.fixture(scope="module")
-def twin():
-    from caster_core.plugin import Kind
-    from caster_core.registry import Registry
-
-    simulator = Registry.discover().create(Kind.SIMULATOR, "mujoco")
-    yield simulator
-    simulator.close()
-
-
 def _hang(twin, seed: int, goal: str):
     domain = MugTreeDomain()
     task = domain.task(seed, "sc", goal)

@@ -67,6 +67,7 @@ from caster_core.scene import (
     initial_poses,
 )
 from caster_core.specs import ClockSpec, ConstraintsSpec, EmptyConfig, TaskSpec
+from caster_tasks.domains import check_variant
 from caster_tasks.references import GRIPPER_RAMP_S, HOME_TCP_AXES, Script, Segment, SlerpScript, home_tcp, script_trajectory
 
 F = NDArray[np.float64]
@@ -209,13 +210,9 @@ class CabinetDomain:
 
     # --- layouts -----------------------------------------------------------------------------
 
-    def _check_variant(self, variant: str) -> None:
-        if variant not in VARIANTS:
-            raise BadInputError(f"cabinet: no variant '{variant}'", f"variants: {', '.join(VARIANTS)}")
-
     def layout(self, seed: int, variant: str = "sc") -> Layout:
         """The numbers of layout ``seed`` in ``variant`` (same arguments, same layout)."""
-        self._check_variant(variant)
+        check_variant(self.name, variant, VARIANTS)
         rng = np.random.default_rng([int(seed), VARIANTS.index(variant), 20261222])
         depth, width, _ = OUTER_M
         if variant == "gc":

@@ -49,6 +49,7 @@ from caster_core.scene import (
     TableSpec,
 )
 from caster_core.specs import ClockSpec, ConstraintsSpec, EmptyConfig, TaskSpec
+from caster_tasks.domains import check_variant
 from caster_tasks.references import GRIPPER_RAMP_S, Script, home_tcp, script_trajectory
 
 F = NDArray[np.float64]
@@ -156,13 +157,9 @@ class MugTreeDomain:
 
     # --- layouts -----------------------------------------------------------------------------
 
-    def _check_variant(self, variant: str) -> None:
-        if variant not in VARIANTS:
-            raise BadInputError(f"mug_tree: no variant '{variant}'", f"variants: {', '.join(VARIANTS)}")
-
     def scene(self, seed: int, variant: str = "sc") -> SceneSpec:
         """The layout of ``seed`` in ``variant`` (same arguments, same scene)."""
-        self._check_variant(variant)
+        check_variant(self.name, variant, VARIANTS)
         rng = np.random.default_rng([int(seed), VARIANTS.index(variant), 20261221])
         # A large top, so that the cameras see table and not the floor beyond it.
         table = TableSpec(size=(1.8, 1.8), center=(0.5, 0.0), height=0.0, friction=1.0)
