@@ -243,23 +243,29 @@ class RobotKinematics:
             raise BadInputError(f"{what} has NaN or infinite values", "pass finite joint positions in rad")
         return q
 
-    def _chain(self, q: F, jacobian: bool) -> tuple[F, F, F | None]:
-        """TCP position ``(N, 3)`` and rotation ``(N, 3, 3)`` in B and, if asked, the
-        LOCAL_WORLD_ALIGNED Jacobian ``(N, 6, J)`` for joint positions ``q`` ``(N, J)``."""
+    def _frames(self, q: F) -> tuple[F, F]:
+        """``X_B(joint j)`` ``(N, J, 4, 4)`` after each joint's rotation, for ``q`` ``(N, J)``
+        (a revolute joint keeps its origin and axis, so they are read from the same frame), and
+        the last joint's frame ``(N, 4, 4)`` as the chain computed it."""
         N, J = q.shape
         local = np.zeros((N, J, 4, 4))
         local[..., :3, :3] = self._axis_A + np.cos(q)[..., None, None] * self._axis_I_A + np.sin(q)[..., None, None] * self._axis_K
         local[..., 3, 3] = 1.0
         local = self._placements @ local
-        # frames[:, j] = X_B(joint j) after its rotation; a revolute joint keeps its origin and
-        # axis, so they are read from the same frame.
         frames = np.empty((N, J, 4, 4))
         current = local[:, 0]
         frames[:, 0] = current
         for j in range(1, J):
             current = current @ local[:, j]
             frames[:, j] = current
-        tcp = current @ self._tcp_placement
+        return frames, current
+
+    def _chain(self, q: F, jacobian: bool) -> tuple[F, F, F | None]:
+        """TCP position ``(N, 3)`` and rotation ``(N, 3, 3)`` in B and, if asked, the
+        LOCAL_WORLD_ALIGNED Jacobian ``(N, 6, J)`` for joint positions ``q`` ``(N, J)``."""
+        N, J = q.shape
+        frames, last = self._frames(q)
+        tcp = last @ self._tcp_placement
         p, R = tcp[:, :3, 3], tcp[:, :3, :3]
         if not jacobian:
             return p, R, None
@@ -273,6 +279,14 @@ class RobotKinematics:
         jac[:, 2] = axes[..., 0] * arm[..., 1] - axes[..., 1] * arm[..., 0]
         jac[:, 3:] = axes.transpose(0, 2, 1)
         return p, R, jac
+
+    def joint_frames(self, q: ArrayLike) -> F:
+        """``X_B(joint j)`` ``(..., J, 4, 4)``: each arm joint's frame (Pinocchio's joint
+        frame, after the joint's rotation; the frame its child link's geometry is placed in) in
+        the base frame, for joint positions ``q`` ``(..., J)`` rad."""
+        q = self._check_q(q)
+        J = self.num_joints
+        return self._frames(q.reshape(-1, J))[0].reshape(q.shape[:-1] + (J, 4, 4))
 
     def tcp_pose(self, q: ArrayLike) -> F:
         """``X_BT`` ``(..., 7)``, the TCP in the base frame, for joint positions ``q`` ``(..., J)`` rad."""

@@ -29,7 +29,7 @@ from caster_core.errors import BadInputError
 from caster_core.pipeline.rundir import atomic_path
 from caster_core.types import FeatureReference, OptHistory
 
-__all__ = ["PALETTE", "line_chart", "bar_chart", "reference_plot", "cost_plot", "save_png"]
+__all__ = ["PALETTE", "TREE_COLOURS", "bar_chart", "cost_plot", "line_chart", "reference_plot", "save_png", "search_tree_picture"]
 
 Image = NDArray[np.uint8]
 RGB = tuple[int, int, int]
@@ -574,6 +574,87 @@ def masks_picture(rgb: ArrayLike, masks: Mapping[str, ArrayLike], *, names: bool
                 cv2.putText(out, name, (int(cols.mean()) - 4 * len(name), int(rows.mean())), _FONT, 0.45, (255, 255, 255), 1,
                             cv2.LINE_AA)
     return out
+
+
+TREE_COLOURS: dict[str, RGB] = {
+    "expanded": (0, 114, 178), "goal": (0, 158, 115), "open": (170, 170, 170),
+    "kinematics": (230, 159, 0), "transit": (204, 121, 167), "collision": (213, 94, 0),
+}
+"""Node colour per search-node status (:class:`caster_core.skill_planning.SearchNode`)."""
+
+
+def search_tree_picture(nodes: Sequence[Any], solution: Sequence[int] = (), *, title: str = "search tree",
+                        size: tuple[int, int] | None = None) -> Image:
+    """A planner's search tree (:class:`caster_core.skill_planning.SearchNode` objects): the
+    root on top, one row per skill done, children under their parent; a node's colour is its
+    status (:data:`TREE_COLOURS`: rejected for kinematics, transit or a predicted collision,
+    expanded, never expanded, goal), the ``solution`` path thick with its calls written
+    beside it, and under each row the calls tried there."""
+    by_id = {n.id: n for n in nodes}
+    children: dict[int | None, list[int]] = {}
+    for n in nodes:
+        children.setdefault(n.parent, []).append(n.id)
+    depth = max((n.depth for n in nodes), default=0)
+    # leaves left to right in search order; a parent sits over the middle of its children
+    x: dict[int, float] = {}
+    leaves = 0
+
+    def place(i: int) -> None:
+        nonlocal leaves
+        kids = children.get(i, [])
+        if not kids:
+            x[i] = leaves
+            leaves += 1
+            return
+        for k in kids:
+            place(k)
+        x[i] = 0.5 * (x[kids[0]] + x[kids[-1]])
+
+    for root in children.get(None, []):
+        place(root)
+    W, H = size or (int(np.clip(120 + 16 * leaves, 640, 2400)), int(120 + 90 * max(depth, 1)))
+    img = np.full((H, W, 3), 255, np.uint8)
+    fonts = _fonts(W)
+    _put(img, title, W / 2, 18, fonts["title"], align="center")
+    left, right, top, bottom = 150, W - 20, 60, H - 50
+    step_x = (right - left) / max(leaves - 1, 1)
+    step_y = (bottom - top) / max(depth, 1)
+
+    def at(i: int) -> tuple[int, int]:
+        n = by_id[i]
+        return round(left + step_x * x[i] if leaves > 1 else (left + right) / 2), round(top + step_y * n.depth)
+
+    on_path = set(solution)
+    for n in nodes:
+        if n.parent is not None and n.parent in by_id:
+            thick = n.id in on_path and n.parent in on_path
+            cv2.line(img, at(n.parent), at(n.id), (0, 0, 0) if thick else _GRID if n.status == "open" else _AXIS, 3 if thick else 1, cv2.LINE_AA)
+    radius = int(np.clip(step_x * 0.35, 3, 7))
+    for n in nodes:
+        cx, cy = at(n.id)
+        colour = TREE_COLOURS.get(n.status, _INK)
+        if n.status in ("kinematics", "transit", "collision"):
+            r = radius
+            cv2.line(img, (cx - r, cy - r), (cx + r, cy + r), colour, 2, cv2.LINE_AA)
+            cv2.line(img, (cx - r, cy + r), (cx + r, cy - r), colour, 2, cv2.LINE_AA)
+        else:
+            cv2.circle(img, (cx, cy), radius + (2 if n.id in on_path else 0), colour, -1, cv2.LINE_AA)
+    for d in range(1, depth + 1):
+        calls = sorted({n.call for n in nodes if n.depth == d and n.call})
+        text = calls[0] if len(calls) == 1 else f"{len(calls)} calls: {', '.join(calls)}"
+        _put(img, _fit(text, fonts["tick"], left - 12), 8, top + step_y * d - 14, fonts["tick"])
+    for i in solution:
+        n = by_id.get(i)
+        if n is not None and n.call:
+            cx, cy = at(i)
+            _put(img, f"{n.call} #{n.sample}", cx + radius + 4, cy, fonts["tick"], colour=(0, 0, 0))
+    cx = 8
+    for status, colour in TREE_COLOURS.items():
+        cv2.circle(img, (cx + 6, H - 20), 6, colour, -1, cv2.LINE_AA)
+        label = {"kinematics": "rejected: kinematics", "transit": "rejected: transit", "collision": "rejected: effect collides"}.get(status, status)
+        _put(img, label, cx + 16, H - 20, fonts["tick"])
+        cx += 28 + _text_size(label, fonts["tick"])[0]
+    return img
 
 
 def save_png(path: str | Path, image: ArrayLike) -> Path:

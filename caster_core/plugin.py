@@ -44,6 +44,8 @@ class Kind(StrEnum):
     SKILL_SAMPLER = "skill_sampler"
     EFFECT_MODEL = "effect_model"
     SKELETON_PROPOSER = "skeleton_proposer"
+    TRANSIT_PLANNER = "transit_planner"
+    PLANNER = "planner"
 
 
 ENTRY_POINT_GROUPS: dict[Kind, str] = {
@@ -64,6 +66,8 @@ ENTRY_POINT_GROUPS: dict[Kind, str] = {
     Kind.SKILL_SAMPLER: "caster.skill_samplers",
     Kind.EFFECT_MODEL: "caster.effect_models",
     Kind.SKELETON_PROPOSER: "caster.skeleton_proposers",
+    Kind.TRANSIT_PLANNER: "caster.transit_planners",
+    Kind.PLANNER: "caster.planners",
 }
 
 CONTRACT_VERSION = 1

@@ -21,8 +21,10 @@ from numpy.typing import NDArray
 
 from caster_core.demos import Demonstration, Recording, SkillSegment
 from caster_core.planning import PlanningProblem, Skeleton
+from caster_core.skill_planning import Plan, SkillLibrary, SkillScene
 from caster_core.skills import SkillExample, SkillQuery
 from caster_core.specs import SceneSpec, TaskSpec
+from caster_core.transit import TransitPath, TransitRequest
 from caster_core.types import (
     Bounds,
     Evaluation,
@@ -392,6 +394,30 @@ class SkeletonProposer(Protocol):
         ...
 
 
+@runtime_checkable
+class TransitPlanner(Protocol):
+    """Plans collision-free arm moves between skills (:mod:`caster_core.transit`)."""
+
+    def plan(self, requests: Sequence[TransitRequest], seed: int) -> tuple[TransitPath | None, ...]:
+        """One answer per request, in order: a path whose every row and every joint-linear segment is free in the request's world (CollisionWorld.path_free), within the robot's joint limits, first row q_from, last q_to, times respecting the joint velocity limits; None where none was found. Same arguments, same answers."""
+        ...
+
+
+@runtime_checkable
+class Planner(Protocol):
+    """Plans a goal with learned skills (:mod:`caster_core.skill_planning`)."""
+
+    def plan(self, problem: PlanningProblem, scene: SkillScene, library: SkillLibrary, proposer: SkeletonProposer,
+             transit: TransitPlanner, seed: int) -> Plan:
+        """A :class:`~caster_core.skill_planning.Plan` for ``problem`` (its calls those of
+        ``library.grounding``) from ``scene``'s start, the skeletons asked of ``proposer``
+        (failed prefixes passed back), transits from ``transit``: every step one of the
+        problem's calls, together a skeleton the proposer gave, each step's joint path within
+        the limits; no steps where none was found, with the reason; the search tree with
+        the solution's node ids. The same arguments give the same plan."""
+        ...
+
+
 PROTOCOLS: dict[str, type[Any]] = {
     "video_generator": VideoGenerator,
     "validator": Validator,
@@ -410,5 +436,7 @@ PROTOCOLS: dict[str, type[Any]] = {
     "skill_sampler": SkillSampler,
     "effect_model": EffectModel,
     "skeleton_proposer": SkeletonProposer,
+    "transit_planner": TransitPlanner,
+    "planner": Planner,
 }
 """Protocol per plugin kind."""

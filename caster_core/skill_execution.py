@@ -117,18 +117,46 @@ def retimed(q_path: F, along: F, q_from: F, spacing_s: float, velocity_limits: F
     return np.cumsum(np.maximum(nominal, (steps / velocity_limits).max(axis=1)))
 
 
+START_AGREEMENT = (0.01, 0.05)
+"""How close (m, rad) every example's start TCP must lie to their mean for a skill to have a
+demonstrated start (``start_W`` of :func:`skill_table`)."""
+
+
 def skill_table(examples: Sequence[SkillExample]) -> dict[str, dict[str, Any]]:
-    """Per skill key what execution needs of its examples: their count, the entities and the
-    mean demonstrated duration (s); the ``skills`` entry of ``skills.json``."""
+    """Per skill key what execution needs of its examples: their count, the entities, the
+    mean demonstrated duration (s) and ``start_W``, the TCP pose ``(7,)`` in ``W`` every
+    example started from (within :data:`START_AGREEMENT` of their mean; ``None`` where the
+    starts differ, as a place starts wherever its pick ended); the ``skills`` entry of
+    ``skills.json``."""
     table: dict[str, dict[str, Any]] = {}
     durations: dict[str, list[float]] = {}
+    starts: dict[str, list[F]] = {}
     for example in examples:
         entry = table.setdefault(example.skill, {"examples": 0, "entities": list(example.entities)})
         entry["examples"] += 1
         durations.setdefault(example.skill, []).append(example.duration_s)
+        X_AT, _ = poses_from_actions(example.start[None])
+        starts.setdefault(example.skill, []).append(pose_to_matrix(example.X_WA) @ pose_to_matrix(X_AT[0]))
     for key, entry in table.items():
         entry["mean_duration_s"] = float(np.mean(durations[key]))
+        entry["start_W"] = _common_pose(starts[key])
     return table
+
+
+def _common_pose(poses: Sequence[F]) -> list[float] | None:
+    """The mean of ``poses`` ``(4, 4)`` as ``(7,)`` when all lie within :data:`START_AGREEMENT`
+    of it, else None."""
+    X = np.stack(poses)
+    mean_p = X[:, :3, 3].mean(axis=0)
+    u, _, vt = np.linalg.svd(X[:, :3, :3].sum(axis=0))
+    mean_R = u @ np.diag([1.0, 1.0, np.linalg.det(u @ vt)]) @ vt
+    far = np.linalg.norm(X[:, :3, 3] - mean_p, axis=1).max()
+    turned = max(quat_angle(matrix_to_quat(mean_R), matrix_to_quat(x[:3, :3])) for x in X)
+    if far > START_AGREEMENT[0] or turned > START_AGREEMENT[1]:
+        return None
+    mean = np.eye(4)
+    mean[:3, :3], mean[:3, 3] = mean_R, mean_p
+    return [float(v) for v in matrix_to_pose(mean)]
 
 
 def run_goal(task: TaskSpec, goal: str, twin: Any, segmenter: Any, sampler: Any, effects: Any, record: Mapping[str, Any], *,
@@ -207,6 +235,61 @@ def run_goal(task: TaskSpec, goal: str, twin: Any, segmenter: Any, sampler: Any,
     if video is not None:
         twin.save_rollout_video(video, q, g, task.clock.fps, scene.cameras[0].name)
     return {"success": bool(report.passed[0]), "reason": report.explain(0), "skills": taken, "effect_errors": errors}
+
+
+def goal_parts(task: TaskSpec) -> tuple[Any, ...]:
+    """The parts of ``task``'s success that name a goal object (``targets``): the children of
+    a top-level ``all`` that do (one ``hung`` per mug), else the whole predicate."""
+    success = task.success
+    if success is None:
+        return ()
+    children = getattr(success, "of", None) if getattr(success, "type", "") == "all" else None
+    if not children:
+        return (success,)
+    targets = set(task.targets)
+    parts = tuple(child for child in children if targets & set(child.needed_objects(task)))
+    return parts or (success,)
+
+
+def execute_plan(task: TaskSpec, steps: Sequence[Any], twin: Any, *, video: Path | None = None) -> dict[str, Any]:
+    """Roll ``steps`` (:class:`caster_core.skill_planning.PlannedSkill`) out once in ``task``'s
+    twin from the robot's home, each transit then its skill on the task clock; returns
+    ``success`` and ``reason`` (the task's predicate), ``partial`` (the share of
+    :func:`goal_parts` that hold), ``parts`` (each part's label and verdict), ``duration_s``
+    (the plan's length) and the predicted effects' error against the twin (``effect_errors``)."""
+    scene = task.scene
+    twin.load(scene)
+    kinematics = RobotKinematics.load(scene.robot.name)
+    pieces, owner = [], []
+    for k, step in enumerate(steps):
+        if step.transit is not None:
+            pieces.append((step.transit.times_s[1:], step.transit.q[1:], np.zeros(len(step.transit.q) - 1)))
+            owner.append(None)
+        pieces.append((step.times_s, step.q, step.grip))
+        owner.append(k)
+    q, g, ends = _on_clock(pieces, task, np.asarray(kinematics.home, float), 0.0)
+    duration = float(sum(piece[0][-1] for piece in pieces))
+    rollout = twin.rollout(q[None], g[None], task.clock.fps)
+    report = evaluate_rollout(task.success, task, rollout)
+    parts = [(part.label(), bool(evaluate_rollout(part, task, rollout).passed[0])) for part in goal_parts(task)]
+    errors = []
+    for piece, k in enumerate(owner):
+        if k is None:
+            continue
+        for entity, X_pred in steps[k].predicted.items():
+            i = rollout.object_names.index(entity)
+            X_true = pose_to_matrix(rollout.object_poses[0, ends[piece], i])
+            errors.append({"skill": steps[k].call.key, "entity": entity,
+                           "cm": 100.0 * float(np.linalg.norm(X_true[:3, 3] - X_pred[:3, 3])),
+                           "deg": float(np.degrees(quat_angle(matrix_to_quat(X_true[:3, :3]), matrix_to_quat(X_pred[:3, :3]))))})
+    if video is not None:
+        twin.save_rollout_video(video, q, g, task.clock.fps, scene.cameras[0].name)
+    clock_s = (task.clock.num_frames - 1) / task.clock.fps
+    reason = report.explain(0)
+    if duration > clock_s:
+        reason = f"the plan takes {duration:.1f} s, longer than the task clock's {clock_s:.1f} s; {reason}"
+    return {"success": bool(report.passed[0]), "reason": reason, "partial": float(np.mean([ok for _, ok in parts])) if parts else float(report.passed[0]),
+            "parts": [{"part": label, "holds": ok} for label, ok in parts], "duration_s": round(duration, 3), "effect_errors": errors}
 
 
 def _on_clock(pieces: Sequence[tuple[F, F, F]], task: TaskSpec, q_start: F, grip_start: float) -> tuple[F, F, list[int]]:

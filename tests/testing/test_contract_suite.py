@@ -25,6 +25,7 @@ from caster_core.testing.fakes.perception import (
     FAKE_SEGMENTER,
     FAKE_TRACKER,
 )
+from caster_core.testing.fakes.planner import FAKE_PLANNER
 from caster_core.testing.fakes.planning import FAKE_SKELETON_PROPOSER
 from caster_core.testing.fakes.simulator import FAKE_SIMULATOR
 from caster_core.testing.fakes.tasks import (
@@ -32,6 +33,7 @@ from caster_core.testing.fakes.tasks import (
     FAKE_TASK_SUITE,
     FAKE_TWIN_BUILDER,
 )
+from caster_core.testing.fakes.transit import FAKE_TRANSIT_PLANNER
 from caster_core.testing.fakes.validator import FAKE_VALIDATOR
 from caster_core.testing.fakes.video import FAKE_VIDEO_GENERATOR
 
@@ -47,6 +49,8 @@ HONEST: tuple[PluginSpec, ...] = (
     FAKE_RELATION_PROPOSER,
     FAKE_TWIN_BUILDER,
     FAKE_SKELETON_PROPOSER,
+    FAKE_TRANSIT_PLANNER,
+    FAKE_PLANNER,
 )
 
 

@@ -14,11 +14,13 @@ def fake_specs() -> list[PluginSpec]:
     from caster_core.testing.fakes import (
         features,
         perception,
+        planner,
         planning,
         simulator,
         skills,
         tasks,
         temporal,
+        transit,
         validator,
         video,
     )
@@ -38,4 +40,6 @@ def fake_specs() -> list[PluginSpec]:
         tasks.FAKE_TWIN_BUILDER,
         temporal.FAKE_TEMPORAL_SEGMENTER,
         planning.FAKE_SKELETON_PROPOSER,
+        planner.FAKE_PLANNER,
+        transit.FAKE_TRANSIT_PLANNER,
     ]

@@ -17,6 +17,7 @@ from caster_core.plugin import PluginSpec
 from caster_core.specs import SceneSpec, TaskSpec
 from caster_core.testing.fakes.broken_planning import BROKEN_PLANNING_SPECS, PLANNING_INTENDED_FAILURES
 from caster_core.testing.fakes.broken_skills import BROKEN_SKILL_SPECS, SKILL_INTENDED_FAILURES
+from caster_core.testing.fakes.broken_transit import BROKEN_TRANSIT_SPECS, TRANSIT_INTENDED_FAILURES
 from caster_core.testing.fakes.features import (
     FAKE_FEATURE_EXTRACTOR,
     FakeFeatureExtractor,
@@ -374,6 +375,7 @@ INTENDED_FAILURES: dict[str, str] = {
     BROKEN_CAMERA_FRAME_TWIN_BUILDER.name: "twin_builder.places_objects_where_seen",
     **SKILL_INTENDED_FAILURES,
     **PLANNING_INTENDED_FAILURES,
+    **TRANSIT_INTENDED_FAILURES,
     BROKEN_OVERLAPPING_TEMPORAL_SEGMENTER.name: "temporal_segmenter.segments_well_formed",
     BROKEN_NONDETERMINISTIC_TEMPORAL_SEGMENTER.name: "temporal_segmenter.deterministic",
     BROKEN_STRIDE_TEMPORAL_SEGMENTER.name: "temporal_segmenter.boundaries_near_truth",
@@ -385,5 +387,5 @@ INTENDED_FAILURES: dict[str, str] = {
 
 BROKEN_SPECS: tuple[PluginSpec, ...] = tuple(
     spec for spec in globals().copy().values() if isinstance(spec, PluginSpec) and spec.name in INTENDED_FAILURES
-) + BROKEN_SKILL_SPECS + BROKEN_PLANNING_SPECS
+) + BROKEN_SKILL_SPECS + BROKEN_PLANNING_SPECS + BROKEN_TRANSIT_SPECS
 """Every broken fake's spec."""

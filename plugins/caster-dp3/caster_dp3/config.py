@@ -91,6 +91,13 @@ class DP3Config(PluginConfig):
     # --- the effect denoiser
     effect_hidden: int = Field(default=256, ge=8, description="Effect model: width of the residual MLP denoiser (published preset: 512).")
     effect_blocks: int = Field(default=3, ge=1, description="Effect model: FiLM-conditioned residual blocks of the denoiser (published preset: 4).")
+    effect_origin: Literal["anchor", "centroid"] = Field(
+        default="centroid",
+        description="Effect model: what an entity's learned translation is: anchor, the motion's translation in A (a turn about "
+                    "A's origin); centroid, where the motion takes the centroid of the entity's start points (a turn error "
+                    "then turns the entity in place instead of swinging it about the anchor's origin). Rows in and out are "
+                    "motions in A either way.",
+    )
     # --- diffusion
     train_timesteps: int = Field(
         default=1000, ge=2,

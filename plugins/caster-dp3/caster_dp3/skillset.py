@@ -26,6 +26,9 @@ from caster_core.skills import SkillExample, SkillQuery, rotation_from_6d, rotat
 from caster_dp3.config import DP3Config, model_fields_dump, model_fingerprint
 from caster_dp3.specs import INSTALL
 
+FIELDS_BEFORE = {"effect_origin": "anchor"}
+"""Config fields added after files were first saved, with the value a file without them was trained with."""
+
 __all__ = ["DiffusionSkills", "FILE_FORMAT", "NAME"]
 
 NAME = "dp3_diffusion"
@@ -83,7 +86,7 @@ class DiffusionSkills:
         pool = max(self.config.num_points, int(round(self.config.pool_factor * self.config.num_points)))
         with torch_runtime(self.config, self.device):
             for key in sorted(groups):
-                data = SkillData.of(groups[key], self.target, pool, self.config.held_tolerance_m)
+                data = SkillData.of(groups[key], self.target, pool, self.config.held_tolerance_m, self.config.effect_origin)
                 trained = train_skill(data, self.config, self._fingerprint, seed, folder, self.device, progress)
                 self._trained[key] = trained
                 self._nets[key] = trained.build(self.config, self.device)
@@ -135,6 +138,10 @@ class DiffusionSkills:
         if known is not None:
             rows = np.where(known[1], known[0], rows)
         rows[..., 3:9] = rotation_to_6d(rotation_from_6d(rows[..., 3:9]))
+        if self.target == "effects" and trained.effect_origin == "centroid":
+            from caster_dp3.training import entity_centroids, uncentred_effects
+
+            rows = uncentred_effects(rows, entity_centroids(query.points[pick], labels[pick], len(trained.entities)))
         if self.target == "actions":
             rows[..., 9] = np.clip(rows[..., 9], 0.0, 1.0)
         return np.ascontiguousarray(rows, dtype=np.float64)
@@ -177,7 +184,7 @@ class DiffusionSkills:
             raise BadInputError(f"{NAME}: {path} holds a {state.get('kind')}, not a {self.kind}",
                                 f"load it into the dp3_diffusion {state.get('kind')}")
         mine = model_fields_dump(self.config)
-        theirs = state.get("config", {})
+        theirs = {**FIELDS_BEFORE, **state.get("config", {})}
         differ = sorted(k for k in set(mine) | set(theirs) if mine.get(k) != theirs.get(k))
         if differ:
             detail = "; ".join(f"{k}: file {theirs.get(k)!r}, this {mine.get(k)!r}" for k in differ[:6])

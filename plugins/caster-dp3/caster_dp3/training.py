@@ -94,9 +94,11 @@ class SkillData:
     rows: NDArray[np.float64]  # (K, R, C)
     fingerprint: str
     held: bool  # the non-anchor entities move with the TCP in every example
+    effect_origin: str = "anchor"  # DP3Config.effect_origin
 
     @classmethod
-    def of(cls, examples: Sequence[SkillExample], target: str, pool: int, held_tolerance_m: float) -> SkillData:
+    def of(cls, examples: Sequence[SkillExample], target: str, pool: int, held_tolerance_m: float,
+           effect_origin: str = "anchor") -> SkillData:
         picks = [resample_indices(e.points, pool) for e in examples]
         return cls(
             key=examples[0].skill, entities=examples[0].entities, target=target,
@@ -107,6 +109,7 @@ class SkillData:
             rows=np.stack([e.actions if target == "actions" else e.effects for e in examples]),
             fingerprint=examples_fingerprint(examples),
             held=held_entities(examples, held_tolerance_m),
+            effect_origin=effect_origin,
         )
 
     def item(self, k: int) -> Item:
@@ -114,9 +117,36 @@ class SkillData:
                     effects=self.rows[k] if self.target == "effects" else None)
 
     def rows_of(self, item: Item) -> NDArray[np.float64]:
+        """What the network learns of ``item``: its action rows, or its effect rows (centred
+        on the entities' centroids for ``effect_origin`` centroid)."""
         rows = item.actions if self.target == "actions" else item.effects
         assert rows is not None
+        if self.target == "effects" and self.effect_origin == "centroid":
+            return centred_effects(rows, entity_centroids(item.points, item.labels, len(self.entities)))
         return rows
+
+
+def entity_centroids(points: NDArray[np.float64], labels: NDArray[np.int64], count: int) -> NDArray[np.float64]:
+    """``(E, 3)`` the centroid of each entity's points (the origin for an entity without any)."""
+    points = np.asarray(points, dtype=np.float64)
+    return np.stack([points[labels == e].mean(axis=0) if np.any(labels == e) else np.zeros(3) for e in range(count)])
+
+
+def centred_effects(effects: NDArray[np.float64], centroids: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Effect rows ``(..., E, 9)`` (motions ``[t, R]`` in A) with the translation replaced by
+    where the motion takes each entity's centroid ``(E, 3)``: ``R c + t``."""
+    out = np.array(effects, dtype=np.float64)
+    R = rotation_from_6d(out[..., 3:9])
+    out[..., :3] = np.einsum("...ij,...j->...i", R, np.broadcast_to(centroids, out[..., :3].shape)) + out[..., :3]
+    return out
+
+
+def uncentred_effects(rows: NDArray[np.float64], centroids: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The inverse of :func:`centred_effects`: ``t = c' - R c``."""
+    out = np.array(rows, dtype=np.float64)
+    R = rotation_from_6d(out[..., 3:9])
+    out[..., :3] = out[..., :3] - np.einsum("...ij,...j->...i", R, np.broadcast_to(centroids, out[..., :3].shape))
+    return out
 
 
 @dataclass(frozen=True)
@@ -135,6 +165,7 @@ class TrainedSkill:
     weights: dict[str, torch.Tensor]
     fingerprint: str
     start_moves: tuple[tuple[float, ...], ...] = ()  # per leading row every example moves alike from its start: shift (3,), turn (6D)
+    effect_origin: str = "anchor"  # what the effect rows' translation is (DP3Config.effect_origin)
 
     @property
     def first_row_is_start(self) -> bool:
@@ -164,6 +195,7 @@ class TrainedSkill:
             "key": self.key, "entities": list(self.entities), "target": self.target, "rows": self.rows, "columns": self.columns,
             "point_stats": self.point_stats.to_state(), "start_stats": self.start_stats.to_state(), "row_stats": self.row_stats.to_state(), "moving": self.moving,
             "weights": self.weights, "fingerprint": self.fingerprint, "start_moves": [list(move) for move in self.start_moves],
+            "effect_origin": self.effect_origin,
         }
 
     @classmethod
@@ -177,6 +209,7 @@ class TrainedSkill:
             # a file from before start_moves: row 0 alone, where its examples began at their start
             start_moves=tuple(tuple(float(v) for v in move) for move in state.get("start_moves", [])) or (
                 (NO_MOVE,) if state.get("first_row_is_start") else ()),
+            effect_origin=state.get("effect_origin", "anchor"),  # files from before it: the anchor's origin
         )
 
     def build(self, config: DP3Config, device: str) -> SkillNet:
@@ -190,7 +223,8 @@ def _statistics(data: SkillData, augmenter: Augmenter, config: DP3Config, rng: n
     action row), and of the learned rows (effects per entity and column, actions per column or
     per row and column: ``config.action_normalization``), over the examples and
     ``config.normalization_draws`` augmented copies of each."""
-    points, starts, actions, rows = [data.points.reshape(-1, 3)], [data.starts], [data.actions], [data.rows]
+    points, starts, actions = [data.points.reshape(-1, 3)], [data.starts], [data.actions]
+    rows = [np.stack([data.rows_of(data.item(k)) for k in range(len(data.rows))])]
     if augmenter.active:
         for _ in range(config.normalization_draws):
             for k in range(len(data.rows)):
@@ -323,7 +357,7 @@ def train_skill(data: SkillData, config: DP3Config, model_fingerprint: str, seed
                       "elapsed_s": time.perf_counter() - began})
     weights = {name: value.detach().cpu().clone() for name, value in ema.state_dict().items()}
     return TrainedSkill(data.key, data.entities, data.target, rows, columns, *stats, moving, weights, fingerprint,
-                        start_moves(data) if data.target == "actions" else ())
+                        start_moves(data) if data.target == "actions" else (), data.effect_origin)
 
 
 NO_MOVE = (0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0)

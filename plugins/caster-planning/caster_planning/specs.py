@@ -12,7 +12,7 @@ from pydantic import Field
 from caster_core.plugin import Kind, PluginSpec
 from caster_core.specs import PluginConfig
 
-__all__ = ["ENUMERATE", "EnumerateConfig"]
+__all__ = ["ENUMERATE", "STACK_DFS", "EnumerateConfig", "StackDfsConfig"]
 
 
 class EnumerateConfig(PluginConfig):
@@ -29,5 +29,27 @@ ENUMERATE = PluginSpec(
     factory="caster_planning.enumerate:EnumerateProposer",
     config=EnumerateConfig,
     summary="Orderings of the learned skills over the goal's entities, shortest first, skeletons that repeat a failed prefix pruned. No model.",
+    install_hint="pip install -e plugins/caster-planning",
+)
+
+
+class StackDfsConfig(PluginConfig):
+    """How hard ``stack_dfs`` searches and what counts as a collision."""
+
+    samples_per_skill: int = Field(default=8, ge=1, le=256, description="M: trajectories (and effects) sampled per skill expansion.")
+    max_expansions: int = Field(default=24, ge=1, description="Most node expansions per skeleton before it counts as failed.")
+    max_skeletons: int = Field(default=16, ge=1, description="Most skeletons asked of the proposer.")
+    collision_distance_m: float = Field(default=0.005, gt=0.0, le=0.05, description=(
+        "A predicted entity's point this close to another entity's point touches it."))
+    collision_min_points: int = Field(default=5, ge=1, description="Touching points that make a collision (fewer are noise).")
+    transit_margin_m: float = Field(default=0.01, ge=0.0, le=0.1, description="Clearance the transit keeps from the scene's points and the table.")
+
+
+STACK_DFS = PluginSpec(
+    kind=Kind.PLANNER,
+    name="stack_dfs",
+    factory="caster_planning.stack_dfs:StackDfsPlanner",
+    config=StackDfsConfig,
+    summary="Depth-first search over skeletons with M sampled trajectories per skill, transit, predicted effects, collision rejection and backtracking.",
     install_hint="pip install -e plugins/caster-planning",
 )

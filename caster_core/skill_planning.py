@@ -1,0 +1,377 @@
+"""Planning with learned skills: what a Planner is given, the steps it takes per skill, and
+what it answers.
+
+- :class:`SkillScene`: the scene at the start as the planner knows it: the robot, the
+  entities' twin poses, their segmented points in the first pictures, the table.
+- :class:`SkillLibrary`: the learned sampler and effect model, the skill table of
+  ``skills.json``, and the grounding of the learned calls on this scene's entities (a skill
+  learned on a movable object applies to every movable object of the same shape and mass:
+  ``pick[mug_short]`` learned, ``pick[mug_short_2]`` offered).
+- :class:`PlanState`: where the entities are predicted to be after the skills so far, and
+  where the arm is.
+- The steps (:func:`skill_query`, :func:`follow`, :func:`after_effect`,
+  :func:`effect_collisions`, :func:`transit_request`) that a planner composes; they are the
+  same for every planner, so planners differ in search, not in physics.
+- :class:`PlannedSkill` and :class:`Plan`: the answer, with the search tree
+  (:class:`SearchNode`) the planner built.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from caster_core.collision import CollisionWorld, robot_spheres
+from caster_core.geometry import matrix_to_pose, pose_to_matrix
+from caster_core.kinematics import RobotKinematics
+from caster_core.planning import Skeleton, SkillCall, format_skeleton
+from caster_core.scene import initial_poses
+from caster_core.skill_data import fuse_points
+from caster_core.skill_execution import ik_path, retimed
+from caster_core.skills import SkillQuery, actions_from_poses, pose_from_9d, poses_from_actions
+from caster_core.specs import SceneSpec, TaskSpec
+from caster_core.transit import TransitPath, TransitRequest
+
+__all__ = [
+    "Candidate", "Plan", "PlanState", "PlannedSkill", "SearchNode", "SkillLibrary", "SkillScene", "after_effect",
+    "effect_collisions", "follow", "look_alikes", "skeleton_record", "skill_query", "timed", "transit_request",
+]
+
+F = NDArray[np.float64]
+Points = tuple[NDArray[np.float32], NDArray[np.int64]]
+
+
+ROBOT_FILTER_M = 0.01
+"""How far beyond its collision spheres a point still counts as the robot's own (m)."""
+
+
+@dataclass(frozen=True)
+class _RobotFilter:
+    centres_W: F  # (K, 3)
+    radii: F  # (K,)
+
+    def covers(self, points: NDArray[np.float32]) -> NDArray[np.bool_]:
+        """``(N,)`` whether each point lies inside a sphere."""
+        if len(points) == 0:
+            return np.zeros(0, bool)
+        d2 = ((points.astype(np.float64)[:, None, :] - self.centres_W[None]) ** 2).sum(axis=-1)
+        return np.any(d2 <= self.radii[None] ** 2, axis=1)
+
+
+def _frozen_map(values: Mapping[str, Any]) -> Mapping[str, Any]:
+    return MappingProxyType(dict(values))
+
+
+@dataclass(frozen=True)
+class SkillScene:
+    """The scene at the start. ``poses_W`` every entity's ``X_WO`` ``(4, 4)``; ``fixed`` the
+    entities that never move; ``table_z`` the table top's height (m) in ``W``; ``points`` for
+    a tuple of entities their points ``float32 (N, 3)`` in ``W`` in the first pictures,
+    segmented with just those entities' descriptions, and the entity index of each point."""
+
+    robot: str
+    X_WB: F
+    q_start: F
+    poses_W: Mapping[str, F]
+    fixed: frozenset[str]
+    table_z: float
+    points: Callable[[tuple[str, ...]], Points]
+
+    @classmethod
+    def of_task(cls, task: TaskSpec, twin: Any, segmenter: Any, *, max_points: int = 1024, seed: int = 0) -> SkillScene:
+        """``task``'s scene loaded in ``twin``, pictured by every scene camera and segmented by
+        ``segmenter`` with the task's descriptions (each entity tuple once, when first asked).
+        Points on the robot itself (within :data:`ROBOT_FILTER_M` of its collision spheres at
+        home, where the pictures show it) are dropped: a segmenter that takes the grey arm for
+        a grey object would otherwise put an obstacle where the arm stands."""
+        scene = task.scene
+        twin.load(scene)
+        views = [twin.render(camera.name) for camera in scene.cameras]
+        descriptions = task.object_descriptions()
+        memo: dict[tuple[str, ...], Points] = {}
+
+        def points(entities: tuple[str, ...]) -> Points:
+            if entities not in memo:
+                wanted = {e: descriptions.get(e, e) for e in entities}
+                masks = [segmenter.segment(view, wanted) for view in views]
+                rng = np.random.default_rng([seed, *(sum(map(ord, e)) for e in entities)])
+                found, labels = fuse_points(views, masks, entities, max_points, rng)
+                keep = ~robot.covers(found)
+                memo[entities] = found[keep], labels[keep]
+            return memo[entities]
+
+        kinematics = RobotKinematics.load(scene.robot.name)
+        X_WB = pose_to_matrix(np.asarray(scene.robot.base_pose, float))
+        robot = _RobotFilter(robot_spheres(scene.robot.name).centres_W(np.asarray(kinematics.home, float)[None], X_WB)[0],
+                             robot_spheres(scene.robot.name).radii + ROBOT_FILTER_M)
+        return cls(robot=scene.robot.name, X_WB=X_WB,
+                   q_start=np.asarray(kinematics.home, float), poses_W=initial_poses(scene),
+                   fixed=frozenset(o.name for o in scene.objects if o.fixed), table_z=float(scene.table.height), points=points)
+
+    @property
+    def entities(self) -> tuple[str, ...]:
+        return tuple(self.poses_W)
+
+    def start(self) -> PlanState:
+        """The state before any skill: entities where they are, the arm at ``q_start``, the
+        gripper open."""
+        kinematics = RobotKinematics.load(self.robot)
+        return PlanState(poses_W=_frozen_map(self.poses_W), motions_W=_frozen_map({}), q=np.asarray(self.q_start, float),
+                         X_WT=self.X_WB @ pose_to_matrix(kinematics.tcp_pose(self.q_start)), grip=0.0)
+
+
+def look_alikes(scene: SceneSpec) -> dict[str, tuple[str, ...]]:
+    """Per movable object the movable objects of the same shape and mass (itself first)."""
+    movable = [o for o in scene.objects if not o.fixed]
+    return {o.name: (o.name, *(p.name for p in movable if p.name != o.name and p.shape == o.shape and p.mass_kg == o.mass_kg))
+            for o in movable}
+
+
+@dataclass(frozen=True)
+class SkillLibrary:
+    """Learned skills on a scene: ``sampler`` and ``effects`` (a SkillSampler and an
+    EffectModel), ``skills`` the skill table (learned key -> ``examples``, ``entities``,
+    ``mean_duration_s``, ``start_W``), ``grounding`` scene call -> the learned key it runs."""
+
+    sampler: Any
+    effects: Any
+    skills: Mapping[str, Mapping[str, Any]]
+    grounding: Mapping[SkillCall, str]
+
+    @classmethod
+    def on(cls, scene: SceneSpec, sampler: Any, effects: Any, skills: Mapping[str, Mapping[str, Any]]) -> SkillLibrary:
+        """Every learned call with each movable entity replaced by any look-alike
+        (:func:`look_alikes`) in the scene, no entity twice; fixed entities (the anchors a
+        skill was shown on) stay themselves. A learned call on an entity the scene lacks is
+        not offered."""
+        alikes = look_alikes(scene)
+        names = set(scene.object_names())
+        grounding: dict[SkillCall, str] = {}
+        for key in sorted(skills):
+            learned = SkillCall.parse(key)
+            options: list[tuple[str, ...]] = [()]
+            for entity in learned.entities:
+                choices = alikes.get(entity, (entity,) if entity in names else ())
+                options = [o + (c,) for o in options for c in choices if c not in o]
+            for entities in options:
+                grounding.setdefault(SkillCall(learned.name, entities), key)
+        return cls(sampler, effects, _frozen_map(skills), _frozen_map(grounding))
+
+    @property
+    def calls(self) -> tuple[SkillCall, ...]:
+        return tuple(sorted(self.grounding))
+
+    def entry(self, call: SkillCall) -> Mapping[str, Any]:
+        return self.skills[self.grounding[call]]
+
+
+@dataclass(frozen=True)
+class PlanState:
+    """After the skills so far: ``poses_W`` every entity's predicted ``X_WO`` ``(4, 4)``,
+    ``motions_W`` the predicted ``W`` motion ``(4, 4)`` of each moved entity since the start
+    (applied to its first-picture points), the arm's joints ``q`` ``(J,)``, TCP ``X_WT``
+    ``(4, 4)`` and gripper command ``grip`` (0 open, 1 closed)."""
+
+    poses_W: Mapping[str, F]
+    motions_W: Mapping[str, F]
+    q: F
+    X_WT: F
+    grip: float
+
+    def points_W(self, scene: SkillScene, entities: tuple[str, ...]) -> Points:
+        """``entities``' first-picture points moved by their predicted motions."""
+        points, labels = scene.points(entities)
+        points = points.astype(np.float64)
+        for k, entity in enumerate(entities):
+            if entity in self.motions_W:
+                M = self.motions_W[entity]
+                points[labels == k] = points[labels == k] @ M[:3, :3].T + M[:3, 3]
+        return points.astype(np.float32), labels
+
+
+def skill_query(scene: SkillScene, library: SkillLibrary, state: PlanState, call: SkillCall) -> tuple[SkillQuery, F]:
+    """What the sampler and effect model are asked for ``call`` in ``state``, and the anchor
+    frame ``X_WA`` ``(4, 4)`` (the anchor's predicted pose)."""
+    points_W, labels = state.points_W(scene, call.entities)
+    X_WA = state.poses_W[call.anchor]
+    X_AW = np.linalg.inv(X_WA)
+    points_A = (points_W.astype(float) @ X_AW[:3, :3].T + X_AW[:3, 3]).astype(np.float32)
+    if len(points_A) == 0:
+        points_A, labels = np.zeros((1, 3), np.float32), np.zeros(1, np.int64)
+    start = actions_from_poses(matrix_to_pose(X_AW @ state.X_WT), state.grip)
+    return SkillQuery(library.grounding[call], points_A, labels, start), X_WA
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """One sampled trajectory followed by the arm: joint path ``q`` ``(N, J)``, where each row
+    lies in waypoint units ``along`` ``(N,)``, gripper command per row ``grip`` ``(N,)``, TCP
+    waypoints ``X_WT`` ``(H, 4, 4)``; ``ok`` whether it passes the kinematic check."""
+
+    q: F
+    along: F
+    grip: F
+    X_WT: F
+    ok: bool
+
+
+def follow(kinematics: RobotKinematics, X_WB: F, X_WA: F, actions: F, q_from: F, grip_from: float) -> Candidate:
+    """``actions`` ``(H, 10)`` (in ``A``) followed from ``q_from`` along the straight Cartesian
+    path (:func:`caster_core.skill_execution.ik_path`)."""
+    X_AT, grip = poses_from_actions(actions)
+    X_WT = np.einsum("ij,tjk->tik", X_WA, np.stack([pose_to_matrix(p) for p in X_AT]))
+    q, along, ok = ik_path(kinematics, X_WB, X_WT, q_from)
+    grip_path = np.interp(along, np.arange(-1, len(grip)), np.concatenate([[grip_from], grip]))
+    return Candidate(q, along, grip_path, X_WT, ok)
+
+
+def after_effect(state: PlanState, call: SkillCall, effect: F, X_WA: F, fixed: frozenset[str], candidate: Candidate) -> PlanState:
+    """The state after ``call``: each movable entity moved by its ``effect`` row ``(E, 9)``
+    (a rigid motion in ``A``), the arm at the candidate's end."""
+    X_AW = np.linalg.inv(X_WA)
+    poses, motions = dict(state.poses_W), dict(state.motions_W)
+    for k, entity in enumerate(call.entities):
+        if entity in fixed:
+            continue
+        motion = X_WA @ pose_to_matrix(pose_from_9d(effect[k])) @ X_AW
+        poses[entity] = motion @ poses[entity]
+        motions[entity] = motion @ motions.get(entity, np.eye(4))
+    return PlanState(_frozen_map(poses), _frozen_map(motions), candidate.q[-1], candidate.X_WT[-1], float(candidate.grip[-1]))
+
+
+def effect_collisions(scene: SkillScene, before: PlanState, after: PlanState, call: SkillCall, *, distance_m: float = 0.005,
+                      min_points: int = 5, below_table_m: float = 0.01) -> tuple[str, ...]:
+    """What the entities ``call`` moved collide with in ``after``: the other entities (not the
+    call's own) with at least ``min_points`` of the moved entity's points within
+    ``distance_m`` of theirs, and ``table`` where that many lie ``below_table_m`` under its
+    top. Points are the first pictures' moved by the predicted motions, so an entity sees
+    only its visible surface: two predicted objects in one place overlap there."""
+    moved = tuple(e for e in call.entities if e not in scene.fixed
+                  and not np.allclose(after.poses_W[e], before.poses_W[e], atol=1e-6))
+    if not moved:
+        return ()
+    others = tuple(e for e in scene.entities if e not in call.entities)
+    rest, rest_labels = after.points_W(scene, others)
+    hits: set[str] = set()
+    mine, mine_labels = after.points_W(scene, moved)
+    mine = mine.astype(np.float64)
+    if int((mine[:, 2] < scene.table_z - below_table_m).sum()) >= min_points:
+        hits.add("table")
+    rest = rest.astype(np.float64)
+    if len(rest) and len(mine):
+        lo, hi = mine.min(axis=0) - distance_m, mine.max(axis=0) + distance_m
+        near = np.all((rest >= lo) & (rest <= hi), axis=1)
+        for k in np.unique(rest_labels[near]):
+            theirs = rest[near & (rest_labels == k)]
+            close = np.zeros(len(mine), bool)
+            for start in range(0, len(theirs), 256):
+                d2 = ((mine[:, None, :] - theirs[None, start:start + 256, :]) ** 2).sum(axis=-1)
+                close |= d2.min(axis=1) <= distance_m ** 2
+            if int(close.sum()) >= min_points:
+                hits.add(others[int(k)])
+    return tuple(sorted(hits))
+
+
+def transit_request(scene: SkillScene, state: PlanState, q_to: F, margin_m: float) -> TransitRequest:
+    """Move from ``state.q`` to ``q_to`` clear of every entity's predicted points and the table.
+    Points the arm overlaps where it stands (within ``margin_m`` + :data:`ROBOT_FILTER_M` of
+    its spheres at ``state.q``) are left out: it is there already, its hand at what it just
+    let go of."""
+    points, _ = state.points_W(scene, scene.entities)
+    spheres = robot_spheres(scene.robot)
+    here = _RobotFilter(spheres.centres_W(np.asarray(state.q, float)[None], scene.X_WB)[0], spheres.radii + margin_m + ROBOT_FILTER_M)
+    points = points[~here.covers(points)]
+    world = CollisionWorld(robot=scene.robot, X_WB=scene.X_WB, points_W=points.astype(np.float64), table_z=scene.table_z,
+                           margin_m=margin_m)
+    return TransitRequest(state.q, q_to, world)
+
+
+@dataclass(frozen=True)
+class PlannedSkill:
+    """One instantiated skill call: ``learned`` the key it runs, ``sample`` the index of the
+    sampled trajectory taken, ``transit`` the path to its demonstrated start (None where it
+    starts where the previous skill ended), ``q`` ``(N, J)`` its joint path at ``times_s``
+    ``(N,)`` (s from its start, after the transit), ``grip`` ``(N,)``, and ``predicted`` the
+    moved entities' predicted ``X_WO`` ``(4, 4)`` after it."""
+
+    call: SkillCall
+    learned: str
+    sample: int
+    transit: TransitPath | None
+    q: F
+    times_s: F
+    grip: F
+    predicted: Mapping[str, F]
+
+
+def timed(candidate: Candidate, q_from: F, duration_s: float, kinematics: RobotKinematics) -> F:
+    """The candidate's times ``(N,)`` (s from its start): waypoints over the skill's mean
+    demonstrated duration, slower where a joint would pass its speed limit."""
+    return retimed(candidate.q, candidate.along, q_from, duration_s / candidate.X_WT.shape[0], kinematics.velocity_limits)
+
+
+@dataclass(frozen=True)
+class SearchNode:
+    """One node of a planner's search tree: ``skeleton`` the index of the skeleton it belongs
+    to, ``depth`` how many calls its state has done (the root 0), ``call``/``sample`` what got
+    it there, ``status`` one of ``expanded``, ``open`` (never expanded), ``kinematics``,
+    ``transit``, ``collision`` (rejected, ``reason`` says why), ``goal`` (a complete plan);
+    ``predicted`` the moved entities' predicted positions (m, in ``W``)."""
+
+    id: int
+    parent: int | None
+    skeleton: int
+    depth: int
+    call: str | None
+    sample: int | None
+    status: str
+    reason: str = ""
+    predicted: Mapping[str, tuple[float, float, float]] = field(default_factory=dict)
+
+    def to_json(self) -> dict[str, Any]:
+        return {"id": self.id, "parent": self.parent, "skeleton": self.skeleton, "depth": self.depth, "call": self.call,
+                "sample": self.sample, "status": self.status, "reason": self.reason,
+                "predicted": {k: list(v) for k, v in self.predicted.items()}}
+
+
+@dataclass(frozen=True)
+class Plan:
+    """A planner's answer: ``steps`` the instantiated skills (empty where none was found),
+    ``skeletons`` every skeleton tried in order with its outcome (``found``, or the failed
+    prefix), ``tree`` the search nodes, ``solution`` the node ids of the plan's path, and
+    ``reason`` in words."""
+
+    steps: tuple[PlannedSkill, ...]
+    skeletons: tuple[Mapping[str, Any], ...]
+    tree: tuple[SearchNode, ...]
+    solution: tuple[int, ...]
+    reason: str
+    wall_s: float
+
+    @property
+    def found(self) -> bool:
+        return bool(self.steps)
+
+    @property
+    def backtracks(self) -> int:
+        """Rejected or abandoned nodes whose siblings or later skeletons were tried instead."""
+        return sum(1 for n in self.tree if n.status in ("kinematics", "transit", "collision")) + max(0, len(self.skeletons) - 1)
+
+    def to_json(self) -> dict[str, Any]:
+        return {"found": self.found, "reason": self.reason, "wall_s": self.wall_s,
+                "skeleton": format_skeleton([s.call for s in self.steps]) if self.steps else None,
+                "steps": [{"call": s.call.key, "learned": s.learned, "sample": s.sample,
+                           "transit_s": s.transit.duration_s if s.transit else None, "duration_s": float(s.times_s[-1])}
+                          for s in self.steps],
+                "skeletons": [dict(s) for s in self.skeletons], "solution": list(self.solution),
+                "tree": [n.to_json() for n in self.tree]}
+
+
+def skeleton_record(index: int, skeleton: Skeleton, outcome: str, **extra: Any) -> dict[str, Any]:
+    return {"index": index, "skeleton": format_skeleton(skeleton), "outcome": outcome, **extra}
+

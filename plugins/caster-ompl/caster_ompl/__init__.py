@@ -1,0 +1,1 @@
+"""Transit planning with OMPL: collision-free arm moves between learned skills."""

@@ -1,0 +1,241 @@
+"""The ``stack_dfs`` Planner: depth-first search over skill skeletons with sampled trajectories,
+transit planning, predicted effects and backtracking (STACK's Algorithm 1).
+
+For each skeleton the proposer gives (one at a time, the failed prefixes so far excluded):
+
+1. a LIFO stack holds search nodes, the root first: a node is the predicted state after the
+   skills of its path (:class:`caster_core.skill_planning.PlanState`);
+2. pop a node; if its path covers the skeleton, that is the plan. Otherwise expand it with
+   the skeleton's next call:
+
+   a. **transit**: a skill whose demonstrations all started from one TCP pose (``start_W``
+      of its skill table: a pick from home) starts there; the arm, hand empty, gets there by
+      the TransitPlanner, clear of every entity's predicted points and the table. No path:
+      the node fails;
+   b. ``samples_per_skill`` (M) trajectories from the sampler and M effects from the effect
+      model, asked about the entities' predicted points in the anchor's predicted frame;
+   c. per sample, the **transition check**: its straight Cartesian path from the arm's
+      state has IK within the limits (:func:`caster_core.skill_planning.follow`);
+   d. per sample, the **effect**: the entities moved by the paired predicted effect; a moved
+      entity whose points collide with any other entity's or sink under the table is rejected;
+   e. the samples that pass become children, pushed so that sample 0 is popped first;
+
+3. when the stack empties (or the skeleton's ``max_expansions`` are spent), the skeleton fails
+   at the deepest call none of whose samples passed, and its prefix up to that call goes to
+   the proposer as failed.
+
+Nodes are identified by their path (calls and samples), so skeletons that share a prefix share
+its nodes and its expansions: the tree written to the run folder is one tree over every
+skeleton tried.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from caster_core.errors import BadInputError
+from caster_core.geometry import matrix_to_pose, matrix_to_quat, pose_to_matrix, quat_angle
+from caster_core.kinematics import RobotKinematics
+from caster_core.logs import get_logger
+from caster_core.planning import PlanningProblem, Skeleton, SkillCall, format_skeleton
+from caster_core.skill_planning import (
+    Plan,
+    PlannedSkill,
+    PlanState,
+    SearchNode,
+    SkillLibrary,
+    SkillScene,
+    after_effect,
+    effect_collisions,
+    follow,
+    skeleton_record,
+    skill_query,
+    timed,
+    transit_request,
+)
+from caster_core.transit import TransitPath
+from caster_planning.specs import StackDfsConfig
+
+__all__ = ["StackDfsPlanner"]
+
+Path_ = tuple[tuple[str, int], ...]
+
+
+@dataclass(frozen=True)
+class _Child:
+    path: Path_
+    state: PlanState
+    step: PlannedSkill
+
+
+@dataclass
+class _Expansion:
+    children: list[_Child]
+    failed: bool  # no sample passed
+
+
+class StackDfsPlanner:
+    """Algorithm 1 (module docstring)."""
+
+    def __init__(self, config: StackDfsConfig | None = None) -> None:
+        self.config = config or StackDfsConfig()
+        self.log = get_logger(plugin="stack_dfs")
+
+    def plan(self, problem: PlanningProblem, scene: SkillScene, library: SkillLibrary, proposer: object, transit: object,
+             seed: int) -> Plan:
+        """A plan for ``problem`` in ``scene`` with ``library``'s skills, skeletons from
+        ``proposer`` (a SkeletonProposer), transits from ``transit`` (a TransitPlanner)."""
+        unknown = [c.key for c in problem.skills if c not in library.grounding]
+        if unknown:
+            raise BadInputError(f"planner 'stack_dfs': the problem offers calls the library cannot run: {', '.join(unknown)}",
+                                "build the problem from SkillLibrary.calls")
+        search = _Search(self.config, problem, scene, library, transit, int(seed), self.log)
+        started = time.perf_counter()
+        failed: list[Skeleton] = []
+        records: list[dict[str, object]] = []
+        reason = f"no skeleton found in {self.config.max_skeletons} tried"
+        for index in range(self.config.max_skeletons):
+            proposed = proposer.propose(problem, tuple(failed), 1)  # type: ignore[attr-defined]
+            if not proposed:
+                reason = f"the proposer has no skeleton left after {index} failed"
+                break
+            skeleton = tuple(proposed[0])
+            self.log.info("skeleton", index=index, skeleton=format_skeleton(skeleton))
+            steps, path, deepest, expansions = search.run(skeleton, index)
+            if steps is not None:
+                records.append(skeleton_record(index, skeleton, "found", expansions=expansions))
+                return Plan(tuple(steps), tuple(records), search.nodes(), tuple(search.ids[path[:k]] for k in range(len(path) + 1)),
+                            f"skeleton {index + 1} instantiated", round(time.perf_counter() - started, 3))
+            prefix = skeleton[:deepest + 1]
+            failed.append(prefix)
+            records.append(skeleton_record(index, skeleton, "failed", failed_prefix=format_skeleton(prefix), expansions=expansions,
+                                           why=search.why.get(prefix, "search budget spent")))
+        return Plan((), tuple(records), search.nodes(), (), reason, round(time.perf_counter() - started, 3))
+
+
+class _Search:
+    """The search state shared by every skeleton of one plan() call: nodes by path, memoised
+    expansions."""
+
+    def __init__(self, config: StackDfsConfig, problem: PlanningProblem, scene: SkillScene, library: SkillLibrary,
+                 transit: object, seed: int, log: object) -> None:
+        self.c, self.problem, self.scene, self.library, self.transit, self.seed, self.log = (
+            config, problem, scene, library, transit, seed, log)
+        self.kinematics = RobotKinematics.load(scene.robot)
+        self.ids: dict[Path_, int] = {}
+        self._nodes: dict[int, SearchNode] = {}
+        self._expansions: dict[tuple[Path_, SkillCall], _Expansion] = {}
+        self.why: dict[Skeleton, str] = {}
+        self._node((), None, 0, None, None, "open")
+
+    def nodes(self) -> tuple[SearchNode, ...]:
+        return tuple(self._nodes[i] for i in sorted(self._nodes))
+
+    def _node(self, path: Path_, parent: int | None, skeleton: int, call: str | None, sample: int | None, status: str,
+              reason: str = "", predicted: dict[str, tuple[float, float, float]] | None = None) -> int:
+        if path not in self.ids:
+            self.ids[path] = len(self.ids)
+            self._nodes[self.ids[path]] = SearchNode(self.ids[path], parent, skeleton, len(path), call, sample, status, reason,
+                                                      predicted or {})
+        return self.ids[path]
+
+    def _mark(self, path: Path_, status: str) -> None:
+        i = self.ids[path]
+        self._nodes[i] = replace(self._nodes[i], status=status)
+
+    def run(self, skeleton: Skeleton, index: int) -> tuple[list[PlannedSkill] | None, Path_, int, int]:
+        """Search one skeleton: the steps and path found (None), the deepest failing depth and
+        the expansions spent."""
+        stack: list[tuple[Path_, PlanState, tuple[PlannedSkill, ...]]] = [((), self.scene.start(), ())]
+        expansions, deepest_failed, deepest_expanded = 0, -1, 0
+        while stack:
+            path, state, steps = stack.pop()
+            depth = len(path)
+            if depth == len(skeleton):
+                self._mark(path, "goal")
+                return list(steps), path, depth, expansions
+            if expansions == self.c.max_expansions:
+                break
+            expansions += 1
+            deepest_expanded = max(deepest_expanded, depth)
+            call = skeleton[depth]
+            expansion = self._expand(path, state, call, index)
+            self._mark(path, "expanded")
+            if expansion.failed:
+                deepest_failed = max(deepest_failed, depth)
+                self.why.setdefault(skeleton[:depth + 1], self._nodes[self.ids[path]].reason or "every sample rejected")
+            for child in reversed(expansion.children):
+                stack.append((child.path, child.state, steps + (child.step,)))
+        return None, (), deepest_failed if deepest_failed >= 0 else deepest_expanded, expansions
+
+    def _seed(self, path: Path_, call: SkillCall) -> int:
+        words = [self.seed, len(path), *(s for _, s in path), *(sum(map(ord, k)) for k, _ in path), sum(map(ord, call.key))]
+        return int(np.random.SeedSequence(words).generate_state(1)[0] % (2**31))
+
+    def _expand(self, path: Path_, state: PlanState, call: SkillCall, index: int) -> _Expansion:
+        memo = (path, call)
+        if memo in self._expansions:
+            return self._expansions[memo]
+        parent = self.ids[path]
+        c, scene, library = self.c, self.scene, self.library
+        entry = library.entry(call)
+        transit_path: TransitPath | None = None
+        start = state
+        start_W = entry.get("start_W")
+        if start_W is not None and state.grip < 0.5 and not _close(state.X_WT, pose_to_matrix(np.asarray(start_W, float))):
+            X_WT_start = pose_to_matrix(np.asarray(start_W, float))
+            X_BT = matrix_to_pose(np.linalg.inv(scene.X_WB) @ X_WT_start)
+            ik = self.kinematics.solve_ik(X_BT[None], scene.q_start)
+            answer = self.transit.plan([transit_request(scene, state, ik.q[0], c.transit_margin_m)], self._seed(path, call))[0] \
+                if bool(np.all(ik.success)) else None  # type: ignore[attr-defined]
+            if answer is None:
+                why = "no IK for the demonstrated start" if not bool(np.all(ik.success)) else "no collision-free transit to the demonstrated start"
+                self._node(path + ((call.key, -1),), parent, index, call.key, None, "transit", why)
+                result = _Expansion([], True)
+                self._expansions[memo] = result
+                self._nodes[parent] = replace(self._nodes[parent], reason=f"{call.key}: {why}")
+                return result
+            transit_path = answer
+            start = PlanState(state.poses_W, state.motions_W, np.asarray(ik.q[0], float), X_WT_start, state.grip)
+        query, X_WA = skill_query(scene, library, start, call)
+        seed = self._seed(path, call)
+        drawn = library.sampler.sample(query, c.samples_per_skill, seed)
+        effects = library.effects.predict(query, c.samples_per_skill, seed)
+        duration = float(entry["mean_duration_s"])
+        children: list[_Child] = []
+        reasons: list[str] = []
+        for i in range(c.samples_per_skill):
+            child_path = path + ((call.key, i),)
+            candidate = follow(self.kinematics, scene.X_WB, X_WA, drawn[i], start.q, start.grip)
+            if not candidate.ok:
+                self._node(child_path, parent, index, call.key, i, "kinematics", "no IK along the path, or a joint-limit/branch jump")
+                reasons.append("kinematics")
+                continue
+            after = after_effect(start, call, effects[i], X_WA, scene.fixed, candidate)
+            moved = {e: tuple(float(v) for v in after.poses_W[e][:3, 3]) for e in call.entities
+                     if e not in scene.fixed and not np.allclose(after.poses_W[e], start.poses_W[e], atol=1e-6)}
+            hits = effect_collisions(scene, start, after, call, distance_m=c.collision_distance_m, min_points=c.collision_min_points)
+            if hits:
+                self._node(child_path, parent, index, call.key, i, "collision", f"predicted effect collides with {', '.join(hits)}", moved)
+                reasons.append(f"collision with {', '.join(hits)}")
+                continue
+            self._node(child_path, parent, index, call.key, i, "open", "", moved)
+            step = PlannedSkill(call, library.grounding[call], i, transit_path, candidate.q, timed(candidate, start.q, duration, self.kinematics),
+                                candidate.grip, {e: after.poses_W[e] for e in moved})
+            children.append(_Child(child_path, after, step))
+        if not children:
+            counts = {r: reasons.count(r) for r in sorted(set(reasons))}
+            summary = ", ".join(f"{n} x {r}" for r, n in counts.items())
+            self._nodes[parent] = replace(self._nodes[parent], reason=f"{call.key}: every sample rejected ({summary})")
+        self.log.info("expanded", call=call.key, depth=len(path), passed=len(children), of=c.samples_per_skill)
+        result = _Expansion(children, not children)
+        self._expansions[memo] = result
+        return result
+
+
+def _close(X_a: np.ndarray, X_b: np.ndarray, metres: float = 0.01, radians: float = 0.05) -> bool:
+    return (float(np.linalg.norm(X_a[:3, 3] - X_b[:3, 3])) <= metres
+            and quat_angle(matrix_to_quat(X_a[:3, :3]), matrix_to_quat(X_b[:3, :3])) <= radians)

@@ -1,0 +1,69 @@
+"""`caster stack plan` and `caster stack bench` end to end on skills learned (by the numpy
+fakes) from one recorded mug tree demonstration, with the fake transit planner."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from caster_core.cli.main import main
+
+pytest.importorskip("mujoco")
+pytest.importorskip("caster_tasks")
+pytest.importorskip("caster_planning")
+
+FAKES = ("caster_core.testing.fakes.skills:FAKE_SKILL_SAMPLER,caster_core.testing.fakes.skills:FAKE_EFFECT_MODEL,"
+         "caster_core.testing.fakes.transit:FAKE_TRANSIT_PLANNER")
+SMALL = ["--transit", "fake_transit_planner", "--planner-set", "samples_per_skill=2", "--planner-set", "max_expansions=6"]
+
+
+@pytest.fixture(scope="module")
+def skills(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    root = tmp_path_factory.mktemp("stack")
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("CASTER_PLUGINS", FAKES)
+        assert main(["demos", "record", "mug_tree", "--seeds", "2", "--out", str(root / "demos"), "--stride", "8"]) == 0
+        assert main(["skills", "train", str(root / "demos"), "--out", str(root / "skills"), "--sampler", "fake_skill_sampler",
+                     "--effect-model", "fake_effect_model"]) == 0
+    return root / "skills"
+
+
+def test_plan_writes_the_plan_the_tree_and_the_verdict(skills: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                                       monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("CASTER_PLUGINS", FAKES)
+    capsys.readouterr()
+    out = tmp_path / "plan"
+    assert main(["stack", "plan", str(skills), "--seed", "10", "--goal", "hang(mug_short, ?)", "--out", str(out), *SMALL]) == 0
+    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert summary["goal"] == "hang(mug_short, ?)"
+    plan = json.loads((out / "plan.json").read_text())
+    assert plan["tree"] and plan["skeletons"][0]["skeleton"] == "pick[mug_short] -> place[mug_short,peg_low_1]"
+    assert (out / "tree.png").is_file() and (out / "result.json").is_file()
+    assert (out / "rollout.mp4").is_file() == summary["found"]
+
+
+def test_bench_counts_resumes_and_refuses_other_options(skills: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                                        monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("CASTER_PLUGINS", FAKES)
+    out = tmp_path / "bench"
+    args = ["stack", "bench", str(skills), "--variants", "sc", "--seeds", "10-11", "--out", str(out), "--videos", "0", *SMALL]
+    assert main(args) == 0
+    counts = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    # the trial goal hangs both mugs; one demonstration taught nothing for the tall one
+    assert counts["sc"]["successes"] == 0 and counts["sc"]["trials"] == 2
+    assert "| stack |" in (out / "table.md").read_text()
+    assert main(args) == 2
+    assert "--resume" in capsys.readouterr().err
+    assert main([*args, "--resume"]) == 0
+    assert "kept" in capsys.readouterr().err
+    assert main([*args[:-len(SMALL)], "--resume", "--transit", "fake_transit_planner"]) == 2
+    assert "other settings" in capsys.readouterr().err
+
+
+def test_bench_will_not_write_into_a_folder_of_something_else(skills: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    (tmp_path / "notes.txt").write_text("mine")
+    assert main(["stack", "bench", str(skills), "--out", str(tmp_path)]) == 2
+    assert "not empty" in capsys.readouterr().err
+    assert (tmp_path / "notes.txt").read_text() == "mine"
