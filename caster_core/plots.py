@@ -578,7 +578,7 @@ def masks_picture(rgb: ArrayLike, masks: Mapping[str, ArrayLike], *, names: bool
 
 TREE_COLOURS: dict[str, RGB] = {
     "expanded": (0, 114, 178), "goal": (0, 158, 115), "open": (170, 170, 170),
-    "kinematics": (230, 159, 0), "transit": (204, 121, 167), "collision": (213, 94, 0),
+    "kinematics": (230, 159, 0), "sweep": (240, 228, 66), "transit": (204, 121, 167), "collision": (213, 94, 0),
 }
 """Node colour per search-node status (:class:`caster_core.skill_planning.SearchNode`)."""
 
@@ -633,7 +633,7 @@ def search_tree_picture(nodes: Sequence[Any], solution: Sequence[int] = (), *, t
     for n in nodes:
         cx, cy = at(n.id)
         colour = TREE_COLOURS.get(n.status, _INK)
-        if n.status in ("kinematics", "transit", "collision"):
+        if n.status in ("kinematics", "sweep", "transit", "collision"):
             r = radius
             cv2.line(img, (cx - r, cy - r), (cx + r, cy + r), colour, 2, cv2.LINE_AA)
             cv2.line(img, (cx - r, cy + r), (cx + r, cy - r), colour, 2, cv2.LINE_AA)
@@ -651,7 +651,8 @@ def search_tree_picture(nodes: Sequence[Any], solution: Sequence[int] = (), *, t
     cx = 8
     for status, colour in TREE_COLOURS.items():
         cv2.circle(img, (cx + 6, H - 20), 6, colour, -1, cv2.LINE_AA)
-        label = {"kinematics": "rejected: kinematics", "transit": "rejected: transit", "collision": "rejected: effect collides"}.get(status, status)
+        label = {"kinematics": "rejected: kinematics", "sweep": "rejected: arm hits", "transit": "rejected: transit",
+                 "collision": "rejected: effect collides"}.get(status, status)
         _put(img, label, cx + 16, H - 20, fonts["tick"])
         cx += 28 + _text_size(label, fonts["tick"])[0]
     return img

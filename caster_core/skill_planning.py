@@ -38,8 +38,9 @@ from caster_core.specs import SceneSpec, TaskSpec
 from caster_core.transit import TransitPath, TransitRequest
 
 __all__ = [
-    "Candidate", "Plan", "PlanState", "PlannedSkill", "SearchNode", "SkillLibrary", "SkillScene", "after_effect",
-    "effect_collisions", "follow", "look_alikes", "skeleton_record", "skill_query", "timed", "transit_request",
+    "REJECTED", "Candidate", "Plan", "PlanState", "PlannedSkill", "SearchNode", "SkillLibrary", "SkillScene", "after_effect",
+    "collision_world", "effect_collisions", "follow", "look_alikes", "skeleton_record", "skill_query", "sweep_hits", "timed",
+    "transit_request",
 ]
 
 F = NDArray[np.float64]
@@ -70,7 +71,8 @@ def _frozen_map(values: Mapping[str, Any]) -> Mapping[str, Any]:
 @dataclass(frozen=True)
 class SkillScene:
     """The scene at the start. ``poses_W`` every entity's ``X_WO`` ``(4, 4)``; ``fixed`` the
-    entities that never move; ``table_z`` the table top's height (m) in ``W``; ``points`` for
+    entities that never move; ``attached`` a hinged entity's parent (a handle's door);
+    ``table_z`` the table top's height (m) in ``W``; ``points`` for
     a tuple of entities their points ``float32 (N, 3)`` in ``W`` in the first pictures,
     segmented with just those entities' descriptions, and the entity index of each point."""
 
@@ -81,6 +83,7 @@ class SkillScene:
     fixed: frozenset[str]
     table_z: float
     points: Callable[[tuple[str, ...]], Points]
+    attached: Mapping[str, str] = field(default_factory=dict)
 
     @classmethod
     def of_task(cls, task: TaskSpec, twin: Any, segmenter: Any, *, max_points: int = 1024, seed: int = 0) -> SkillScene:
@@ -111,7 +114,8 @@ class SkillScene:
                              robot_spheres(scene.robot.name).radii + ROBOT_FILTER_M)
         return cls(robot=scene.robot.name, X_WB=X_WB,
                    q_start=np.asarray(kinematics.home, float), poses_W=initial_poses(scene),
-                   fixed=frozenset(o.name for o in scene.objects if o.fixed), table_z=float(scene.table.height), points=points)
+                   fixed=frozenset(o.name for o in scene.objects if o.fixed), table_z=float(scene.table.height), points=points,
+                   attached={o.name: o.attached.parent for o in scene.objects if o.attached is not None})
 
     @property
     def entities(self) -> tuple[str, ...]:
@@ -230,15 +234,24 @@ def follow(kinematics: RobotKinematics, X_WB: F, X_WA: F, actions: F, q_from: F,
     return Candidate(q, along, grip_path, X_WT, ok)
 
 
-def after_effect(state: PlanState, call: SkillCall, effect: F, X_WA: F, fixed: frozenset[str], candidate: Candidate) -> PlanState:
+def after_effect(scene: SkillScene, state: PlanState, call: SkillCall, effect: F, X_WA: F, candidate: Candidate) -> PlanState:
     """The state after ``call``: each movable entity moved by its ``effect`` row ``(E, 9)``
-    (a rigid motion in ``A``), the arm at the candidate's end."""
+    (a rigid motion in ``A``), with what hangs on it by a hinge (a door's handle) unless the
+    call moves that itself; the arm at the candidate's end."""
     X_AW = np.linalg.inv(X_WA)
     poses, motions = dict(state.poses_W), dict(state.motions_W)
+    moves: dict[str, F] = {}
     for k, entity in enumerate(call.entities):
-        if entity in fixed:
-            continue
-        motion = X_WA @ pose_to_matrix(pose_from_9d(effect[k])) @ X_AW
+        if entity not in scene.fixed:
+            moves[entity] = X_WA @ pose_to_matrix(pose_from_9d(effect[k])) @ X_AW
+    carried = list(moves)
+    while carried:
+        parent = carried.pop()
+        for child, hinge_parent in scene.attached.items():
+            if hinge_parent == parent and child not in moves and child not in scene.fixed:
+                moves[child] = moves[parent]
+                carried.append(child)
+    for entity, motion in moves.items():
         poses[entity] = motion @ poses[entity]
         motions[entity] = motion @ motions.get(entity, np.eye(4))
     return PlanState(_frozen_map(poses), _frozen_map(motions), candidate.q[-1], candidate.X_WT[-1], float(candidate.grip[-1]))
@@ -277,18 +290,32 @@ def effect_collisions(scene: SkillScene, before: PlanState, after: PlanState, ca
     return tuple(sorted(hits))
 
 
-def transit_request(scene: SkillScene, state: PlanState, q_to: F, margin_m: float) -> TransitRequest:
-    """Move from ``state.q`` to ``q_to`` clear of every entity's predicted points and the table.
-    Points the arm overlaps where it stands (within ``margin_m`` + :data:`ROBOT_FILTER_M` of
-    its spheres at ``state.q``) are left out: it is there already, its hand at what it just
-    let go of."""
-    points, _ = state.points_W(scene, scene.entities)
+def collision_world(scene: SkillScene, state: PlanState, margin_m: float, without: tuple[str, ...] = ()) -> CollisionWorld:
+    """The arm's world in ``state``: every entity's predicted points but ``without``'s, and
+    the table. Points the arm overlaps where it stands (within ``margin_m`` +
+    :data:`ROBOT_FILTER_M` of its spheres at ``state.q``) are left out: it is there already,
+    its hand at what it holds or just let go of."""
+    points, _ = state.points_W(scene, tuple(e for e in scene.entities if e not in without))
     spheres = robot_spheres(scene.robot)
     here = _RobotFilter(spheres.centres_W(np.asarray(state.q, float)[None], scene.X_WB)[0], spheres.radii + margin_m + ROBOT_FILTER_M)
-    points = points[~here.covers(points)]
-    world = CollisionWorld(robot=scene.robot, X_WB=scene.X_WB, points_W=points.astype(np.float64), table_z=scene.table_z,
-                           margin_m=margin_m)
-    return TransitRequest(state.q, q_to, world)
+    return CollisionWorld(robot=scene.robot, X_WB=scene.X_WB, points_W=points[~here.covers(points)].astype(np.float64),
+                          table_z=scene.table_z, margin_m=margin_m)
+
+
+def transit_request(scene: SkillScene, state: PlanState, q_to: F, margin_m: float) -> TransitRequest:
+    """Move from ``state.q`` to ``q_to`` clear of every entity (:func:`collision_world`)."""
+    return TransitRequest(state.q, q_to, collision_world(scene, state, margin_m))
+
+
+def sweep_hits(scene: SkillScene, state: PlanState, call: SkillCall, candidate: Candidate, margin_m: float) -> bool:
+    """Whether the arm, following ``candidate`` from ``state``, runs into a movable entity the
+    call does not act on (its own it reaches for, holds or puts down) or the table. Fixed
+    parts are left out: every demonstration of the skill moved the same way around them, in
+    the anchor's frame, so a sample keeps to them as well as the skill was learned; movable
+    things stand elsewhere in every layout (a closed door, another mug) and a sample knows
+    nothing of them."""
+    world = collision_world(scene, state, margin_m, without=tuple(call.entities) + tuple(sorted(scene.fixed)))
+    return not world.path_free(np.concatenate([np.asarray(state.q, float)[None], candidate.q]))
 
 
 @dataclass(frozen=True)
@@ -315,12 +342,17 @@ def timed(candidate: Candidate, q_from: F, duration_s: float, kinematics: RobotK
     return retimed(candidate.q, candidate.along, q_from, duration_s / candidate.X_WT.shape[0], kinematics.velocity_limits)
 
 
+REJECTED = ("kinematics", "sweep", "transit", "collision")
+"""The statuses of a rejected search node."""
+
+
 @dataclass(frozen=True)
 class SearchNode:
     """One node of a planner's search tree: ``skeleton`` the index of the skeleton it belongs
     to, ``depth`` how many calls its state has done (the root 0), ``call``/``sample`` what got
     it there, ``status`` one of ``expanded``, ``open`` (never expanded), ``kinematics``,
-    ``transit``, ``collision`` (rejected, ``reason`` says why), ``goal`` (a complete plan);
+    ``sweep`` (the arm's path hits something), ``transit``, ``collision`` (the predicted effect
+    collides; rejected, ``reason`` says why), ``goal`` (a complete plan);
     ``predicted`` the moved entities' predicted positions (m, in ``W``)."""
 
     id: int
@@ -360,7 +392,7 @@ class Plan:
     @property
     def backtracks(self) -> int:
         """Rejected or abandoned nodes whose siblings or later skeletons were tried instead."""
-        return sum(1 for n in self.tree if n.status in ("kinematics", "transit", "collision")) + max(0, len(self.skeletons) - 1)
+        return sum(1 for n in self.tree if n.status in REJECTED) + max(0, len(self.skeletons) - 1)
 
     def to_json(self) -> dict[str, Any]:
         return {"found": self.found, "reason": self.reason, "wall_s": self.wall_s,

@@ -23,7 +23,7 @@ from typing import Any
 from caster_core.planning import PlanningProblem
 from caster_core.plots import save_png, search_tree_picture
 from caster_core.skill_execution import execute_plan
-from caster_core.skill_planning import SkillLibrary, SkillScene
+from caster_core.skill_planning import REJECTED, SkillLibrary, SkillScene
 from caster_core.specs import TaskSpec
 
 __all__ = ["RESULT_FILE", "run_trial", "wilson_interval"]
@@ -46,8 +46,8 @@ def run_trial(task: TaskSpec, goal: str, *, twin: Any, segmenter: Any, record: M
     save_png(out / "tree.png", search_tree_picture(plan.tree, plan.solution, title=f"{task.name}: {goal}"))
     result: dict[str, Any] = {"task": task.name, "goal": goal, "seed": seed, "found": plan.found, "plan_reason": plan.reason,
                               "plan_s": round(plan_s, 2), "skeletons_tried": len(plan.skeletons), "nodes": len(plan.tree),
-                              "rejected": {s: sum(1 for n in plan.tree if n.status == s) for s in ("kinematics", "transit", "collision")},
-                              "backtracked": len(plan.skeletons) > 1 or any(n.status in ("kinematics", "transit", "collision") for n in plan.tree)}
+                              "rejected": {s: sum(1 for n in plan.tree if n.status == s) for s in REJECTED},
+                              "backtracked": len(plan.skeletons) > 1 or any(n.status in REJECTED for n in plan.tree)}
     if plan.found:
         executed = execute_plan(task, plan.steps, twin, video=out / "rollout.mp4" if video else None)
         result.update(executed)

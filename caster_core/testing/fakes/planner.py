@@ -160,7 +160,7 @@ class FakeGreedyPlanner:
                     if not candidate.ok:
                         nodes.append(SearchNode(len(nodes), parent, index, depth + 1, call.key, i, "kinematics", "no IK"))
                         continue
-                    after = after_effect(state, call, effects[i], X_WA, scene.fixed, candidate)
+                    after = after_effect(scene, state, call, effects[i], X_WA, candidate)
                     hits = effect_collisions(scene, state, after, call)
                     if hits:
                         nodes.append(SearchNode(len(nodes), parent, index, depth + 1, call.key, i, "collision", ", ".join(hits)))

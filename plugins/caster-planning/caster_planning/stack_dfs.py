@@ -15,7 +15,9 @@ For each skeleton the proposer gives (one at a time, the failed prefixes so far 
    b. ``samples_per_skill`` (M) trajectories from the sampler and M effects from the effect
       model, asked about the entities' predicted points in the anchor's predicted frame;
    c. per sample, the **transition check**: its straight Cartesian path from the arm's
-      state has IK within the limits (:func:`caster_core.skill_planning.follow`);
+      state has IK within the limits (:func:`caster_core.skill_planning.follow`), and the arm
+      along it stays clear of every entity the skill does not act on (``sweep_margin_m``;
+      a closed door in front of what it reaches for);
    d. per sample, the **effect**: the entities moved by the paired predicted effect; a moved
       entity whose points collide with any other entity's or sink under the table is rejected;
    e. the samples that pass become children, pushed so that sample 0 is popped first;
@@ -53,6 +55,7 @@ from caster_core.skill_planning import (
     follow,
     skeleton_record,
     skill_query,
+    sweep_hits,
     timed,
     transit_request,
 )
@@ -214,7 +217,11 @@ class _Search:
                 self._node(child_path, parent, index, call.key, i, "kinematics", "no IK along the path, or a joint-limit/branch jump")
                 reasons.append("kinematics")
                 continue
-            after = after_effect(start, call, effects[i], X_WA, scene.fixed, candidate)
+            if c.sweep_margin_m is not None and sweep_hits(scene, start, call, candidate, c.sweep_margin_m):
+                self._node(child_path, parent, index, call.key, i, "sweep", "the arm's path runs into the scene")
+                reasons.append("sweep")
+                continue
+            after = after_effect(scene, start, call, effects[i], X_WA, candidate)
             moved = {e: tuple(float(v) for v in after.poses_W[e][:3, 3]) for e in call.entities
                      if e not in scene.fixed and not np.allclose(after.poses_W[e], start.poses_W[e], atol=1e-6)}
             hits = effect_collisions(scene, start, after, call, distance_m=c.collision_distance_m, min_points=c.collision_min_points)
