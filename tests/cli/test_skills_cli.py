@@ -29,6 +29,9 @@ def test_train_then_evaluate(tmp_path: Path, capsys: pytest.CaptureFixture[str],
     assert 0.0 <= record["segmentation"]["mIoU"] <= 1.0 and record["effect_labels"]["entities"] == 2
     # the place skill ends a quarter second after the arm stopped, not at the demonstration's end
     assert record["skills"]["place[mug_short,peg_low_1]"]["mean_duration_s"] < 10.0
+    # one demonstration agrees with itself: the pick started at the robot's home TCP
+    start = record["skills"]["pick[mug_short]"]["start_W"]
+    assert start is not None and abs(start[2] - 0.487) < 0.01
     assert (skills / "sampler.bin").is_file() and (skills / "effects.bin").is_file()
     out = tmp_path / "evaluation"
     assert main(["skills", "evaluate", str(skills), "--seeds", "10", "--out", str(out), "--samples", "4", "--videos", "1"]) == 0

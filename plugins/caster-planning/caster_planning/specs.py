@@ -43,6 +43,9 @@ class StackDfsConfig(PluginConfig):
         "A predicted entity's point this close to another entity's point touches it."))
     collision_min_points: int = Field(default=5, ge=1, description="Touching points that make a collision (fewer are noise).")
     transit_margin_m: float = Field(default=0.01, ge=0.0, le=0.1, description="Clearance the transit keeps from the scene's points and the table.")
+    use_effects: bool = Field(default=True, description=(
+        "Predict each skill's effect with the effect model; off (the ablation without effect model): entities stay where "
+        "the first pictures show them."))
     sweep_margin_m: float | None = Field(default=0.0, ge=0.0, le=0.1, description=(
         "Clearance a sampled trajectory's arm must keep from the entities the skill does not act on (the collision spheres "
         "are already 1-2 cm larger than the links); null: not checked."))

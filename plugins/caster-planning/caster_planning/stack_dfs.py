@@ -22,6 +22,9 @@ For each skeleton the proposer gives (one at a time, the failed prefixes so far 
       entity whose points collide with any other entity's or sink under the table is rejected;
    e. the samples that pass become children, pushed so that sample 0 is popped first;
 
+   With ``use_effects`` off (the ablation *without effect model*) nothing is predicted to
+   move: every entity stays where the first pictures show it.
+
 3. when the stack empties (or the skeleton's ``max_expansions`` are spent), the skeleton fails
    at the deepest call none of whose samples passed, and its prefix up to that call goes to
    the proposer as failed.
@@ -59,6 +62,7 @@ from caster_core.skill_planning import (
     timed,
     transit_request,
 )
+from caster_core.skills import pose_to_9d
 from caster_core.transit import TransitPath
 from caster_planning.specs import StackDfsConfig
 
@@ -206,7 +210,9 @@ class _Search:
         query, X_WA = skill_query(scene, library, start, call)
         seed = self._seed(path, call)
         drawn = library.sampler.sample(query, c.samples_per_skill, seed)
-        effects = library.effects.predict(query, c.samples_per_skill, seed)
+        effects = library.effects.predict(query, c.samples_per_skill, seed) if c.use_effects else np.repeat(
+            pose_to_9d(np.array([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]))[None, None], c.samples_per_skill, axis=0
+        ).repeat(len(call.entities), axis=1)
         duration = float(entry["mean_duration_s"])
         children: list[_Child] = []
         reasons: list[str] = []

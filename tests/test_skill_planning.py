@@ -1,0 +1,79 @@
+"""caster_core.skill_planning: grounding on look-alikes, predicted effects (hinged children
+included), effect collisions, the arm's world, and the skill table's demonstrated start."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from caster_core.planning import SkillCall
+from caster_core.skill_planning import (
+    Candidate,
+    SkillLibrary,
+    after_effect,
+    collision_world,
+    effect_collisions,
+    look_alikes,
+)
+from caster_core.skills import pose_to_9d
+from caster_core.testing.fakes.planner import fake_block_world
+
+IDENTITY_9D = pose_to_9d(np.array([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]))
+
+
+def _shift(dx: float, dy: float, dz: float) -> np.ndarray:
+    return pose_to_9d(np.array([dx, dy, dz, 1.0, 0.0, 0.0, 0.0]))
+
+
+def _ended(scene) -> Candidate:  # noqa: ANN001
+    q = np.asarray(scene.q_start, float)[None]
+    return Candidate(q, np.zeros(1), np.zeros(1), np.eye(4)[None], True)
+
+
+def test_a_learned_call_applies_to_look_alike_movable_objects():
+    mug_tree = pytest.importorskip("caster_tasks.domains.mug_tree")
+    scene = mug_tree.MugTreeDomain().scene(5000, "lh")
+    assert look_alikes(scene)["mug_short"] == ("mug_short", "mug_short_2")
+    skills = {"pick[mug_short]": {}, "place[mug_short,peg_low_1]": {}, "place[mug_tall,peg_high_1]": {}}
+    library = SkillLibrary.on(scene, None, None, skills)
+    assert library.grounding[SkillCall.parse("pick[mug_short_2]")] == "pick[mug_short]"
+    assert library.grounding[SkillCall.parse("place[mug_tall_2,peg_high_1]")] == "place[mug_tall,peg_high_1]"
+    # fixed anchors stay themselves: no peg stands in for another
+    assert SkillCall.parse("place[mug_short,peg_low_2]") not in library.grounding
+    assert SkillCall.parse("pick[mug_tall]") not in library.grounding  # nothing learned on a tall mug's pick
+
+
+def test_after_effect_moves_the_movable_entities_and_what_hangs_on_them():
+    scene, _ = fake_block_world()
+    scene = type(scene)(**{**scene.__dict__, "attached": {"crate": "block"}})
+    state = scene.start()
+    call = SkillCall.parse("place[block,pad_b]")
+    after = after_effect(scene, state, call, np.stack([_shift(0.0, 0.0, 0.1), IDENTITY_9D]), np.eye(4), _ended(scene))
+    assert after.poses_W["block"][2, 3] == pytest.approx(state.poses_W["block"][2, 3] + 0.1)
+    assert after.poses_W["crate"][2, 3] == pytest.approx(state.poses_W["crate"][2, 3] + 0.1)  # hinged to the block
+    assert np.array_equal(after.poses_W["pad_b"], state.poses_W["pad_b"])  # fixed: its row is ignored
+    moved, _ = after.points_W(scene, ("block",))
+    start, _ = state.points_W(scene, ("block",))
+    assert np.allclose(moved[:, 2], start[:, 2] + 0.1, atol=1e-6)
+
+
+def test_effect_collisions_name_what_the_moved_entity_lands_in():
+    scene, _ = fake_block_world()
+    state = scene.start()
+    call = SkillCall.parse("place[block,pad_a]")
+    crate = np.asarray(scene.poses_W["crate"])[:3, 3] - np.asarray(scene.poses_W["block"])[:3, 3]
+    into_crate = after_effect(scene, state, call, np.stack([_shift(*crate), IDENTITY_9D]), np.eye(4), _ended(scene))
+    assert effect_collisions(scene, state, into_crate, call) == ("crate",)
+    sunk = after_effect(scene, state, call, np.stack([_shift(0.0, 0.0, -0.1), IDENTITY_9D]), np.eye(4), _ended(scene))
+    assert effect_collisions(scene, state, sunk, call) == ("table",)
+    still = after_effect(scene, state, call, np.stack([IDENTITY_9D, IDENTITY_9D]), np.eye(4), _ended(scene))
+    assert effect_collisions(scene, state, still, call) == ()
+
+
+def test_the_arms_world_leaves_out_what_it_already_overlaps():
+    scene, _ = fake_block_world()
+    state = scene.start()
+    world = collision_world(scene, state, 0.01)
+    assert not world.in_collision(np.asarray(state.q, float)[None])[0]
+    without = collision_world(scene, state, 0.01, without=("crate", "block"))
+    assert len(without.points_W) < len(world.points_W)
