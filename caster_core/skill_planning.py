@@ -187,9 +187,21 @@ class PlanState:
     X_WT: F
     grip: float
 
-    def points_W(self, scene: SkillScene, entities: tuple[str, ...]) -> Points:
-        """``entities``' first-picture points moved by their predicted motions."""
-        points, labels = scene.points(entities)
+    def points_W(self, scene: SkillScene, entities: tuple[str, ...], *, whole: bool = False) -> Points:
+        """``entities``' first-picture points moved by their predicted motions: segmented
+        with just their descriptions (what a skill is asked about, as it was trained), or,
+        ``whole``, taken from the segmentation of every entity at once, where each pixel
+        went to one entity only (what collisions are checked against: segmented alone, a
+        description may claim a look-alike's pixels)."""
+        if whole:
+            every, every_labels = scene.points(scene.entities)
+            index = {e: k for k, e in enumerate(scene.entities)}
+            keep = np.isin(every_labels, [index[e] for e in entities])
+            remap = np.full(len(scene.entities), -1, np.int64)
+            remap[[index[e] for e in entities]] = np.arange(len(entities))
+            points, labels = every[keep], remap[every_labels[keep]]
+        else:
+            points, labels = scene.points(entities)
         points = points.astype(np.float64)
         for k, entity in enumerate(entities):
             if entity in self.motions_W:
@@ -262,16 +274,17 @@ def effect_collisions(scene: SkillScene, before: PlanState, after: PlanState, ca
     """What the entities ``call`` moved collide with in ``after``: the other entities (not the
     call's own) with at least ``min_points`` of the moved entity's points within
     ``distance_m`` of theirs, and ``table`` where that many lie ``below_table_m`` under its
-    top. Points are the first pictures' moved by the predicted motions, so an entity sees
-    only its visible surface: two predicted objects in one place overlap there."""
+    top. Points are the first pictures' (the whole scene's segmentation) moved by the
+    predicted motions, so an entity sees only its visible surface: two predicted objects in
+    one place overlap there."""
     moved = tuple(e for e in call.entities if e not in scene.fixed
                   and not np.allclose(after.poses_W[e], before.poses_W[e], atol=1e-6))
     if not moved:
         return ()
     others = tuple(e for e in scene.entities if e not in call.entities)
-    rest, rest_labels = after.points_W(scene, others)
+    rest, rest_labels = after.points_W(scene, others, whole=True)
     hits: set[str] = set()
-    mine, mine_labels = after.points_W(scene, moved)
+    mine, mine_labels = after.points_W(scene, moved, whole=True)
     mine = mine.astype(np.float64)
     if int((mine[:, 2] < scene.table_z - below_table_m).sum()) >= min_points:
         hits.add("table")
@@ -295,7 +308,7 @@ def collision_world(scene: SkillScene, state: PlanState, margin_m: float, withou
     the table. Points the arm overlaps where it stands (within ``margin_m`` +
     :data:`ROBOT_FILTER_M` of its spheres at ``state.q``) are left out: it is there already,
     its hand at what it holds or just let go of."""
-    points, _ = state.points_W(scene, tuple(e for e in scene.entities if e not in without))
+    points, _ = state.points_W(scene, tuple(e for e in scene.entities if e not in without), whole=True)
     spheres = robot_spheres(scene.robot)
     here = _RobotFilter(spheres.centres_W(np.asarray(state.q, float)[None], scene.X_WB)[0], spheres.radii + margin_m + ROBOT_FILTER_M)
     return CollisionWorld(robot=scene.robot, X_WB=scene.X_WB, points_W=points[~here.covers(points)].astype(np.float64),

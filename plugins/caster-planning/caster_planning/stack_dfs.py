@@ -243,7 +243,7 @@ class _Search:
             counts = {r: reasons.count(r) for r in sorted(set(reasons))}
             summary = ", ".join(f"{n} x {r}" for r, n in counts.items())
             self._nodes[parent] = replace(self._nodes[parent], reason=f"{call.key}: every sample rejected ({summary})")
-        self.log.info("expanded", call=call.key, depth=len(path), passed=len(children), of=c.samples_per_skill)
+        self.log.debug("expanded", call=call.key, depth=len(path), passed=len(children), of=c.samples_per_skill)
         result = _Expansion(children, not children)
         self._expansions[memo] = result
         return result

@@ -117,7 +117,7 @@ def test_goals_joined_by_and_with_open_pegs():
     assert parts[3].objects == ("mug_tall_2",) and parts[3].limit_n == 20.0
     assert task.prompt == ("hang a tall blue mug on the high left gold peg of the mug tree, "
                            "then hang a short red mug on a gold peg of the mug tree, "
-                           "then hang a short orange mug on the low right gold peg of the mug tree")
+                           "then hang a short pink mug on the low right gold peg of the mug tree")
     two = domain.task(0, "sc", "hang(mug_short, ?) & hang(mug_tall, ?)")
     assert [p.type for p in two.success.of] == ["any", "any"]  # every mug named, no obstacle: no max_force
     assert two.irrelevant == () and two.clock.num_frames == 24 * 32 + 1
@@ -146,7 +146,7 @@ def test_lh_look_alikes_have_their_own_colours():
     domain = MugTreeDomain()
     task = domain.task(4, "lh", "hang(mug_short, peg_low_1)")
     scene = task.scene
-    for first, second, word in (("mug_short", "mug_short_2", "orange"), ("mug_tall", "mug_tall_2", "purple")):
+    for first, second, word in (("mug_short", "mug_short_2", "pink"), ("mug_tall", "mug_tall_2", "green")):
         a, b = scene.object(first), scene.object(second)
         assert a.shape == b.shape and a.mass_kg == b.mass_kg and a.rgba != b.rgba
         assert word in task.descriptions[second] and word in colours.COLOUR_WORDS

@@ -16,7 +16,7 @@ stands) and its handle along +x.
 Variants (:data:`VARIANTS`): ``sc`` new configurations (the tree and the mugs moved and turned),
 ``gc`` geometric constraints (``sc`` plus a box next to the tree and the tree at the table's
 side edge), ``lh`` long horizon (``sc`` with four mugs, two of each height; the second of each
-height orange or purple, :data:`MUG_COLOURS`).
+height pink or green, :data:`MUG_COLOURS`).
 
 Goals: ``hang(MUG, PEG)``, several joined by ``&`` as :mod:`caster_core.planning` writes goals,
 ``?`` for any peg (``hang(mug_short, peg_low_1) & hang(mug_tall, ?)``); each mug ``hung`` (for
@@ -88,8 +88,8 @@ MUGS = {  # kind -> (height, top radius, bottom radius, handle height, handle ce
 MUG_COLOURS = {  # mug -> (colour word, rgba): the first mug of each height has its kind's colour
     "mug_short": ("red", MUGS["mug_short"][5]),
     "mug_tall": ("blue", MUGS["mug_tall"][5]),
-    "mug_short_2": ("orange", (0.95, 0.55, 0.08, 1.0)),
-    "mug_tall_2": ("purple", (0.5, 0.2, 0.63, 1.0)),
+    "mug_short_2": ("pink", (0.94, 0.59, 0.71, 1.0)),
+    "mug_tall_2": ("green", (0.2, 0.67, 0.24, 1.0)),
 }
 """The colours of the mugs: in ``lh`` the second mug of each height (the same shape and mass as
 the first) has its own colour, so that a colour segmenter tells the look-alikes apart (words of
