@@ -39,7 +39,7 @@ from caster_core.transit import TransitPath, TransitRequest
 
 __all__ = [
     "REJECTED", "Candidate", "Plan", "PlanState", "PlannedSkill", "SearchNode", "SkillLibrary", "SkillScene", "after_effect",
-    "collision_world", "effect_collisions", "follow", "look_alikes", "skeleton_record", "skill_query", "sweep_hits", "timed",
+    "collision_world", "effect_collisions", "follow", "look_alikes", "skeleton_record", "skill_query", "sweep_exempt", "sweep_hits", "timed",
     "transit_request",
 ]
 
@@ -271,36 +271,45 @@ def after_effect(scene: SkillScene, state: PlanState, call: SkillCall, effect: F
 
 def effect_collisions(scene: SkillScene, before: PlanState, after: PlanState, call: SkillCall, *, distance_m: float = 0.005,
                       min_points: int = 5, below_table_m: float = 0.01) -> tuple[str, ...]:
-    """What the entities ``call`` moved collide with in ``after``: the other entities (not the
-    call's own) with at least ``min_points`` of the moved entity's points within
-    ``distance_m`` of theirs, and ``table`` where that many lie ``below_table_m`` under its
-    top. Points are the first pictures' (the whole scene's segmentation) moved by the
-    predicted motions, so an entity sees only its visible surface: two predicted objects in
-    one place overlap there."""
+    """What the entities ``call`` moved run into in ``after``: each other entity (not the
+    call's own) that at least ``min_points`` of the moved entities' points come within
+    ``distance_m`` of, having been farther in ``before``, and ``table`` where that many sink
+    ``below_table_m`` under its top, having been above. Only new contacts count: what
+    touched before the skill (a mug on the table, a segment that spilled onto its
+    neighbour) is not the effect's doing. Points are the first pictures' (the whole scene's
+    segmentation) moved by the predicted motions, so an entity sees only its visible
+    surface: two predicted objects in one place overlap there."""
     moved = tuple(e for e in call.entities if e not in scene.fixed
                   and not np.allclose(after.poses_W[e], before.poses_W[e], atol=1e-6))
     if not moved:
         return ()
     others = tuple(e for e in scene.entities if e not in call.entities)
     rest, rest_labels = after.points_W(scene, others, whole=True)
+    was, _ = before.points_W(scene, moved, whole=True)
+    mine, _ = after.points_W(scene, moved, whole=True)
+    was, mine, rest = was.astype(np.float64), mine.astype(np.float64), rest.astype(np.float64)
     hits: set[str] = set()
-    mine, mine_labels = after.points_W(scene, moved, whole=True)
-    mine = mine.astype(np.float64)
-    if int((mine[:, 2] < scene.table_z - below_table_m).sum()) >= min_points:
+    floor = scene.table_z - below_table_m
+    if int(((mine[:, 2] < floor) & (was[:, 2] >= floor)).sum()) >= min_points:
         hits.add("table")
-    rest = rest.astype(np.float64)
-    if len(rest) and len(mine):
-        lo, hi = mine.min(axis=0) - distance_m, mine.max(axis=0) + distance_m
-        near = np.all((rest >= lo) & (rest <= hi), axis=1)
-        for k in np.unique(rest_labels[near]):
-            theirs = rest[near & (rest_labels == k)]
-            close = np.zeros(len(mine), bool)
-            for start in range(0, len(theirs), 256):
-                d2 = ((mine[:, None, :] - theirs[None, start:start + 256, :]) ** 2).sum(axis=-1)
-                close |= d2.min(axis=1) <= distance_m ** 2
-            if int(close.sum()) >= min_points:
-                hits.add(others[int(k)])
+    for k in np.unique(rest_labels):
+        theirs = rest[rest_labels == k]
+        if int((_near(mine, theirs, distance_m) & ~_near(was, theirs, distance_m)).sum()) >= min_points:
+            hits.add(others[int(k)])
     return tuple(sorted(hits))
+
+
+def _near(points: F, others: F, distance_m: float) -> NDArray[np.bool_]:
+    """``(N,)`` whether each of ``points`` ``(N, 3)`` lies within ``distance_m`` of any of ``others``."""
+    close = np.zeros(len(points), bool)
+    if not len(points) or not len(others):
+        return close
+    lo, hi = points.min(axis=0) - distance_m, points.max(axis=0) + distance_m
+    others = others[np.all((others >= lo) & (others <= hi), axis=1)]
+    for start in range(0, len(others), 256):
+        d2 = ((points[:, None, :] - others[None, start:start + 256, :]) ** 2).sum(axis=-1)
+        close |= d2.min(axis=1) <= distance_m ** 2
+    return close
 
 
 def collision_world(scene: SkillScene, state: PlanState, margin_m: float, without: tuple[str, ...] = ()) -> CollisionWorld:
@@ -320,14 +329,19 @@ def transit_request(scene: SkillScene, state: PlanState, q_to: F, margin_m: floa
     return TransitRequest(state.q, q_to, collision_world(scene, state, margin_m))
 
 
+def sweep_exempt(scene: SkillScene, call: SkillCall) -> tuple[str, ...]:
+    """What a skill's arm may touch: the call's own entities (what it reaches for, holds or
+    puts down) and the fixed parts. Fixed parts, because every demonstration of the skill
+    moved the same way around them, in the anchor's frame, so a sample keeps to them as well
+    as the skill was learned; movable things stand elsewhere in every layout (a closed door,
+    another mug) and a sample knows nothing of them."""
+    return tuple(call.entities) + tuple(sorted(scene.fixed - set(call.entities)))
+
+
 def sweep_hits(scene: SkillScene, state: PlanState, call: SkillCall, candidate: Candidate, margin_m: float) -> bool:
     """Whether the arm, following ``candidate`` from ``state``, runs into a movable entity the
-    call does not act on (its own it reaches for, holds or puts down) or the table. Fixed
-    parts are left out: every demonstration of the skill moved the same way around them, in
-    the anchor's frame, so a sample keeps to them as well as the skill was learned; movable
-    things stand elsewhere in every layout (a closed door, another mug) and a sample knows
-    nothing of them."""
-    world = collision_world(scene, state, margin_m, without=tuple(call.entities) + tuple(sorted(scene.fixed)))
+    call does not act on, or the table (:func:`sweep_exempt`)."""
+    world = collision_world(scene, state, margin_m, without=sweep_exempt(scene, call))
     return not world.path_free(np.concatenate([np.asarray(state.q, float)[None], candidate.q]))
 
 
@@ -389,7 +403,8 @@ class Plan:
     """A planner's answer: ``steps`` the instantiated skills (empty where none was found),
     ``skeletons`` every skeleton tried in order with its outcome (``found``, or the failed
     prefix), ``tree`` the search nodes, ``solution`` the node ids of the plan's path, and
-    ``reason`` in words."""
+    ``reason`` in words. Without a plan, ``partial`` may hold the best partial one (the steps
+    that achieve the most goal atoms) and ``partial_solution`` its node ids."""
 
     steps: tuple[PlannedSkill, ...]
     skeletons: tuple[Mapping[str, Any], ...]
@@ -397,6 +412,8 @@ class Plan:
     solution: tuple[int, ...]
     reason: str
     wall_s: float
+    partial: tuple[PlannedSkill, ...] = ()
+    partial_solution: tuple[int, ...] = ()
 
     @property
     def found(self) -> bool:
@@ -413,6 +430,8 @@ class Plan:
                 "steps": [{"call": s.call.key, "learned": s.learned, "sample": s.sample,
                            "transit_s": s.transit.duration_s if s.transit else None, "duration_s": float(s.times_s[-1])}
                           for s in self.steps],
+                "partial": format_skeleton([s.call for s in self.partial]) if self.partial else None,
+                "partial_solution": list(self.partial_solution),
                 "skeletons": [dict(s) for s in self.skeletons], "solution": list(self.solution),
                 "tree": [n.to_json() for n in self.tree]}
 

@@ -5,8 +5,10 @@ trials into a table.
 <caster_core.skill_planning.SkillScene>`), the learned skills grounded on it
 (:class:`~caster_core.skill_planning.SkillLibrary`), a Planner with a SkeletonProposer and a
 TransitPlanner, then the plan rolled out open loop (:func:`caster_core.skill_execution.execute_plan`).
-It writes ``plan.json`` (the plan, every skeleton tried, the search tree), ``tree.png`` (the
-tree, :func:`caster_core.plots.search_tree_picture`) and ``result.json`` to the trial's folder.
+Without a plan, the planner's best partial plan (the most goal atoms) runs, for partial
+success. It writes ``plan.json`` (the plan, every skeleton tried, the search tree),
+``tree.png`` (the tree, :func:`caster_core.plots.search_tree_picture`) and ``result.json`` to
+the trial's folder.
 
 :func:`wilson_interval` gives the 95 % interval of a success count.
 """
@@ -43,14 +45,16 @@ def run_trial(task: TaskSpec, goal: str, *, twin: Any, segmenter: Any, record: M
     plan = planner.plan(problem, scene, library, proposer, transit, seed)
     plan_s = time.perf_counter() - started
     (out / "plan.json").write_text(json.dumps({"goal": goal, **plan.to_json()}, indent=1))
-    save_png(out / "tree.png", search_tree_picture(plan.tree, plan.solution, title=f"{task.name}: {goal}"))
+    save_png(out / "tree.png", search_tree_picture(plan.tree, plan.solution or plan.partial_solution, title=f"{task.name}: {goal}"))
     result: dict[str, Any] = {"task": task.name, "goal": goal, "seed": seed, "found": plan.found, "plan_reason": plan.reason,
                               "plan_s": round(plan_s, 2), "skeletons_tried": len(plan.skeletons), "nodes": len(plan.tree),
                               "rejected": {s: sum(1 for n in plan.tree if n.status == s) for s in REJECTED},
                               "backtracked": len(plan.skeletons) > 1 or any(n.status in REJECTED for n in plan.tree)}
-    if plan.found:
-        executed = execute_plan(task, plan.steps, twin, video=out / "rollout.mp4" if video else None)
-        result.update(executed)
+    run = plan.steps or plan.partial
+    if run:
+        result.update(execute_plan(task, run, twin, video=out / "rollout.mp4" if video else None))
+        if not plan.found:
+            result["reason"] = f"no plan ({plan.reason}); the best partial plan ran: {result['reason']}"
     else:
         result.update({"success": False, "reason": f"no plan: {plan.reason}", "partial": 0.0, "parts": []})
     result["wall_s"] = round(time.perf_counter() - started, 2)

@@ -37,8 +37,11 @@ class StackDfsConfig(PluginConfig):
     """How hard ``stack_dfs`` searches and what counts as a collision."""
 
     samples_per_skill: int = Field(default=8, ge=1, le=256, description="M: trajectories (and effects) sampled per skill expansion.")
-    max_expansions: int = Field(default=24, ge=1, description="Most node expansions per skeleton before it counts as failed.")
+    max_expansions: int = Field(default=8, ge=1, description="Most node expansions per skeleton before it counts as failed.")
     max_skeletons: int = Field(default=16, ge=1, description="Most skeletons asked of the proposer.")
+    max_total_expansions: int = Field(default=48, ge=1, description=(
+        "Most node expansions computed over all skeletons (one a skeleton shares with an earlier is free); then the search ends with the best partial plan (a count, not a clock, "
+        "so that the plan does not depend on the machine)."))
     collision_distance_m: float = Field(default=0.005, gt=0.0, le=0.05, description=(
         "A predicted entity's point this close to another entity's point touches it."))
     collision_min_points: int = Field(default=5, ge=1, description="Touching points that make a collision (fewer are noise).")

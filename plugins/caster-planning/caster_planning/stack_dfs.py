@@ -29,6 +29,11 @@ For each skeleton the proposer gives (one at a time, the failed prefixes so far 
    at the deepest call none of whose samples passed, and its prefix up to that call goes to
    the proposer as failed.
 
+The search ends when a skeleton is instantiated, the proposer has nothing left, or
+``max_total_expansions`` are spent over all skeletons (a count, not a clock: the same problem
+and seed give the same plan on any machine). Without a plan, the answer carries the best
+partial one: the path that achieves the most goal atoms, found first (``Plan.partial``).
+
 Nodes are identified by their path (calls and samples), so skeletons that share a prefix share
 its nodes and its expansions: the tree written to the run folder is one tree over every
 skeleton tried.
@@ -45,7 +50,7 @@ from caster_core.errors import BadInputError
 from caster_core.geometry import matrix_to_pose, matrix_to_quat, pose_to_matrix, quat_angle
 from caster_core.kinematics import RobotKinematics
 from caster_core.logs import get_logger
-from caster_core.planning import PlanningProblem, Skeleton, SkillCall, format_skeleton
+from caster_core.planning import PlanningProblem, Skeleton, SkillCall, achieves, format_skeleton
 from caster_core.skill_planning import (
     Plan,
     PlannedSkill,
@@ -54,11 +59,12 @@ from caster_core.skill_planning import (
     SkillLibrary,
     SkillScene,
     after_effect,
+    collision_world,
     effect_collisions,
     follow,
     skeleton_record,
     skill_query,
-    sweep_hits,
+    sweep_exempt,
     timed,
     transit_request,
 )
@@ -68,12 +74,13 @@ from caster_planning.specs import StackDfsConfig
 
 __all__ = ["StackDfsPlanner"]
 
-Path_ = tuple[tuple[str, int], ...]
+NodePath = tuple[tuple[str, int], ...]
+"""A search node: the (call key, sample index) pairs from the root; sample -1 a failed transit."""
 
 
 @dataclass(frozen=True)
 class _Child:
-    path: Path_
+    path: NodePath
     state: PlanState
     step: PlannedSkill
 
@@ -105,6 +112,9 @@ class StackDfsPlanner:
         records: list[dict[str, object]] = []
         reason = f"no skeleton found in {self.config.max_skeletons} tried"
         for index in range(self.config.max_skeletons):
+            if search.spent >= self.config.max_total_expansions:
+                reason = f"the search budget ({self.config.max_total_expansions} expansions) is spent after {index} skeletons"
+                break
             proposed = proposer.propose(problem, tuple(failed), 1)  # type: ignore[attr-defined]
             if not proposed:
                 reason = f"the proposer has no skeleton left after {index} failed"
@@ -120,7 +130,9 @@ class StackDfsPlanner:
             failed.append(prefix)
             records.append(skeleton_record(index, skeleton, "failed", failed_prefix=format_skeleton(prefix), expansions=expansions,
                                            why=search.why.get(prefix, "search budget spent")))
-        return Plan((), tuple(records), search.nodes(), (), reason, round(time.perf_counter() - started, 3))
+        done, path, steps = search.best
+        return Plan((), tuple(records), search.nodes(), (), reason, round(time.perf_counter() - started, 3), partial=steps,
+                    partial_solution=tuple(search.ids[path[:k]] for k in range(len(path) + 1)) if steps else ())
 
 
 class _Search:
@@ -132,16 +144,18 @@ class _Search:
         self.c, self.problem, self.scene, self.library, self.transit, self.seed, self.log = (
             config, problem, scene, library, transit, seed, log)
         self.kinematics = RobotKinematics.load(scene.robot)
-        self.ids: dict[Path_, int] = {}
+        self.ids: dict[NodePath, int] = {}
         self._nodes: dict[int, SearchNode] = {}
-        self._expansions: dict[tuple[Path_, SkillCall], _Expansion] = {}
+        self._expansions: dict[tuple[NodePath, SkillCall], _Expansion] = {}
         self.why: dict[Skeleton, str] = {}
+        self.spent = 0  # expansions computed over every skeleton (a memoised one is free)
+        self.best: tuple[int, NodePath, tuple[PlannedSkill, ...]] = (0, (), ())  # goal atoms done, path, steps
         self._node((), None, 0, None, None, "open")
 
     def nodes(self) -> tuple[SearchNode, ...]:
         return tuple(self._nodes[i] for i in sorted(self._nodes))
 
-    def _node(self, path: Path_, parent: int | None, skeleton: int, call: str | None, sample: int | None, status: str,
+    def _node(self, path: NodePath, parent: int | None, skeleton: int, call: str | None, sample: int | None, status: str,
               reason: str = "", predicted: dict[str, tuple[float, float, float]] | None = None) -> int:
         if path not in self.ids:
             self.ids[path] = len(self.ids)
@@ -149,14 +163,14 @@ class _Search:
                                                       predicted or {})
         return self.ids[path]
 
-    def _mark(self, path: Path_, status: str) -> None:
+    def _mark(self, path: NodePath, status: str) -> None:
         i = self.ids[path]
         self._nodes[i] = replace(self._nodes[i], status=status)
 
-    def run(self, skeleton: Skeleton, index: int) -> tuple[list[PlannedSkill] | None, Path_, int, int]:
+    def run(self, skeleton: Skeleton, index: int) -> tuple[list[PlannedSkill] | None, NodePath, int, int]:
         """Search one skeleton: the steps and path found (None), the deepest failing depth and
         the expansions spent."""
-        stack: list[tuple[Path_, PlanState, tuple[PlannedSkill, ...]]] = [((), self.scene.start(), ())]
+        stack: list[tuple[NodePath, PlanState, tuple[PlannedSkill, ...]]] = [((), self.scene.start(), ())]
         expansions, deepest_failed, deepest_expanded = 0, -1, 0
         while stack:
             path, state, steps = stack.pop()
@@ -164,7 +178,7 @@ class _Search:
             if depth == len(skeleton):
                 self._mark(path, "goal")
                 return list(steps), path, depth, expansions
-            if expansions == self.c.max_expansions:
+            if expansions == self.c.max_expansions or self.spent >= self.c.max_total_expansions:
                 break
             expansions += 1
             deepest_expanded = max(deepest_expanded, depth)
@@ -176,16 +190,24 @@ class _Search:
                 self.why.setdefault(skeleton[:depth + 1], self._nodes[self.ids[path]].reason or "every sample rejected")
             for child in reversed(expansion.children):
                 stack.append((child.path, child.state, steps + (child.step,)))
+                self._consider(child.path, steps + (child.step,))
         return None, (), deepest_failed if deepest_failed >= 0 else deepest_expanded, expansions
 
-    def _seed(self, path: Path_, call: SkillCall) -> int:
+    def _consider(self, path: NodePath, steps: tuple[PlannedSkill, ...]) -> None:
+        """Keep ``steps`` as the best partial plan if they achieve more goal atoms than it."""
+        done = sum(any(achieves(step.call, atom) for step in steps) for atom in self.problem.atoms)
+        if done > self.best[0]:
+            self.best = (done, path, steps)
+
+    def _seed(self, path: NodePath, call: SkillCall) -> int:
         words = [self.seed, len(path), *(s for _, s in path), *(sum(map(ord, k)) for k, _ in path), sum(map(ord, call.key))]
         return int(np.random.SeedSequence(words).generate_state(1)[0] % (2**31))
 
-    def _expand(self, path: Path_, state: PlanState, call: SkillCall, index: int) -> _Expansion:
+    def _expand(self, path: NodePath, state: PlanState, call: SkillCall, index: int) -> _Expansion:
         memo = (path, call)
         if memo in self._expansions:
             return self._expansions[memo]
+        self.spent += 1
         parent = self.ids[path]
         c, scene, library = self.c, self.scene, self.library
         entry = library.entry(call)
@@ -207,6 +229,7 @@ class _Search:
                 return result
             transit_path = answer
             start = PlanState(state.poses_W, state.motions_W, np.asarray(ik.q[0], float), X_WT_start, state.grip)
+        sweep = None if c.sweep_margin_m is None else collision_world(scene, start, c.sweep_margin_m, without=sweep_exempt(scene, call))
         query, X_WA = skill_query(scene, library, start, call)
         seed = self._seed(path, call)
         drawn = library.sampler.sample(query, c.samples_per_skill, seed)
@@ -223,7 +246,7 @@ class _Search:
                 self._node(child_path, parent, index, call.key, i, "kinematics", "no IK along the path, or a joint-limit/branch jump")
                 reasons.append("kinematics")
                 continue
-            if c.sweep_margin_m is not None and sweep_hits(scene, start, call, candidate, c.sweep_margin_m):
+            if sweep is not None and not sweep.path_free(np.concatenate([start.q[None], candidate.q])):
                 self._node(child_path, parent, index, call.key, i, "sweep", "the arm's path runs into the scene")
                 reasons.append("sweep")
                 continue
