@@ -271,8 +271,8 @@ def after_effect(scene: SkillScene, state: PlanState, call: SkillCall, effect: F
 
 def effect_collisions(scene: SkillScene, before: PlanState, after: PlanState, call: SkillCall, *, distance_m: float = 0.005,
                       min_points: int = 5, below_table_m: float = 0.01) -> tuple[str, ...]:
-    """What the entities ``call`` moved run into in ``after``: each other entity (not the
-    call's own) that at least ``min_points`` of the moved entities' points come within
+    """What the entities ``call`` moved run into in ``after``: each other movable entity (not
+    the call's own; fixed parts are exempt as in :func:`sweep_exempt`) that at least ``min_points`` of the moved entities' points come within
     ``distance_m`` of, having been farther in ``before``, and ``table`` where that many sink
     ``below_table_m`` under its top, having been above. Only new contacts count: what
     touched before the skill (a mug on the table, a segment that spilled onto its
@@ -283,7 +283,8 @@ def effect_collisions(scene: SkillScene, before: PlanState, after: PlanState, ca
                   and not np.allclose(after.poses_W[e], before.poses_W[e], atol=1e-6))
     if not moved:
         return ()
-    others = tuple(e for e in scene.entities if e not in call.entities)
+    exempt = sweep_exempt(scene, call)
+    others = tuple(e for e in scene.entities if e not in exempt)
     rest, rest_labels = after.points_W(scene, others, whole=True)
     was, _ = before.points_W(scene, moved, whole=True)
     mine, _ = after.points_W(scene, moved, whole=True)
