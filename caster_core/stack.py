@@ -53,6 +53,8 @@ def run_trial(task: TaskSpec, goal: str, *, twin: Any, segmenter: Any, record: M
     run = plan.steps or plan.partial
     if run:
         result.update(execute_plan(task, run, twin, video=out / "rollout.mp4" if video else None))
+        if len(result["parts"]) == len(problem.atoms):  # one part per atom, in the goal's order
+            result["parts"] = [{**part, "atom": str(atom)} for part, atom in zip(result["parts"], problem.atoms)]
         if not plan.found:
             result["reason"] = f"no plan ({plan.reason}); the best partial plan ran: {result['reason']}"
     else:

@@ -171,7 +171,7 @@ def _summary(config: dict[str, Any], results: dict[str, list[dict[str, Any]]], w
             if not r["found"]:
                 key = "no plan"
             else:
-                missed = [p["part"] for p in r.get("parts", []) if not p["holds"]]
+                missed = [p.get("atom", p["part"]) for p in r.get("parts", []) if not p["holds"]]
                 key = "execution: " + (", ".join(missed) if missed else r["reason"].split(";")[0][:80])
             failures[key] = failures.get(key, 0) + 1
         variants[v] = {"successes": wins, "trials": len(rows), "interval95": [round(x, 3) for x in wilson_interval(wins, len(rows))],
