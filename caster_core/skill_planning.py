@@ -39,7 +39,7 @@ from caster_core.transit import TransitPath, TransitRequest
 
 __all__ = [
     "REJECTED", "Candidate", "Plan", "PlanState", "PlannedSkill", "SearchNode", "SkillLibrary", "SkillScene", "after_effect",
-    "collision_world", "effect_collisions", "follow", "look_alikes", "skeleton_record", "skill_query", "sweep_exempt", "sweep_hits", "timed",
+    "collision_world", "effect_collisions", "follow", "look_alikes", "skeleton_record", "skill_query", "sweep_exempt", "timed",
     "transit_request",
 ]
 
@@ -339,13 +339,6 @@ def sweep_exempt(scene: SkillScene, call: SkillCall) -> tuple[str, ...]:
     return tuple(call.entities) + tuple(sorted(scene.fixed - set(call.entities)))
 
 
-def sweep_hits(scene: SkillScene, state: PlanState, call: SkillCall, candidate: Candidate, margin_m: float) -> bool:
-    """Whether the arm, following ``candidate`` from ``state``, runs into a movable entity the
-    call does not act on, or the table (:func:`sweep_exempt`)."""
-    world = collision_world(scene, state, margin_m, without=sweep_exempt(scene, call))
-    return not world.path_free(np.concatenate([np.asarray(state.q, float)[None], candidate.q]))
-
-
 @dataclass(frozen=True)
 class PlannedSkill:
     """One instantiated skill call: ``learned`` the key it runs, ``sample`` the index of the
@@ -419,11 +412,6 @@ class Plan:
     @property
     def found(self) -> bool:
         return bool(self.steps)
-
-    @property
-    def backtracks(self) -> int:
-        """Rejected or abandoned nodes whose siblings or later skeletons were tried instead."""
-        return sum(1 for n in self.tree if n.status in REJECTED) + max(0, len(self.skeletons) - 1)
 
     def to_json(self) -> dict[str, Any]:
         return {"found": self.found, "reason": self.reason, "wall_s": self.wall_s,
