@@ -46,9 +46,7 @@ from caster_core.geometry import (
 from caster_core.kinematics import RobotKinematics
 from caster_core.planning import SkillCall, parse_goal
 from caster_core.predicates import evaluate_rollout
-from caster_core.scene import initial_poses
-from caster_core.skill_data import fuse_points
-from caster_core.skills import SkillExample, SkillQuery, actions_from_poses, pose_from_9d, poses_from_actions
+from caster_core.skills import SkillExample, poses_from_actions
 from caster_core.specs import TaskSpec
 
 F = NDArray[np.float64]
@@ -161,80 +159,41 @@ def _common_pose(poses: Sequence[F]) -> list[float] | None:
 
 def run_goal(task: TaskSpec, goal: str, twin: Any, segmenter: Any, sampler: Any, effects: Any, record: Mapping[str, Any], *,
              samples: int = 32, seed: int = 0, video: Path | None = None) -> dict[str, Any]:
-    """Run ``goal``'s skill chain in ``task``'s twin (module docstring); returns ``success``,
+    """Run ``goal``'s skill chain in ``task``'s twin (module docstring) with the steps of
+    :mod:`caster_core.skill_planning`, then :func:`execute_plan`; returns ``success``,
     ``reason``, per skill the sample taken and the effect model's error against the twin
     (``effect_errors``: entity, cm at its origin, deg)."""
-    scene = task.scene
-    twin.load(scene)
-    views = [twin.render(camera.name) for camera in scene.cameras]
-    descriptions = task.object_descriptions()
-    kinematics = RobotKinematics.load(scene.robot.name)
-    X_WB = pose_to_matrix(np.asarray(scene.robot.base_pose, float))
-    poses = dict(initial_poses(scene))
-    fixed = {o.name for o in scene.objects if o.fixed}
-    rng = np.random.default_rng(seed)
-    q_now = q_home = np.asarray(kinematics.home, float)
-    X_WT_now = X_WB @ pose_to_matrix(kinematics.tcp_pose(q_now))
-    grip_now = 0.0
-    moved: dict[str, F] = {}  # entity -> W motion applied to its picture points so far
-    pieces, taken, predicted = [], [], []
-    skills = record["skills"]
+    # skill_planning builds on this module's paths and timing: imported here, not at the top
+    from caster_core.skill_planning import PlannedSkill, SkillLibrary, SkillScene, after_effect, follow, skill_query, timed
+
+    scene = SkillScene.of_task(task, twin, segmenter, seed=seed)
+    library = SkillLibrary.on(task.scene, sampler, effects, record["skills"])
+    kinematics = RobotKinematics.load(scene.robot)
+    state = scene.start()
+    steps: list[PlannedSkill] = []
+    taken: list[dict[str, Any]] = []
     for call in skill_chain(goal):
-        key, entities = call.key, call.entities
-        if key not in skills:
-            return {"success": False, "reason": f"no learned skill {key} (learned: {sorted(skills)})", "skills": taken}
-        wanted = {e: descriptions.get(e, e) for e in entities}
-        masks = [segmenter.segment(view, wanted) for view in views]
-        points_W, labels = fuse_points(views, masks, entities, 1024, rng)
-        for k, entity in enumerate(entities):
-            if entity in moved:
-                p = points_W[labels == k].astype(float)
-                points_W[labels == k] = (p @ moved[entity][:3, :3].T + moved[entity][:3, 3]).astype(np.float32)
-        X_WA = poses[entities[-1]]
-        X_AW = np.linalg.inv(X_WA)
-        points_A = (points_W.astype(float) @ X_AW[:3, :3].T + X_AW[:3, 3]).astype(np.float32)
-        if len(points_A) == 0:
-            points_A, labels = np.zeros((1, 3), np.float32), np.zeros(1, np.int64)
-        query = SkillQuery(key, points_A, labels, actions_from_poses(matrix_to_pose(X_AW @ X_WT_now), grip_now))
-        drawn = sampler.sample(query, samples, seed)
-        duration = float(skills[key]["mean_duration_s"])
+        if call not in library.grounding:
+            return {"success": False, "reason": f"no learned skill {call.key} (learned: {sorted(record['skills'])})", "skills": taken}
+        query, X_WA = skill_query(scene, library, state, call)
         chosen = None
-        for index, actions in enumerate(drawn):
-            X_AT, grip = poses_from_actions(actions)
-            X_WT = np.einsum("ij,tjk->tik", X_WA, np.stack([pose_to_matrix(p) for p in X_AT]))
-            q_path, along, ok = ik_path(kinematics, X_WB, X_WT, q_now)
-            if ok:
-                chosen = (index, q_path, along, grip, X_WT)
+        for index, actions in enumerate(sampler.sample(query, samples, seed)):
+            candidate = follow(kinematics, scene.X_WB, X_WA, actions, state.q, state.grip)
+            if candidate.ok:
+                chosen = (index, candidate)
                 break
         if chosen is None:
-            return {"success": False, "reason": f"{key}: none of {samples} samples passes the kinematic check", "skills": taken}
-        index, q_path, along, grip, X_WT = chosen
-        grip_path = np.interp(along, np.arange(-1, len(grip)), np.concatenate([[grip_now], grip]))
-        times = retimed(q_path, along, q_now, duration / len(grip), kinematics.velocity_limits)
-        pieces.append((times, q_path, grip_path))
-        effect = effects.predict(query, 1, seed)[0]
-        for k, entity in enumerate(entities):
-            if entity in fixed:
-                continue
-            motion = X_WA @ pose_to_matrix(pose_from_9d(effect[k])) @ X_AW
-            poses[entity] = motion @ poses[entity]
-            moved[entity] = motion @ moved.get(entity, np.eye(4))
-            predicted.append((len(pieces) - 1, entity, poses[entity].copy()))
-        taken.append({"skill": key, "sample": index})
-        q_now, X_WT_now, grip_now = q_path[-1], X_WT[-1], float(grip[-1])
-    q, g, ends = _on_clock(pieces, task, q_home, 0.0)
-    rollout = twin.rollout(q[None], g[None], task.clock.fps)
-    report = evaluate_rollout(task.success, task, rollout)
-    errors = []
-    for piece, entity, X_pred in predicted:
-        i = rollout.object_names.index(entity)
-        X_true = pose_to_matrix(rollout.object_poses[0, ends[piece], i])
-        errors.append({"skill": taken[piece]["skill"], "entity": entity,
-                       "cm": 100.0 * float(np.linalg.norm(X_true[:3, 3] - X_pred[:3, 3])),
-                       "deg": float(np.degrees(quat_angle(matrix_to_quat(X_true[:3, :3]), matrix_to_quat(X_pred[:3, :3]))))})
-    if video is not None:
-        twin.save_rollout_video(video, q, g, task.clock.fps, scene.cameras[0].name)
-    return {"success": bool(report.passed[0]), "reason": report.explain(0), "skills": taken, "effect_errors": errors}
+            return {"success": False, "reason": f"{call.key}: none of {samples} samples passes the kinematic check", "skills": taken}
+        index, candidate = chosen
+        after = after_effect(scene, state, call, effects.predict(query, 1, seed)[0], X_WA, candidate)
+        moved = {e: after.poses_W[e] for e in call.entities if e not in scene.fixed}
+        steps.append(PlannedSkill(call, library.grounding[call], index, None, candidate.q,
+                                  timed(candidate, state.q, float(library.entry(call)["mean_duration_s"]), kinematics),
+                                  candidate.grip, moved))
+        taken.append({"skill": call.key, "sample": index})
+        state = after
+    executed = execute_plan(task, steps, twin, video=video)
+    return {"success": executed["success"], "reason": executed["reason"], "skills": taken, "effect_errors": executed["effect_errors"]}
 
 
 def goal_parts(task: TaskSpec) -> tuple[Any, ...]:

@@ -110,8 +110,8 @@ class SkillScene:
 
         kinematics = RobotKinematics.load(scene.robot.name)
         X_WB = pose_to_matrix(np.asarray(scene.robot.base_pose, float))
-        robot = _RobotFilter(robot_spheres(scene.robot.name).centres_W(np.asarray(kinematics.home, float)[None], X_WB)[0],
-                             robot_spheres(scene.robot.name).radii + ROBOT_FILTER_M)
+        spheres = robot_spheres(scene.robot.name)
+        robot = _RobotFilter(spheres.centres_W(np.asarray(kinematics.home, float)[None], X_WB)[0], spheres.radii + ROBOT_FILTER_M)
         return cls(robot=scene.robot.name, X_WB=X_WB,
                    q_start=np.asarray(kinematics.home, float), poses_W=initial_poses(scene),
                    fixed=frozenset(o.name for o in scene.objects if o.fixed), table_z=float(scene.table.height), points=points,
