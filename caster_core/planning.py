@@ -10,7 +10,9 @@ skill library's ``skills.json``). A **skeleton** is a sequence of skill calls th
 tries to instantiate with sampled trajectories, in order.
 
 A :class:`PlanningProblem` is what a SkeletonProposer sees: the goal, the skill calls the
-learned library offers, and the scene's entities with their descriptions.
+learned library offers, the scene's entities with their descriptions and, where the domain has
+one, its :class:`SymbolicDomain` (hand-written PDDL operators and the facts that hold at the
+start, for symbolic planners).
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ from types import MappingProxyType
 
 from caster_core.errors import BadInputError
 
-__all__ = ["GoalAtom", "PlanningProblem", "Skeleton", "SkillCall", "achieves", "format_skeleton", "goal_chains", "parse_goal", "starts_with"]
+__all__ = ["GoalAtom", "PlanningProblem", "Skeleton", "SkillCall", "SymbolicDomain", "achieves", "format_skeleton", "goal_chains", "parse_goal", "starts_with"]
 
 ANY = "?"
 """A goal atom's target left to the planner."""
@@ -110,14 +112,41 @@ def parse_goal(text: str) -> tuple[GoalAtom, ...]:
 
 
 @dataclass(frozen=True)
+class SymbolicDomain:
+    """A domain's hand-written symbolic description, for symbolic planners.
+
+    ``pddl`` the operators (a PDDL domain, STRIPS with types): an action's name is the skill
+    it runs, its first parameters the skill's entities, any further ones context (``pick ?o
+    ?c`` runs ``pick[?o]`` taken out of container ``?c``); a predicate ``can-NAME`` with the
+    skill's arity, where declared, holds for exactly the calls the learned library offers.
+    ``objects`` each PDDL object's type (the scene's entities the operators talk about);
+    ``facts`` the ground atoms that hold at the start, classified from the twin's state
+    (``"(ontable mug_short)"``). A goal atom ``verb(X, T)`` is the PDDL goal ``(verb X T)``,
+    ``verb(X, ?)`` is ``(verb-any X)``."""
+
+    pddl: str
+    objects: Mapping[str, str]
+    facts: tuple[str, ...]
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "objects", MappingProxyType(dict(self.objects)))
+        object.__setattr__(self, "facts", tuple(self.facts))
+        bad = [f for f in self.facts if not re.fullmatch(r"\(\s*[A-Za-z][\w-]*(\s+[A-Za-z_][\w-]*)*\s*\)", f)]
+        if bad:
+            raise BadInputError(f"symbolic domain: facts {bad} are not ground atoms", "write facts like (ontable mug_short)")
+
+
+@dataclass(frozen=True)
 class PlanningProblem:
     """What a proposer plans for: ``goal`` (words, :func:`parse_goal`), ``skills`` the calls the
     learned library offers (sorted, no repeats), ``entities`` the scene's object names with
-    their descriptions in words."""
+    their descriptions in words, ``symbols`` the domain's symbolic description where it has
+    one (:class:`SymbolicDomain`; proposers that do not plan symbolically ignore it)."""
 
     goal: str
     skills: tuple[SkillCall, ...]
     entities: Mapping[str, str] = field(default_factory=dict)
+    symbols: SymbolicDomain | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "skills", tuple(sorted(set(self.skills))))
@@ -135,9 +164,10 @@ class PlanningProblem:
         return parse_goal(self.goal)
 
     @classmethod
-    def of(cls, goal: str, skill_keys: Iterable[str], entities: Mapping[str, str] | None = None) -> PlanningProblem:
+    def of(cls, goal: str, skill_keys: Iterable[str], entities: Mapping[str, str] | None = None,
+           symbols: SymbolicDomain | None = None) -> PlanningProblem:
         """From skill keys (``skills.json``'s ``skills``) instead of calls."""
-        return cls(goal, tuple(SkillCall.parse(k) for k in skill_keys), entities or {})
+        return cls(goal, tuple(SkillCall.parse(k) for k in skill_keys), entities or {}, symbols)
 
 
 def achieves(call: SkillCall, atom: GoalAtom) -> bool:

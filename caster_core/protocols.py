@@ -286,7 +286,12 @@ class RecordingSimulator(Protocol):
 @runtime_checkable
 class Domain(Protocol):
     """A family of layouts of one kind of scene with goals in it, and a scripted
-    teleoperator that demonstrates them (the long-horizon skill domains)."""
+    teleoperator that demonstrates them (the long-horizon skill domains).
+
+    Optional: ``trial_goal(seed, variant) -> str``, the bench goal of a layout (default: its
+    demonstration goal), and ``symbols(task, poses_W) -> SymbolicDomain``, the domain's
+    hand-written operators with the facts that hold for entity poses ``poses_W`` (name ->
+    ``X_WO`` ``(4, 4)``), for symbolic planners (:class:`caster_core.planning.SymbolicDomain`)."""
 
     def variants(self) -> tuple[str, ...]:
         """The layout families the domain generates (the first is the default)."""

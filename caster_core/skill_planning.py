@@ -9,8 +9,8 @@ what it answers.
   ``pick[mug_short]`` learned, ``pick[mug_short_2]`` offered).
 - :class:`PlanState`: where the entities are predicted to be after the skills so far, and
   where the arm is.
-- The steps (:func:`skill_query`, :func:`follow`, :func:`after_effect`,
-  :func:`effect_collisions`, :func:`transit_request`) that a planner composes; they are the
+- The steps (:func:`to_demonstrated_start`, :func:`skill_query`, :func:`follow`,
+  :func:`after_effect`, :func:`effect_collisions`, :func:`transit_request`) that a planner composes; they are the
   same for every planner, so planners differ in search, not in physics.
 - :class:`PlannedSkill` and :class:`Plan`: the answer, with the search tree
   (:class:`SearchNode`) the planner built.
@@ -27,7 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from caster_core.collision import CollisionWorld, robot_spheres
-from caster_core.geometry import matrix_to_pose, pose_to_matrix
+from caster_core.geometry import matrix_to_pose, matrix_to_quat, pose_to_matrix, quat_angle
 from caster_core.kinematics import RobotKinematics
 from caster_core.planning import Skeleton, SkillCall, format_skeleton
 from caster_core.scene import initial_poses
@@ -40,7 +40,7 @@ from caster_core.transit import TransitPath, TransitRequest
 __all__ = [
     "REJECTED", "Candidate", "Plan", "PlanState", "PlannedSkill", "SearchNode", "SkillLibrary", "SkillScene", "after_effect",
     "collision_world", "effect_collisions", "follow", "look_alikes", "skeleton_record", "skill_query", "sweep_exempt", "timed",
-    "transit_request",
+    "to_demonstrated_start", "transit_request",
 ]
 
 F = NDArray[np.float64]
@@ -328,6 +328,34 @@ def collision_world(scene: SkillScene, state: PlanState, margin_m: float, withou
 def transit_request(scene: SkillScene, state: PlanState, q_to: F, margin_m: float) -> TransitRequest:
     """Move from ``state.q`` to ``q_to`` clear of every entity (:func:`collision_world`)."""
     return TransitRequest(state.q, q_to, collision_world(scene, state, margin_m))
+
+
+def to_demonstrated_start(scene: SkillScene, library: SkillLibrary, kinematics: RobotKinematics, transit: Any, state: PlanState,
+                          call: SkillCall, margin_m: float, seed: int) -> tuple[PlanState, TransitPath | None, str]:
+    """Where ``call`` starts from ``state``. A skill whose demonstrations all started from one
+    TCP pose (``start_W`` of its skill table: a pick from home) starts there when the hand is
+    empty and elsewhere: the arm gets there by ``transit`` (a TransitPlanner), clear of every
+    entity's predicted points and the table (:func:`transit_request`). Returns the state the
+    skill starts from, the transit (None where none is needed) and, where the start cannot be
+    reached, why in words (the state then unchanged)."""
+    start_W = library.entry(call).get("start_W")
+    if start_W is None or state.grip >= 0.5:
+        return state, None, ""
+    X_WT_start = pose_to_matrix(np.asarray(start_W, float))
+    if _close(state.X_WT, X_WT_start):
+        return state, None, ""
+    ik = kinematics.solve_ik(matrix_to_pose(np.linalg.inv(scene.X_WB) @ X_WT_start)[None], scene.q_start)
+    if not bool(np.all(ik.success)):
+        return state, None, "no IK for the demonstrated start"
+    path = transit.plan([transit_request(scene, state, ik.q[0], margin_m)], seed)[0]
+    if path is None:
+        return state, None, "no collision-free transit to the demonstrated start"
+    return PlanState(state.poses_W, state.motions_W, np.asarray(ik.q[0], float), X_WT_start, state.grip), path, ""
+
+
+def _close(X_a: F, X_b: F, metres: float = 0.01, radians: float = 0.05) -> bool:
+    return (float(np.linalg.norm(X_a[:3, 3] - X_b[:3, 3])) <= metres
+            and quat_angle(matrix_to_quat(X_a[:3, :3]), matrix_to_quat(X_b[:3, :3])) <= radians)
 
 
 def sweep_exempt(scene: SkillScene, call: SkillCall) -> tuple[str, ...]:

@@ -18,11 +18,11 @@ from __future__ import annotations
 import json
 import math
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
-from caster_core.planning import PlanningProblem
+from caster_core.planning import PlanningProblem, SymbolicDomain
 from caster_core.plots import save_png, search_tree_picture
 from caster_core.skill_execution import execute_plan
 from caster_core.skill_planning import REJECTED, SkillLibrary, SkillScene
@@ -34,17 +34,20 @@ RESULT_FILE = "result.json"
 
 
 def run_trial(task: TaskSpec, goal: str, *, twin: Any, segmenter: Any, record: Mapping[str, Any], sampler: Any, effects: Any,
-              planner: Any, proposer: Any, transit: Any, seed: int, out: Path, video: bool = False) -> dict[str, Any]:
+              planner: Any, proposer: Any, transit: Any, seed: int, out: Path, video: bool = False,
+              symbols: Callable[[TaskSpec, Mapping[str, Any]], SymbolicDomain] | None = None) -> dict[str, Any]:
     """Plan ``goal`` in ``task``'s layout and judge the plan in the twin; the result is
-    written to ``out`` (module docstring) and returned."""
+    written to ``out`` (module docstring) and returned. ``symbols`` (a Domain's) gives the
+    problem its symbolic description from the entities' poses at the start."""
     out.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
     scene = SkillScene.of_task(task, twin, segmenter, seed=seed)
     library = SkillLibrary.on(task.scene, sampler, effects, record["skills"])
-    problem = PlanningProblem(goal, library.calls, task.object_descriptions())
+    problem = PlanningProblem(goal, library.calls, task.object_descriptions(), symbols(task, scene.poses_W) if symbols else None)
     plan = planner.plan(problem, scene, library, proposer, transit, seed)
     plan_s = time.perf_counter() - started
-    (out / "plan.json").write_text(json.dumps({"goal": goal, **plan.to_json()}, indent=1))
+    (out / "plan.json").write_text(json.dumps({"goal": goal, "facts": list(problem.symbols.facts) if problem.symbols else None,
+                                               **plan.to_json()}, indent=1))
     save_png(out / "tree.png", search_tree_picture(plan.tree, plan.solution or plan.partial_solution, title=f"{task.name}: {goal}"))
     result: dict[str, Any] = {"task": task.name, "goal": goal, "seed": seed, "found": plan.found, "plan_reason": plan.reason,
                               "plan_s": round(plan_s, 2), "skeletons_tried": len(plan.skeletons), "nodes": len(plan.tree),

@@ -59,7 +59,7 @@ class _Kit:
         task = self.domain.task(seed, variant, goal)
         return run_trial(task, goal, twin=self.twin, segmenter=self.segmenter, record=self.record, sampler=self.sampler,
                          effects=self.effects, planner=self.planner, proposer=self.proposer, transit=self.transit,
-                         seed=seed, out=out, video=video)
+                         seed=seed, out=out, video=video, symbols=getattr(self.domain, "symbols", None))
 
 
 def _settings(planner_set: list[str], proposer_set: list[str], transit_set: list[str]) -> dict[str, dict[str, Any]]:

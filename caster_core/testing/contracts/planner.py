@@ -50,10 +50,10 @@ def plan_is_executable(ctx: CheckContext) -> None:
         require(step.times_s[0] > 0 and np.all(np.diff(step.times_s) > 0), f"{step.call.key}: times do not increase from the start")
 
 
-@contract(Kind.PLANNER)
+@contract(Kind.PLANNER, requires=("effect_checks",))
 def predicted_collision_avoided(ctx: CheckContext) -> None:
-    """The plan places the block on the free pad, and the tree records the predicted
-    collision with the crate that ruled out the other."""
+    """(Planners that check predicted effects.) The plan places the block on the free pad,
+    and the tree records the predicted collision with the crate that ruled out the other."""
     plan = _plan(ctx.build(), OPEN_GOAL)
     require(plan.found, f"{OPEN_GOAL}: no plan ({plan.reason})")
     last = plan.steps[-1].call.key

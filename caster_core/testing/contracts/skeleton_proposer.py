@@ -1,11 +1,12 @@
 """Checks for SkeletonProposers, on a small two-mug problem built in code: skills
 ``pick[mug_a]``, ``pick[mug_b]``, ``place[MUG,PEG]`` for both mugs on ``peg_1`` and ``peg_2``,
 and ``open[door,cabinet]``, which touches no goal object; goal ``hang(mug_a, peg_1) &
-hang(mug_b, ?)``."""
+hang(mug_b, ?)``. The problem carries its symbolic description (:data:`SYMBOLS`: both mugs
+on the table, the door closed) for proposers that plan symbolically."""
 
 from __future__ import annotations
 
-from caster_core.planning import PlanningProblem, Skeleton, SkillCall, achieves, format_skeleton, starts_with
+from caster_core.planning import PlanningProblem, Skeleton, SkillCall, SymbolicDomain, achieves, format_skeleton, starts_with
 from caster_core.plugin import Kind
 from caster_core.testing.contracts.base import CheckContext, contract, expect_clear_error, require
 
@@ -15,10 +16,27 @@ ENTITIES = {"mug_a": "a red mug", "mug_b": "a blue mug", "peg_1": "the left peg"
             "door": "the cabinet's door", "cabinet": "a wooden cabinet"}
 GOAL = "hang(mug_a, peg_1) & hang(mug_b, ?)"
 LIMIT = 6
+SYMBOLS = SymbolicDomain(
+    pddl="""(define (domain two_mugs)
+  (:requirements :strips :typing)
+  (:types mug peg door cabinet)
+  (:predicates (handempty) (holding ?m - mug) (ontable ?m - mug) (free ?p - peg) (hang ?m - mug ?p - peg) (hang-any ?m - mug)
+               (closed ?d - door) (opened ?c - cabinet)
+               (can-pick ?m - mug) (can-place ?m - mug ?p - peg) (can-open ?d - door ?c - cabinet))
+  (:action pick :parameters (?m - mug) :precondition (and (handempty) (ontable ?m) (can-pick ?m))
+    :effect (and (holding ?m) (not (handempty)) (not (ontable ?m))))
+  (:action place :parameters (?m - mug ?p - peg) :precondition (and (holding ?m) (free ?p) (can-place ?m ?p))
+    :effect (and (hang ?m ?p) (hang-any ?m) (handempty) (not (holding ?m)) (not (free ?p))))
+  (:action open :parameters (?d - door ?c - cabinet) :precondition (and (handempty) (closed ?d) (can-open ?d ?c))
+    :effect (and (opened ?c) (not (closed ?d)))))
+""",
+    objects={"mug_a": "mug", "mug_b": "mug", "peg_1": "peg", "peg_2": "peg", "door": "door", "cabinet": "cabinet"},
+    facts=("(handempty)", "(ontable mug_a)", "(ontable mug_b)", "(free peg_1)", "(free peg_2)", "(closed door)"),
+)
 
 
 def problem(goal: str = GOAL) -> PlanningProblem:
-    return PlanningProblem.of(goal, SKILL_KEYS, ENTITIES)
+    return PlanningProblem.of(goal, SKILL_KEYS, ENTITIES, SYMBOLS)
 
 
 def _well_formed(what: str, out: object, case: PlanningProblem, limit: int) -> tuple[Skeleton, ...]:

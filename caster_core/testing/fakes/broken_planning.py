@@ -117,7 +117,9 @@ class BrokenUpsideDownPlanner(FakeGreedyPlanner):
 
 
 def _broken(name: str, factory: type, summary: str, kind: object = FAKE_SKELETON_PROPOSER.kind) -> PluginSpec:
-    return PluginSpec(kind=kind, name=name, factory=factory, summary=f"Broken on purpose: {summary}")  # type: ignore[arg-type]
+    capabilities = FAKE_PLANNER.capabilities if kind == FAKE_PLANNER.kind else frozenset()
+    return PluginSpec(kind=kind, name=name, factory=factory, capabilities=capabilities,  # type: ignore[arg-type]
+                      summary=f"Broken on purpose: {summary}")
 
 
 BROKEN_OVER_LIMIT_SKELETON_PROPOSER = _broken("broken_fake_skeleton_proposer_over_limit", BrokenOverLimitSkeletonProposer,

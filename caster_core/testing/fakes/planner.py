@@ -192,5 +192,6 @@ FAKE_PLANNER = PluginSpec(
     kind=Kind.PLANNER,
     name="fake_planner",
     factory=FakeGreedyPlanner,
+    capabilities=frozenset({"effect_checks"}),
     summary="Fake: greedy first-passing sample per call, skeletons in turn (tests only).",
 )

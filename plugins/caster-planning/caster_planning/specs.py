@@ -199,6 +199,7 @@ STACK_DFS = PluginSpec(
     name="stack_dfs",
     factory="caster_planning.stack_dfs:StackDfsPlanner",
     config=StackDfsConfig,
+    capabilities=frozenset({"effect_checks"}),
     summary="Depth-first search over skeletons with M sampled trajectories per skill, transit, predicted effects, collision rejection and backtracking.",
     install_hint="pip install -e plugins/caster-planning",
 )

@@ -47,7 +47,6 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from caster_core.errors import BadInputError
-from caster_core.geometry import matrix_to_pose, matrix_to_quat, pose_to_matrix, quat_angle
 from caster_core.kinematics import RobotKinematics
 from caster_core.logs import get_logger
 from caster_core.planning import PlanningProblem, Skeleton, SkillCall, achieves, format_skeleton
@@ -66,10 +65,9 @@ from caster_core.skill_planning import (
     skill_query,
     sweep_exempt,
     timed,
-    transit_request,
+    to_demonstrated_start,
 )
 from caster_core.skills import pose_to_9d
-from caster_core.transit import TransitPath
 from caster_planning.specs import StackDfsConfig
 
 __all__ = ["StackDfsPlanner"]
@@ -211,24 +209,14 @@ class _Search:
         parent = self.ids[path]
         c, scene, library = self.c, self.scene, self.library
         entry = library.entry(call)
-        transit_path: TransitPath | None = None
-        start = state
-        start_W = entry.get("start_W")
-        if start_W is not None and state.grip < 0.5 and not _close(state.X_WT, pose_to_matrix(np.asarray(start_W, float))):
-            X_WT_start = pose_to_matrix(np.asarray(start_W, float))
-            X_BT = matrix_to_pose(np.linalg.inv(scene.X_WB) @ X_WT_start)
-            ik = self.kinematics.solve_ik(X_BT[None], scene.q_start)
-            answer = self.transit.plan([transit_request(scene, state, ik.q[0], c.transit_margin_m)], self._seed(path, call))[0] \
-                if bool(np.all(ik.success)) else None  # type: ignore[attr-defined]
-            if answer is None:
-                why = "no IK for the demonstrated start" if not bool(np.all(ik.success)) else "no collision-free transit to the demonstrated start"
-                self._node(path + ((call.key, -1),), parent, index, call.key, None, "transit", why)
-                result = _Expansion([], True)
-                self._expansions[memo] = result
-                self._nodes[parent] = replace(self._nodes[parent], reason=f"{call.key}: {why}")
-                return result
-            transit_path = answer
-            start = PlanState(state.poses_W, state.motions_W, np.asarray(ik.q[0], float), X_WT_start, state.grip)
+        start, transit_path, why = to_demonstrated_start(scene, library, self.kinematics, self.transit, state, call, c.transit_margin_m,
+                                                         self._seed(path, call))
+        if why:
+            self._node(path + ((call.key, -1),), parent, index, call.key, None, "transit", why)
+            result = _Expansion([], True)
+            self._expansions[memo] = result
+            self._nodes[parent] = replace(self._nodes[parent], reason=f"{call.key}: {why}")
+            return result
         sweep = None if c.sweep_margin_m is None else collision_world(scene, start, c.sweep_margin_m, without=sweep_exempt(scene, call))
         query, X_WA = skill_query(scene, library, start, call)
         seed = self._seed(path, call)
@@ -271,7 +259,3 @@ class _Search:
         self._expansions[memo] = result
         return result
 
-
-def _close(X_a: np.ndarray, X_b: np.ndarray, metres: float = 0.01, radians: float = 0.05) -> bool:
-    return (float(np.linalg.norm(X_a[:3, 3] - X_b[:3, 3])) <= metres
-            and quat_angle(matrix_to_quat(X_a[:3, :3]), matrix_to_quat(X_b[:3, :3])) <= radians)

@@ -44,6 +44,7 @@ Nothing welds: friction grasps hold the handle and the things.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -53,7 +54,7 @@ from caster_core.demos import SkillSegment
 from caster_core.errors import BadInputError
 from caster_core.geometry import matrix_to_quat, pose_to_matrix, quat_from_rotvec, quat_multiply, rotvec_from_quat
 from caster_core.kinematics import RobotKinematics
-from caster_core.planning import parse_goal
+from caster_core.planning import SymbolicDomain, parse_goal
 from caster_core.scene import (
     BasketShape,
     BoxShape,
@@ -136,6 +137,34 @@ R_KB = np.array([[0.0, 0.0, -1.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0]])
 """The basket's axes in ``K`` (columns): x up, y along ``K`` y, z out of the opening (``K`` -x)."""
 X_KB = _frame([0.0, 0.0, 0.5 * OUTER_M[2]], R_KB)
 """The basket's frame (the centre of its outer box) in ``K``."""
+
+
+OPEN_FROM_RAD = 0.5
+"""A door turned this far from shut (rad) counts as open: the hand reaches past it."""
+
+PDDL = """\
+(define (domain cabinet)
+  (:requirements :strips :typing)
+  (:types door cabinet thing target)
+  (:predicates (handempty) (holding ?o - thing) (closed ?d - door) (opened ?c - cabinet) (door-of ?d - door ?c - cabinet)
+               (in ?o - thing ?c - cabinet) (ontable ?o - thing) (fetch ?o - thing ?t - target) (fetch-any ?o - thing)
+               (can-open ?d - door ?c - cabinet) (can-pick ?o - thing) (can-place ?o - thing ?t - target))
+  (:action open
+    :parameters (?d - door ?c - cabinet)
+    :precondition (and (handempty) (closed ?d) (door-of ?d ?c) (can-open ?d ?c))
+    :effect (and (opened ?c) (not (closed ?d))))
+  (:action pick
+    :parameters (?o - thing ?c - cabinet)
+    :precondition (and (handempty) (in ?o ?c) (opened ?c) (can-pick ?o))
+    :effect (and (holding ?o) (not (handempty)) (not (in ?o ?c))))
+  (:action place
+    :parameters (?o - thing ?t - target)
+    :precondition (and (holding ?o) (can-place ?o ?t))
+    :effect (and (fetch ?o ?t) (fetch-any ?o) (handempty) (not (holding ?o)))))
+"""
+"""The symbolic cabinet (:class:`caster_core.planning.SymbolicDomain`): open the closed door
+with the hand empty, take a thing out of an opened cabinet, put the held thing in the target.
+``pick ?o ?c`` runs ``pick[?o]``: the cabinet is context."""
 
 
 def cabinet_frame(scene: SceneSpec) -> F:
@@ -311,6 +340,25 @@ class CabinetDomain:
         })
 
     # --- the scripted teleoperator --------------------------------------------------------------
+
+    def symbols(self, task: TaskSpec, poses_W: Mapping[str, F]) -> SymbolicDomain:
+        """The hand-written symbolic cabinet (:data:`PDDL`) with the facts of the twin's state
+        ``poses_W`` (entity -> ``X_WO`` ``(4, 4)``): ``closed`` while the door is turned less
+        than ``OPEN_FROM_RAD`` from shut, else ``opened``; ``in THING cabinet`` for a thing whose
+        origin lies inside the cabinet's outer box, ``ontable`` for one outside it on the table;
+        ``handempty`` (the arm starts open)."""
+        X_WK = cabinet_frame(task.scene)
+        R_KD = X_WK[:3, :3].T @ np.asarray(poses_W["door"], float)[:3, :3]
+        door_rad = float(np.arccos(np.clip(0.5 * (np.trace(R_KD) - 1.0), -1.0, 1.0)))
+        facts = ["(handempty)", "(door-of door cabinet)", "(closed door)" if door_rad < OPEN_FROM_RAD else "(opened cabinet)"]
+        things = [o.name for o in task.scene.objects if o.name in THINGS]
+        half = 0.5 * np.asarray(OUTER_M[:2])
+        for name in things:
+            p_K = np.linalg.inv(X_WK) @ np.append(np.asarray(poses_W[name], float)[:3, 3], 1.0)
+            inside = bool(np.all(np.abs(p_K[:2]) <= half) and 0.0 <= p_K[2] <= OUTER_M[2])
+            facts.append(f"(in {name} cabinet)" if inside else f"(ontable {name})")
+        objects = {"door": "door", "cabinet": "cabinet"} | {t: "thing" for t in things} | {t: "target" for t in TARGETS}
+        return SymbolicDomain(PDDL, objects, tuple(facts))
 
     def script(self, task: TaskSpec, goal: str) -> tuple[F, F, tuple[SkillSegment, ...]]:
         kinematics = RobotKinematics.load(task.scene.robot.name)

@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import math
 import re
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -49,7 +50,8 @@ from caster_core.demos import SkillSegment
 from caster_core.errors import BadInputError
 from caster_core.geometry import matrix_to_quat, quat_to_matrix
 from caster_core.kinematics import RobotKinematics
-from caster_core.planning import ANY, parse_goal
+from caster_core.planning import ANY, SymbolicDomain, parse_goal
+from caster_core.predicates import HungPredicate, evaluate
 from caster_core.scene import (
     BoxShape,
     BucketShape,
@@ -97,6 +99,26 @@ the first) has its own colour, so that a colour segmenter tells the look-alikes 
 HANDLE_REACH = 0.032
 HANDLE_THICKNESS = 0.007
 HANDLE_WIDTH = 0.012
+
+
+PDDL = """\
+(define (domain mug_tree)
+  (:requirements :strips :typing)
+  (:types mug peg)
+  (:predicates (handempty) (holding ?m - mug) (ontable ?m - mug) (free ?p - peg)
+               (hang ?m - mug ?p - peg) (hang-any ?m - mug)
+               (can-pick ?m - mug) (can-place ?m - mug ?p - peg))
+  (:action pick
+    :parameters (?m - mug)
+    :precondition (and (handempty) (ontable ?m) (can-pick ?m))
+    :effect (and (holding ?m) (not (handempty)) (not (ontable ?m))))
+  (:action place
+    :parameters (?m - mug ?p - peg)
+    :precondition (and (holding ?m) (free ?p) (can-place ?m ?p))
+    :effect (and (hang ?m ?p) (hang-any ?m) (handempty) (not (holding ?m)) (not (free ?p)))))
+"""
+"""The symbolic mug tree (:class:`caster_core.planning.SymbolicDomain`): pick a mug off the
+table with the hand empty, hang the held mug on a free peg."""
 
 
 @dataclass(frozen=True)
@@ -316,6 +338,33 @@ class MugTreeDomain:
             "clock": ClockSpec(num_frames=int(round((SCRIPT_HANG_S * n + SETTLE_S) * 24.0)) + 1, fps=24.0),
             "horizon_s": SCRIPT_HANG_S * n,
         })
+
+    def symbols(self, task: TaskSpec, poses_W: Mapping[str, F]) -> SymbolicDomain:
+        """The hand-written symbolic mug tree (:data:`PDDL`) with the facts of the twin's state
+        ``poses_W`` (entity -> ``X_WO`` ``(4, 4)``): ``hang`` (and ``hang-any``) where the task
+        predicate ``hung`` holds for a mug and a peg in that state, ``ontable`` for a mug that
+        does not hang and stands upright on the table, ``free`` for a peg nothing hangs on,
+        ``handempty`` (the arm starts open). Which mug fits which peg is not a fact here: the
+        ``can-place`` calls are the learned library's."""
+        names = [o.name for o in task.scene.objects]
+        pose7 = np.stack([np.concatenate([poses_W[n][:3, 3], matrix_to_quat(np.asarray(poses_W[n], float)[:3, :3])]) for n in names])
+        mugs = [n for n in names if n.startswith("mug")]
+        facts = ["(handempty)"]
+        taken: set[str] = set()
+        for mug in mugs:
+            hung = [p for p in sorted(PEGS) if p not in taken
+                    and evaluate(HungPredicate(type="hung", object=mug, peg=p), task, names, pose7[None, None]).passed[0]]
+            if hung:
+                facts += [f"(hang {mug} {hung[0]})", f"(hang-any {mug})"]
+                taken.add(hung[0])
+                continue
+            X = np.asarray(poses_W[mug], float)
+            upright = float(X[2, 2]) >= math.cos(math.radians(15.0))
+            if upright and X[2, 3] - task.scene.table.height <= 0.5 * MUGS[mug_kind(mug)][0] + 0.01:
+                facts.append(f"(ontable {mug})")
+        facts += [f"(free {p})" for p in sorted(PEGS) if p not in taken]
+        objects = {m: "mug" for m in mugs} | {p: "peg" for p in sorted(PEGS)}
+        return SymbolicDomain(PDDL, objects, tuple(facts))
 
     # --- the scripted teleoperator --------------------------------------------------------------
 
