@@ -10,6 +10,8 @@ success. It writes ``plan.json`` (the plan, every skeleton tried, the search tre
 ``tree.png`` (the tree, :func:`caster_core.plots.search_tree_picture`) and ``result.json`` to
 the trial's folder.
 
+:func:`run_bench` runs trials per (variant, seed) into ``OUT/VARIANT/seed_SEED/``, keeps those
+already written when resumed, and counts them into ``summary.json`` and ``table.md``;
 :func:`wilson_interval` gives the 95 % interval of a success count.
 """
 
@@ -28,9 +30,10 @@ from caster_core.skill_execution import execute_plan
 from caster_core.skill_planning import REJECTED, SkillLibrary, SkillScene
 from caster_core.specs import TaskSpec
 
-__all__ = ["RESULT_FILE", "run_trial", "wilson_interval"]
+__all__ = ["BENCH_FILE", "RESULT_FILE", "bench_summary", "bench_table", "run_bench", "run_trial", "wilson_interval"]
 
 RESULT_FILE = "result.json"
+BENCH_FILE = "bench.json"
 
 
 def run_trial(task: TaskSpec, goal: str, *, twin: Any, segmenter: Any, record: Mapping[str, Any], sampler: Any, effects: Any,
@@ -75,3 +78,94 @@ def wilson_interval(successes: int, trials: int, z: float = 1.96) -> tuple[float
     centre = (p + z * z / (2 * trials)) / (1 + z * z / trials)
     half = z * math.sqrt(p * (1 - p) / trials + z * z / (4 * trials * trials)) / (1 + z * z / trials)
     return max(0.0, centre - half), min(1.0, centre + half)
+
+
+Trial = Callable[[int, str, Path, bool], dict[str, Any]]
+"""One trial: ``(seed, variant, folder, video) -> result`` (a :data:`RESULT_FILE`'s content)."""
+
+
+def run_bench(config: Mapping[str, Any], make_trial: Callable[[], Trial], out: Path, *, resume: bool = False, videos: int = 1,
+              echo: Callable[[str], None] = print) -> dict[str, Any]:
+    """Every trial of ``config`` (``variants``, ``seeds``, ``method``, ``plugins``, ``settings``
+    and whatever else names the configuration) run by the trial that ``make_trial`` builds
+    (built only once the folder is known to be usable), into ``out``; rollout videos for the
+    first ``videos`` seeds per variant. ``out/bench.json`` holds ``config``: a resumed bench
+    must have the same, and keeps the trials already written. Writes and returns the summary
+    (:func:`bench_summary`), and writes ``table.md`` (:func:`bench_table`)."""
+    from caster_core.errors import BadInputError
+
+    config = json.loads(json.dumps(config))
+    bench_file = out / BENCH_FILE
+    if bench_file.is_file():
+        if not resume:
+            raise BadInputError(f"{out} already holds a bench", "pass --resume to continue it, or choose another --out")
+        before = json.loads(bench_file.read_text())
+        if before != config:
+            changed = sorted(k for k in set(config) | set(before) if before.get(k) != config.get(k))
+            raise BadInputError(f"--resume: {out} was run with other {', '.join(changed)}", "resume with the same options, or choose another --out")
+    elif out.exists() and any(out.iterdir()):
+        raise BadInputError(f"{out} is not empty and holds no bench", "choose an empty or new --out")
+    trial = make_trial()
+    out.mkdir(parents=True, exist_ok=True)
+    bench_file.write_text(json.dumps(config, indent=1))
+    results: dict[str, list[dict[str, Any]]] = {}
+    total, done = len(config["variants"]) * len(config["seeds"]), 0
+    started = time.perf_counter()
+    for v in config["variants"]:
+        for k, seed in enumerate(config["seeds"]):
+            done += 1
+            folder = out / v / f"seed_{seed:04d}"
+            if (folder / RESULT_FILE).is_file():
+                result = json.loads((folder / RESULT_FILE).read_text())
+                echo(f"[{done}/{total}] {v} seed {seed}: kept")
+            else:
+                result = trial(seed, v, folder, k < videos)
+                planned = f", planned in {result['plan_s']:.0f} s" if "plan_s" in result else ""
+                echo(f"[{done}/{total}] {v} seed {seed}: {'success' if result['success'] else 'failure'}"
+                     f" (partial {result['partial']:.2f}{planned}): {result['reason'][:160]}")
+            results.setdefault(v, []).append(result)
+    summary = bench_summary(config, results, round(time.perf_counter() - started, 1))
+    (out / "summary.json").write_text(json.dumps(summary, indent=1))
+    (out / "table.md").write_text(bench_table(summary))
+    return summary
+
+
+def bench_summary(config: Mapping[str, Any], results: Mapping[str, list[dict[str, Any]]], wall_s: float) -> dict[str, Any]:
+    """Per variant: successes, trials, the 95 % interval, mean partial success, planning time
+    (where trials plan), backtracks, and the failures counted by why."""
+    variants = {}
+    for v, rows in results.items():
+        wins = sum(bool(r["success"]) for r in rows)
+        failures: dict[str, int] = {}
+        for r in rows:
+            if r["success"]:
+                continue
+            if not r.get("found", True):
+                key = "no plan"
+            else:
+                missed = [p.get("atom", p["part"]) for p in r.get("parts", []) if not p["holds"]]
+                key = "execution: " + (", ".join(missed) if missed else r["reason"].split(";")[0][:80])
+            failures[key] = failures.get(key, 0) + 1
+        planned = [r["plan_s"] for r in rows if "plan_s" in r]
+        variants[v] = {"successes": wins, "trials": len(rows), "interval95": [round(x, 3) for x in wilson_interval(wins, len(rows))],
+                       "partial": round(sum(float(r["partial"]) for r in rows) / max(1, len(rows)), 3),
+                       "plan_s_mean": round(sum(planned) / len(planned), 1) if planned else None,
+                       "plan_s_max": round(max(planned), 1) if planned else None,
+                       "backtracked": sum(bool(r.get("backtracked")) for r in rows), "failures": failures,
+                       "seeds": [r["seed"] for r in rows]}
+    return {"method": config["method"], "plugins": config["plugins"], "settings": config["settings"], "variants": variants, "wall_s": wall_s}
+
+
+def bench_table(summary: Mapping[str, Any]) -> str:
+    """The summary as Markdown: one row of counts with intervals and partial success, then
+    the failures per variant."""
+    variants = summary["variants"]
+    head = "| method | " + " | ".join(variants) + " |\n|---|" + "---|" * len(variants) + "\n"
+    counts = "| " + summary["method"] + " | " + " | ".join(
+        f"{s['successes']} / {s['trials']} ({s['interval95'][0]:.2f}-{s['interval95'][1]:.2f}), partial {s['partial']:.2f}"
+        for s in variants.values()) + " |\n"
+    lines = [head + counts, "", "Failures:"]
+    for v, s in variants.items():
+        for why, n in sorted(s["failures"].items(), key=lambda item: -item[1]):
+            lines.append(f"- {v}: {n} x {why}")
+    return "\n".join(lines) + "\n"

@@ -14,11 +14,9 @@ the failures failed. ``--resume`` keeps the trials already written and runs the 
 from __future__ import annotations
 
 import json
-import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import typer
 
 from caster_core.cli.main import state
@@ -27,9 +25,6 @@ from caster_core.errors import BadInputError
 from caster_core.plugin import Kind
 
 app = typer.Typer(help="Plan goals with learned skills and count trials.", no_args_is_help=True)
-
-BENCH_FILE = "bench.json"
-
 
 def _trial_goal(domain: Any, seed: int, variant: str) -> str:
     trial = getattr(domain, "trial_goal", None)
@@ -113,84 +108,20 @@ def bench(
     segmenter: str = typer.Option(None, "--segmenter", help="Segmenter (default: the one the skills were trained with)."),
 ) -> None:
     """Run trials per variant and seed; count successes (95 % intervals) and partial success."""
-    from caster_core.stack import RESULT_FILE
+    from caster_core.stack import run_bench
 
     settings = _settings(planner_set, proposer_set, transit_set)
-    variant_list = [v.strip() for v in variants.split(",") if v.strip()]
-    seed_list = parse_seeds(seeds)
-    config = {"skills": str(skills), "domain": domain, "variants": variant_list, "seeds": seed_list, "method": method,
+    config = {"skills": str(skills), "domain": domain, "variants": [v.strip() for v in variants.split(",") if v.strip()],
+              "seeds": parse_seeds(seeds), "method": method,
               "plugins": {"planner": planner, "proposer": proposer, "transit": transit, "simulator": simulator, "segmenter": segmenter},
               "settings": settings}
-    bench_file = out / BENCH_FILE
-    if bench_file.is_file():
-        if not resume:
-            raise BadInputError(f"{out} already holds a bench", "pass --resume to continue it, or choose another --out")
-        before = json.loads(bench_file.read_text())
-        if before != config:
-            changed = sorted(k for k in config if before.get(k) != config[k])
-            raise BadInputError(f"--resume: {out} was run with other {', '.join(changed)}", "resume with the same options, or choose another --out")
-    elif out.exists() and any(out.iterdir()):
-        raise BadInputError(f"{out} is not empty and holds no bench", "choose an empty or new --out")
-    kit = _Kit(ctx, skills, domain, planner, proposer, transit, simulator, segmenter, settings)
-    for v in variant_list:
-        if v not in kit.domain.variants():
-            raise BadInputError(f"--variants: {domain} has no variant '{v}'", f"its variants: {', '.join(kit.domain.variants())}")
-    out.mkdir(parents=True, exist_ok=True)
-    bench_file.write_text(json.dumps(config, indent=1))
-    results: dict[str, list[dict[str, Any]]] = {}
-    total, done = len(variant_list) * len(seed_list), 0
-    started = time.perf_counter()
-    for v in variant_list:
-        for k, seed in enumerate(seed_list):
-            done += 1
-            folder = out / v / f"seed_{seed:04d}"
-            if (folder / RESULT_FILE).is_file():
-                result = json.loads((folder / RESULT_FILE).read_text())
-                typer.echo(f"[{done}/{total}] {v} seed {seed}: kept", err=True)
-            else:
-                result = kit.trial(seed, v, None, folder, video=k < videos)
-                typer.echo(f"[{done}/{total}] {v} seed {seed}: {'success' if result['success'] else 'failure'}"
-                           f" (partial {result['partial']:.2f}, planned in {result['plan_s']:.0f} s): {result['reason'][:160]}", err=True)
-            results.setdefault(v, []).append(result)
-    summary = _summary(config, results, round(time.perf_counter() - started, 1))
-    (out / "summary.json").write_text(json.dumps(summary, indent=1))
-    (out / "table.md").write_text(_table(summary))
+
+    def kit() -> Any:
+        built = _Kit(ctx, skills, domain, planner, proposer, transit, simulator, segmenter, settings)
+        for v in config["variants"]:
+            if v not in built.domain.variants():
+                raise BadInputError(f"--variants: {domain} has no variant '{v}'", f"its variants: {', '.join(built.domain.variants())}")
+        return lambda seed, variant, folder, video: built.trial(seed, variant, None, folder, video)
+
+    summary = run_bench(config, kit, out, resume=resume, videos=videos, echo=lambda line: typer.echo(line, err=True))
     typer.echo(json.dumps({v: {k: s[k] for k in ("successes", "trials", "interval95", "partial")} for v, s in summary["variants"].items()}))
-
-
-def _summary(config: dict[str, Any], results: dict[str, list[dict[str, Any]]], wall_s: float) -> dict[str, Any]:
-    from caster_core.stack import wilson_interval
-
-    variants = {}
-    for v, rows in results.items():
-        wins = sum(bool(r["success"]) for r in rows)
-        failures: dict[str, int] = {}
-        for r in rows:
-            if r["success"]:
-                continue
-            if not r["found"]:
-                key = "no plan"
-            else:
-                missed = [p.get("atom", p["part"]) for p in r.get("parts", []) if not p["holds"]]
-                key = "execution: " + (", ".join(missed) if missed else r["reason"].split(";")[0][:80])
-            failures[key] = failures.get(key, 0) + 1
-        variants[v] = {"successes": wins, "trials": len(rows), "interval95": [round(x, 3) for x in wilson_interval(wins, len(rows))],
-                       "partial": round(float(np.mean([r["partial"] for r in rows])), 3),
-                       "plan_s_mean": round(float(np.mean([r["plan_s"] for r in rows])), 1),
-                       "plan_s_max": round(float(np.max([r["plan_s"] for r in rows])), 1),
-                       "backtracked": sum(bool(r.get("backtracked")) for r in rows), "failures": failures,
-                       "seeds": [r["seed"] for r in rows]}
-    return {"method": config["method"], "plugins": config["plugins"], "settings": config["settings"], "variants": variants, "wall_s": wall_s}
-
-
-def _table(summary: dict[str, Any]) -> str:
-    variants = summary["variants"]
-    head = "| method | " + " | ".join(variants) + " |\n|---|" + "---|" * len(variants) + "\n"
-    counts = "| " + summary["method"] + " | " + " | ".join(
-        f"{s['successes']} / {s['trials']} ({s['interval95'][0]:.2f}-{s['interval95'][1]:.2f}), partial {s['partial']:.2f}"
-        for s in variants.values()) + " |\n"
-    lines = [head + counts, "", "Failures:"]
-    for v, s in variants.items():
-        for why, n in sorted(s["failures"].items(), key=lambda item: -item[1]):
-            lines.append(f"- {v}: {n} x {why}")
-    return "\n".join(lines) + "\n"
