@@ -12,15 +12,12 @@ whole are kept (``--overwrite`` records them again). The last line printed is on
 from __future__ import annotations
 
 import json
-import time
 from pathlib import Path
 
 import typer
 
 from caster_core.cli.main import state
 from caster_core.cli.videos import parse_seeds
-from caster_core.errors import BadInputError
-from caster_core.plugin import Kind
 
 app = typer.Typer(help="Record demonstrations of a domain's goals in the twin.", no_args_is_help=True)
 
@@ -39,58 +36,12 @@ def record(
     overwrite: bool = typer.Option(False, "--overwrite", help="Record seeds whose folder is already whole again."),
 ) -> None:
     """Record one demonstration per seed."""
-    from caster_core.demos import DEMO_FILE, Demonstration, DemoTruth, save_demo
-    from caster_core.environment import environment_report
-    from caster_core.predicates import evaluate_rollout
+    from caster_core.demo_recording import record_demos
 
-    registry = state(ctx).registry
-    seed_list = parse_seeds(seeds)
-    the_domain = registry.create(Kind.DOMAIN, domain)
-    variant = variant or the_domain.variants()[0]
-    if variant not in the_domain.variants():
-        raise BadInputError(f"domain '{domain}' has no variant '{variant}'", f"variants: {', '.join(the_domain.variants())}")
-    sim_spec = registry.get(Kind.SIMULATOR, simulator)
-    if "record" not in sim_spec.capabilities:
-        raise BadInputError(f"simulator '{simulator}' cannot record demonstrations (no capability `record`)", "use --simulator mujoco")
-    twin = sim_spec.create(None)
-    out = out or Path("demos") / domain
-    written, kept, failed = [], [], []
-    start = time.perf_counter()
-    for k, seed in enumerate(seed_list, start=1):
-        folder = out / f"seed_{seed:04d}"
-        if (folder / DEMO_FILE).is_file() and not overwrite:
-            kept.append(seed)
-            continue
-        wanted = goal or the_domain.demonstration_goal(seed, variant)
-        task = the_domain.task(seed, variant, wanted)
-        names = [c.name for c in task.scene.cameras] if cameras is None else [c.strip() for c in cameras.split(",") if c.strip()]
-        unknown = sorted(set(names) - {c.name for c in task.scene.cameras})
-        if unknown:
-            raise BadInputError(f"--cameras: the scene has no camera {unknown}", f"cameras: {', '.join(c.name for c in task.scene.cameras)}")
-        t0 = time.perf_counter()
-        joint_targets, gripper_targets, segments = the_domain.script(task, wanted)
-        twin.load(task.scene)
-        recording = twin.record(joint_targets, gripper_targets, task.clock.fps, names, stride)
-        report = evaluate_rollout(task.success, task, recording.rollout) if task.success is not None else None
-        if report is not None and not bool(report.passed[0]):
-            failed.append(seed)
-            typer.echo(f"[{k}/{len(seed_list)}] seed {seed}: {wanted} failed in the twin, not written: {report.explain(0)}", err=True)
-            continue
-        rollout = recording.rollout
-        demo = Demonstration(
-            domain=domain, seed=seed, goal=wanted, task=task, fps=task.clock.fps,
-            joint_positions=rollout.joint_positions[0], joint_torques=recording.joint_torques,
-            gripper_width=recording.gripper_width, ee_poses=rollout.ee_poses[0],
-            joint_targets=joint_targets, gripper_targets=gripper_targets, cameras=recording.cameras,
-            provenance={"variant": variant, "simulator": simulator, "stride": stride, "environment": environment_report(),
-                        "script_segments": [s.key for s in segments]},
-        )
-        truth = DemoTruth(rollout.object_names, rollout.object_poses[0], recording.segmentation, recording.labels_order, segments)
-        save_demo(folder, demo, truth)
-        written.append(seed)
-        typer.echo(f"[{k}/{len(seed_list)}] seed {seed}: {wanted} recorded in {time.perf_counter() - t0:.1f} s -> {folder}", err=True)
-    summary = {"domain": domain, "variant": variant, "out": str(out), "written": written, "kept": kept, "failed": failed,
-               "wall_s": round(time.perf_counter() - start, 1)}
+    names = None if cameras is None else [c.strip() for c in cameras.split(",") if c.strip()]
+    summary = record_demos(state(ctx).registry, domain, parse_seeds(seeds), out or Path("demos") / domain, variant=variant, goal=goal,
+                           simulator=simulator, cameras=names, stride=stride, overwrite=overwrite,
+                           echo=lambda line: typer.echo(line, err=True))
     typer.echo(json.dumps(summary))
-    if failed:
+    if summary["failed"]:
         raise typer.Exit(1)

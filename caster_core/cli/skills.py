@@ -2,14 +2,9 @@
 
 ``caster skills train DEMOS --out SKILLS`` cuts every demonstration under ``DEMOS`` into skills
 (a TemporalSegmenter, default ``contact``), segments each skill's entities in every camera
-view (a Segmenter, default ``colour_depth``), builds the examples (:mod:`caster_core.skill_data`)
-and fits a SkillSampler and an EffectModel (default ``dp3_diffusion`` both) on them. It writes:
-
-- ``SKILLS/sampler.bin`` and ``SKILLS/effects.bin``: the fitted models (their plugins' ``save``);
-- ``SKILLS/skills.json``: the plugins and configs, every skill with its example count and mean
-  duration, the entity segmentation's scores against the twin's truth (where the demos have
-  it), the effect labels' errors, timings;
-- ``SKILLS/checkpoints/``: the models' checkpoints (a second run resumes from them).
+view (a Segmenter, default ``colour_depth``) and fits a SkillSampler and an EffectModel
+(default ``dp3_diffusion`` both) on them; what ``SKILLS`` then holds is in
+:mod:`caster_core.skill_training`.
 
 ``caster skills evaluate SKILLS --domain mug_tree --seeds 1000-1019`` runs the learned skills
 open-loop in held-out layouts (:mod:`caster_core.skill_execution`).
@@ -20,53 +15,15 @@ from __future__ import annotations
 import json
 import time
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import typer
 
 from caster_core.cli.main import state
 from caster_core.cli.videos import parse_seeds, parse_settings
-from caster_core.errors import BadInputError
 from caster_core.plugin import Kind
 
 app = typer.Typer(help="Learn skills from demonstrations and run them.", no_args_is_help=True)
-
-SKILLS_FILE = "skills.json"
-
-
-def _mask_scores(masks: dict[str, np.ndarray], truth: dict[str, np.ndarray]) -> list[tuple[float, float]]:
-    """Per entity with truth pixels: (accuracy = recall of its pixels, IoU)."""
-    out = []
-    for name, mask in masks.items():
-        true = truth.get(name)
-        if true is None or not true.any():
-            continue
-        inter = float((mask & true).sum())
-        out.append((inter / float(true.sum()), inter / float((mask | true).sum())))
-    return out
-
-
-def _effect_error(example: Any, segment: Any, truth: Any) -> list[tuple[str, float, float]]:
-    """Per moving entity the effect label's error against the twin: (name, cm at the object's
-    origin, deg)."""
-    from caster_core.geometry import matrix_to_quat, pose_to_matrix, quat_angle
-    from caster_core.skills import pose_from_9d
-
-    out = []
-    X_WA = pose_to_matrix(example.X_WA)
-    end = min(segment.end, truth.object_poses.shape[0]) - 1
-    for k, name in enumerate(example.entities):
-        if name not in truth.object_names:
-            continue
-        i = truth.object_names.index(name)
-        X0, X1 = pose_to_matrix(truth.object_poses[segment.start, i]), pose_to_matrix(truth.object_poses[end, i])
-        true_A = np.linalg.inv(X_WA) @ X1 @ np.linalg.inv(X0) @ X_WA
-        est_A = pose_to_matrix(pose_from_9d(example.effects[k]))
-        origin = np.linalg.inv(X_WA) @ X0[:, 3]
-        cm = 100.0 * float(np.linalg.norm((true_A @ origin)[:3] - (est_A @ origin)[:3]))
-        out.append((name, cm, float(np.degrees(quat_angle(matrix_to_quat(true_A[:3, :3]), matrix_to_quat(est_A[:3, :3]))))))
-    return out
 
 
 @app.command("train")
@@ -84,79 +41,13 @@ def train(
     seed: int = typer.Option(0, "--seed", help="Seed of the point subsample and the training."),
 ) -> None:
     """Learn a sampler and an effect model per skill from demonstrations."""
-    from caster_core.demos import demo_folders, load_demo, load_truth
-    from caster_core.skill_data import ExtractionSettings, examples_from_demo
-    from caster_core.skill_execution import skill_table
+    from caster_core.skill_training import train_skills
 
-    registry = state(ctx).registry
-    folders = demo_folders(demos)
-    cutter = registry.create(Kind.TEMPORAL_SEGMENTER, temporal_segmenter)
-    masker = registry.create(Kind.SEGMENTER, segmenter)
-    sampler_config, effect_config = parse_settings(sampler_set), parse_settings(effect_set)
-    the_sampler = registry.create(Kind.SKILL_SAMPLER, sampler, sampler_config)
-    the_effects = registry.create(Kind.EFFECT_MODEL, effect_model, effect_config)
-    settings = ExtractionSettings(horizon=horizon, seed=seed)
-    out.mkdir(parents=True, exist_ok=True)
-    start = time.perf_counter()
-    examples, scores, effect_errors, per_demo = [], [], [], []
-    for k, folder in enumerate(folders, start=1):
-        demo = load_demo(folder)
-        segments = cutter.segment(demo, demo.task.object_descriptions())
-        data = examples_from_demo(demo, segments, masker, settings, source=str(folder))
-        truth = load_truth(folder) if (folder / "truth.json").is_file() else None
-        for item in data:
-            examples.append(item.example)
-            if truth is not None:
-                for camera, position in item.positions.items():
-                    scores += _mask_scores(item.masks[camera], truth.masks(camera, position))
-                effect_errors += _effect_error(item.example, item.segment, truth)
-        per_demo.append({"demo": str(folder), "skills": [item.example.skill for item in data]})
-        typer.echo(f"[{k}/{len(folders)}] {folder}: {', '.join(d.example.skill for d in data) or 'no skills'}", err=True)
-    if not examples:
-        raise BadInputError(f"{demos}: the temporal segmenter found no skills in {len(folders)} demonstrations",
-                            "check the demonstrations' gripper signals, or try another --temporal-segmenter")
-    extract_s = time.perf_counter() - start
-
-    def progress(report: Any) -> None:
-        if int(report.get("iteration", 0)) % 500 == 0 or report.get("iteration") == report.get("iterations"):
-            typer.echo(f"  {report.get('skill')}: {report.get('iteration')}/{report.get('iterations')} loss {float(report.get('loss', float('nan'))):.4f}", err=True)
-
-    timings = {"extract_s": round(extract_s, 1)}
-    for name, model, file in (("sampler", the_sampler, "sampler.bin"), ("effects", the_effects, "effects.bin")):
-        t0 = time.perf_counter()
-        typer.echo(f"fitting the {name} on {len(examples)} examples", err=True)
-        model.fit(examples, seed, out / "checkpoints" / name, progress)
-        model.save(out / file)
-        timings[f"{name}_fit_s"] = round(time.perf_counter() - t0, 1)
-    skills = skill_table(examples)
-    record = {
-        "format": 1, "demos": [str(f) for f in folders], "horizon": horizon, "seed": seed,
-        "plugins": {"temporal_segmenter": temporal_segmenter, "segmenter": segmenter,
-                    "sampler": {"name": sampler, "config": sampler_config},
-                    "effect_model": {"name": effect_model, "config": effect_config}},
-        "skills": skills, "per_demo": per_demo, "timings": timings,
-        "segmentation": ({"masks": len(scores), "mAcc": float(np.mean([a for a, _ in scores])),
-                          "mIoU": float(np.mean([i for _, i in scores]))} if scores else None),
-        "effect_labels": ({"entities": len(effect_errors), "mean_cm": float(np.mean([e[1] for e in effect_errors])),
-                           "mean_deg": float(np.mean([e[2] for e in effect_errors]))} if effect_errors else None),
-    }
-    (out / SKILLS_FILE).write_text(json.dumps(record, indent=1))
-    typer.echo(json.dumps({"out": str(out), "skills": {k: v["examples"] for k, v in skills.items()},
-                           "segmentation": record["segmentation"], "effect_labels": record["effect_labels"], "timings": timings}))
-
-
-def load_skills(registry: Any, folder: Path) -> tuple[dict[str, Any], Any, Any]:
-    """``skills.json`` and the sampler and effect model it names, loaded from ``folder``."""
-    path = folder / SKILLS_FILE
-    if not path.is_file():
-        raise BadInputError(f"{folder}: no {SKILLS_FILE}", "learn skills first: caster skills train DEMOS --out FOLDER")
-    record = json.loads(path.read_text())
-    plugins = record["plugins"]
-    the_sampler = registry.create(Kind.SKILL_SAMPLER, plugins["sampler"]["name"], plugins["sampler"]["config"])
-    the_sampler.load(folder / "sampler.bin")
-    the_effects = registry.create(Kind.EFFECT_MODEL, plugins["effect_model"]["name"], plugins["effect_model"]["config"])
-    the_effects.load(folder / "effects.bin")
-    return record, the_sampler, the_effects
+    record = train_skills(state(ctx).registry, demos, out, temporal_segmenter=temporal_segmenter, segmenter=segmenter, sampler=sampler,
+                          effect_model=effect_model, sampler_config=parse_settings(sampler_set), effect_config=parse_settings(effect_set),
+                          horizon=horizon, seed=seed, echo=lambda line: typer.echo(line, err=True))
+    typer.echo(json.dumps({"out": str(out), "skills": {k: v["examples"] for k, v in record["skills"].items()},
+                           "segmentation": record["segmentation"], "effect_labels": record["effect_labels"], "timings": record["timings"]}))
 
 
 @app.command("evaluate")
@@ -174,6 +65,7 @@ def evaluate(
 ) -> None:
     """Run learned skills open loop in held-out layouts; judge them in the twin."""
     from caster_core.skill_execution import run_goal
+    from caster_core.skill_training import load_skills
 
     registry = state(ctx).registry
     record, the_sampler, the_effects = load_skills(registry, skills)

@@ -36,7 +36,7 @@ class _Kit:
 
     def __init__(self, ctx: typer.Context, skills: Path, domain: str, planner: str, proposer: str, transit: str,
                  simulator: str, segmenter: str | None, settings: dict[str, dict[str, Any]]) -> None:
-        from caster_core.cli.skills import load_skills
+        from caster_core.skill_training import load_skills
 
         registry = state(ctx).registry
         self.record, self.sampler, self.effects = load_skills(registry, skills)
