@@ -46,6 +46,7 @@ class Kind(StrEnum):
     SKELETON_PROPOSER = "skeleton_proposer"
     TRANSIT_PLANNER = "transit_planner"
     PLANNER = "planner"
+    POLICY = "policy"
 
 
 ENTRY_POINT_GROUPS: dict[Kind, str] = {
@@ -68,6 +69,7 @@ ENTRY_POINT_GROUPS: dict[Kind, str] = {
     Kind.SKELETON_PROPOSER: "caster.skeleton_proposers",
     Kind.TRANSIT_PLANNER: "caster.transit_planners",
     Kind.PLANNER: "caster.planners",
+    Kind.POLICY: "caster.policies",
 }
 
 CONTRACT_VERSION = 1

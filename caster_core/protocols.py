@@ -21,6 +21,7 @@ from numpy.typing import NDArray
 
 from caster_core.demos import Demonstration, Recording, SkillSegment
 from caster_core.planning import PlanningProblem, Skeleton
+from caster_core.policy import PolicyObservation, PolicyStep
 from caster_core.skill_planning import Plan, SkillLibrary, SkillScene
 from caster_core.skills import SkillExample, SkillQuery
 from caster_core.specs import SceneSpec, TaskSpec
@@ -284,6 +285,24 @@ class RecordingSimulator(Protocol):
 
 
 @runtime_checkable
+class ClosedLoopSimulator(Protocol):
+    """Optional capability ``closed_loop`` of a Simulator: advance the twin itself, for
+    closed-loop control (:mod:`caster_core.closed_loop`)."""
+
+    def advance(self, joint_targets: NDArray[np.float64], gripper_targets: NDArray[np.float64], fps: float) -> RolloutBatch:
+        """Run one trajectory (``(T, J)`` rad, ``(T,)`` in [0, 1]) from the current state as
+        :meth:`Simulator.rollout` would, and keep its end: afterwards the state (``snapshot``,
+        ``render``, the next ``rollout`` or ``advance``) is the one after the last frame.
+        Returns the frames as a one-row :class:`RolloutBatch`. Frames are counted on the clock
+        that starts at ``load`` (time 0), so advancing by ``T1`` then ``T2`` frames gives the
+        poses and joints of one rollout of ``T1 + T2`` frames (its contact-force peaks and
+        joint-limit margins, aggregates over the pieces, within a stated tolerance). An
+        unstable piece is flagged in ``unstable``, never raised, and leaves the state as it
+        was."""
+        ...
+
+
+@runtime_checkable
 class Domain(Protocol):
     """A family of layouts of one kind of scene with goals in it, and a scripted
     teleoperator that demonstrates them (the long-horizon skill domains).
@@ -423,6 +442,45 @@ class Planner(Protocol):
         ...
 
 
+@runtime_checkable
+class Policy(Protocol):
+    """A closed-loop policy (:mod:`caster_core.policy`): learned from demonstrations, it maps
+    each control step's point cloud to the TCP targets of the next frames.
+
+    Stateful: :meth:`fit` or :meth:`load` gives it its model, :meth:`save` writes it,
+    :meth:`reset` starts an episode. Optional: ``cloud_settings``, the
+    :class:`~caster_core.policy.CloudSettings` its clouds are built with (the closed-loop
+    runner builds the same; default ``CloudSettings()``)."""
+
+    def fit(self, demos: Sequence[Demonstration], seed: int, folder: Path,
+            progress: Callable[[Mapping[str, Any]], None] | None = None) -> None:
+        """Learn from ``demos`` (their camera frames and commanded TCP and gripper,
+        :func:`caster_core.policy.demo_observations`); checkpoints go to ``folder``, and a fit
+        of the same demonstrations and config resumes from them. Same demonstrations, config
+        and seed -> the same model."""
+        ...
+
+    def save(self, path: Path) -> None:
+        """Write the learned model to ``path`` (a file)."""
+        ...
+
+    def load(self, path: Path) -> None:
+        """Read a model written by :meth:`save` (by an instance of the same config)."""
+        ...
+
+    def reset(self, task_prompt: str, seed: int, skills: Sequence[str] = ()) -> None:
+        """Start an episode of the task described by ``task_prompt``; ``seed`` seeds every
+        draw of the episode. ``skills``: the learned skill keys to run in this order, for
+        policies made of skills (others ignore it)."""
+        ...
+
+    def act(self, observation: PolicyObservation) -> PolicyStep:
+        """The targets of the next frames for ``observation``. The same reset and the same
+        observations in the same order give the same steps. Acting before fit or load, or on
+        an empty cloud, is a :class:`~caster_core.errors.BadInputError`."""
+        ...
+
+
 PROTOCOLS: dict[str, type[Any]] = {
     "video_generator": VideoGenerator,
     "validator": Validator,
@@ -443,5 +501,6 @@ PROTOCOLS: dict[str, type[Any]] = {
     "skeleton_proposer": SkeletonProposer,
     "transit_planner": TransitPlanner,
     "planner": Planner,
+    "policy": Policy,
 }
 """Protocol per plugin kind."""

@@ -27,6 +27,7 @@ from caster_core.testing.fakes.perception import (
 )
 from caster_core.testing.fakes.planner import FAKE_PLANNER
 from caster_core.testing.fakes.planning import FAKE_SKELETON_PROPOSER
+from caster_core.testing.fakes.policy import FAKE_POLICY
 from caster_core.testing.fakes.simulator import FAKE_SIMULATOR
 from caster_core.testing.fakes.tasks import (
     FAKE_RELATION_PROPOSER,
@@ -51,6 +52,7 @@ HONEST: tuple[PluginSpec, ...] = (
     FAKE_SKELETON_PROPOSER,
     FAKE_TRANSIT_PLANNER,
     FAKE_PLANNER,
+    FAKE_POLICY,
 )
 
 
@@ -88,8 +90,11 @@ def test_checks_for_selects_by_kind_and_capability() -> None:
     assert "simulator.render_shapes" in simulator
     assert {"common.config_round_trips", "simulator.batched_equals_sequential"} <= simulator
     assert all(c.kind in (None, Kind.SIMULATOR) for c in checks_for(FAKE_SIMULATOR))
-    without_render = {c.name for c in checks_for(dataclasses.replace(FAKE_SIMULATOR, capabilities=frozenset()))}
+    without_render = {c.name for c in checks_for(dataclasses.replace(FAKE_SIMULATOR, capabilities=FAKE_SIMULATOR.capabilities - {"render"}))}
     assert simulator - without_render == {"simulator.render_shapes"}
+    plain = {c.name for c in checks_for(dataclasses.replace(FAKE_SIMULATOR, capabilities=frozenset()))}
+    assert simulator - plain == {"simulator.render_shapes", "simulator.advance_in_pieces_equals_one_rollout",
+                                 "simulator.unstable_advance_leaves_state"}
     tracker = {c.name for c in checks_for(FAKE_TRACKER)}
     plain_tracker = {c.name for c in checks_for(dataclasses.replace(FAKE_TRACKER, capabilities=frozenset()))}
     assert tracker - plain_tracker == {"tracker.recovers_synthetic_motion"}

@@ -9,6 +9,7 @@ from caster_core.testing.contracts import (  # noqa: F401
     feature_extractor,
     optimizer,
     planner,
+    policy,
     relation_proposer,
     segmenter,
     simulator,

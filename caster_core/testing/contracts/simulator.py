@@ -320,3 +320,78 @@ def record_matches_rollout(ctx: CheckContext) -> None:
             f"labels_order {recording.labels_order} does not name the scene's objects {tiny_scene().object_names()}")
     seen = np.unique(recording.segmentation[camera])
     require(seen.max() <= len(recording.labels_order) and seen.max() > 0, f"segmentation ids {seen.tolist()} do not index labels_order")
+
+
+PIECE_TOLERANCE = 1e-6
+"""How far (m, quaternion units, rad) the poses and joints of advancing in pieces may lie from one
+rollout of the whole."""
+
+PIECE_FORCE_TOLERANCE_N = 1.0
+PIECE_MARGIN_TOLERANCE_RAD = 1e-3
+"""How far the pieces' contact-force peak (N) and joint-limit margin (rad), aggregated, may lie
+from the whole rollout's: each piece also counts the physics step after its last frame, under
+that frame's targets, where the whole rollout runs the next frame's."""
+
+
+def _joined(pieces: list[RolloutBatch]) -> RolloutBatch:
+    """One-row pieces as one rollout: frames joined, peaks the largest, margins the smallest."""
+    return RolloutBatch(
+        object_names=pieces[0].object_names,
+        object_poses=np.concatenate([p.object_poses for p in pieces], axis=1),
+        ee_poses=np.concatenate([p.ee_poses for p in pieces], axis=1),
+        joint_positions=np.concatenate([p.joint_positions for p in pieces], axis=1),
+        peak_contact_force_n=np.max([p.peak_contact_force_n for p in pieces], axis=0),
+        joint_limit_margin=np.min([p.joint_limit_margin for p in pieces], axis=0),
+        unstable=np.any([p.unstable for p in pieces], axis=0),
+    )
+
+
+@contract(Kind.SIMULATOR, requires={"closed_loop"})
+def advance_in_pieces_equals_one_rollout(ctx: CheckContext) -> None:
+    """advance keeps the end state: advancing a fresh twin by 5 frames, then 11, gives the
+    frames of one rollout of all 16 in another fresh twin (poses and joints within 1e-6, the
+    joined peaks and margins within 1 N and 1e-3 rad), and the first piece alone is the
+    rollout of its targets."""
+    whole_twin, twin = _loaded(ctx), _loaded(ctx)
+    q, g = _targets(twin.num_joints, batch=1, seed=6)
+    whole = whole_twin.rollout(q, g, FPS)
+    cut = 5
+    first = twin.advance(q[0, :cut], g[0, :cut], FPS)
+    require(isinstance(first, RolloutBatch), f"advance returned a {type(first).__name__}, not a RolloutBatch")
+    require(first.object_poses.shape[:2] == (1, cut), f"advance of {cut} frames gave object_poses {first.object_poses.shape}")
+    alone = _loaded(ctx).rollout(q[:, :cut], g[:, :cut], FPS)
+    difference = _difference(first, alone, atol=PIECE_TOLERANCE)
+    require(difference is None, f"advance of {cut} frames differs from the rollout of the same targets in {difference}")
+    second = twin.advance(q[0, cut:], g[0, cut:], FPS)
+    joined = _joined([first, second])
+    for name in ("object_poses", "ee_poses", "joint_positions", "unstable"):
+        a, b = np.asarray(getattr(joined, name), float), np.asarray(getattr(whole, name), float)
+        require(a.shape == b.shape, f"the pieces' {name} are {a.shape}, the whole rollout's {b.shape}")
+        worst = float(np.max(np.abs(a - b)))
+        require(worst <= PIECE_TOLERANCE,
+                f"advancing by {cut} then {NUM_FRAMES - cut} frames differs from one rollout of {NUM_FRAMES} in {name} "
+                f"(largest difference {worst:.3g}): does advance keep the state it ends in?")
+    force = float(np.max(np.abs(joined.peak_contact_force_n - whole.peak_contact_force_n)))
+    require(force <= PIECE_FORCE_TOLERANCE_N, f"the pieces' contact-force peaks differ from the whole rollout's by {force:.3g} N")
+    margin = float(np.max(np.abs(joined.joint_limit_margin - whole.joint_limit_margin)))
+    require(margin <= PIECE_MARGIN_TOLERANCE_RAD, f"the pieces' joint-limit margins differ from the whole rollout's by {margin:.3g}")
+
+
+@contract(Kind.SIMULATOR, requires={"closed_loop"})
+def unstable_advance_leaves_state(ctx: CheckContext) -> None:
+    """advance of NaN joint targets or an infinite gripper target is flagged unstable (no
+    exception) and leaves the state as it was: the next advance equals a fresh twin's; targets
+    of the wrong shape are a clear error."""
+    twin = _loaded(ctx)
+    q, g = _targets(twin.num_joints, batch=1, seed=8)
+    bad_q = q[0].copy()
+    bad_q[NUM_FRAMES // 2] = np.nan
+    bad_g = g[0].copy()
+    bad_g[NUM_FRAMES // 3] = np.inf
+    for joints, grip, what in ((bad_q, g[0], "NaN joint targets"), (q[0], bad_g, "an infinite gripper target")):
+        result = twin.advance(joints, grip, FPS)
+        require(np.asarray(result.unstable).tolist() == [True], f"advance of {what}: unstable is {np.asarray(result.unstable).tolist()}")
+    difference = _difference(twin.advance(q[0], g[0], FPS), _loaded(ctx).advance(q[0], g[0], FPS))
+    require(difference is None, f"after unstable advances the next advance differs from a fresh twin's in {difference}")
+    expect_clear_error(lambda: twin.advance(q[0, :, :-1], g[0], FPS), "advance of joint targets one joint short")
+    expect_clear_error(lambda: twin.advance(q[0], g[0, :-1], FPS), "advance of gripper targets one frame short")

@@ -16,6 +16,7 @@ def fake_specs() -> list[PluginSpec]:
         perception,
         planner,
         planning,
+        policy,
         simulator,
         skills,
         tasks,
@@ -42,4 +43,5 @@ def fake_specs() -> list[PluginSpec]:
         planning.FAKE_SKELETON_PROPOSER,
         planner.FAKE_PLANNER,
         transit.FAKE_TRANSIT_PLANNER,
+        policy.FAKE_POLICY,
     ]

@@ -16,6 +16,7 @@ from caster_core.demos import Demonstration, SkillSegment
 from caster_core.plugin import PluginSpec
 from caster_core.specs import SceneSpec, TaskSpec
 from caster_core.testing.fakes.broken_planning import BROKEN_PLANNING_SPECS, PLANNING_INTENDED_FAILURES
+from caster_core.testing.fakes.broken_policy import BROKEN_POLICY_SPECS, POLICY_INTENDED_FAILURES
 from caster_core.testing.fakes.broken_skills import BROKEN_SKILL_SPECS, SKILL_INTENDED_FAILURES
 from caster_core.testing.fakes.broken_transit import BROKEN_TRANSIT_SPECS, TRANSIT_INTENDED_FAILURES
 from caster_core.testing.fakes.features import (
@@ -223,6 +224,26 @@ class BrokenRaisingSimulator(FakeSimulator):
         return super().rollout(joint_targets, gripper_targets, fps)
 
 
+class BrokenForgetfulAdvanceSimulator(FakeSimulator):
+    """advance reports the trajectory but puts the start state back, as rollout does."""
+
+    def advance(self, joint_targets: F, gripper_targets: F, fps: float) -> RolloutBatch:
+        start = self._loaded()
+        try:
+            return super().advance(joint_targets, gripper_targets, fps)
+        finally:
+            self._state = start
+
+
+class BrokenRaisingAdvanceSimulator(FakeSimulator):
+    """advance raises on non-finite targets instead of flagging them unstable."""
+
+    def advance(self, joint_targets: F, gripper_targets: F, fps: float) -> RolloutBatch:
+        if not (np.isfinite(joint_targets).all() and np.isfinite(gripper_targets).all()):
+            raise FloatingPointError("the simulation diverged")
+        return super().advance(joint_targets, gripper_targets, fps)
+
+
 BROKEN_RESTORE_SIMULATOR = _broken(
     FAKE_SIMULATOR, "broken_fake_simulator_restore", BrokenRestoreSimulator, "restore keeps the current object poses.",
 )
@@ -234,6 +255,12 @@ BROKEN_LEAKY_SIMULATOR = _broken(
 )
 BROKEN_RAISING_SIMULATOR = _broken(
     FAKE_SIMULATOR, "broken_fake_simulator_raising", BrokenRaisingSimulator, "raises on non-finite targets.",
+)
+BROKEN_FORGETFUL_ADVANCE_SIMULATOR = _broken(
+    FAKE_SIMULATOR, "broken_fake_simulator_forgetful_advance", BrokenForgetfulAdvanceSimulator, "advance does not keep its end state.",
+)
+BROKEN_RAISING_ADVANCE_SIMULATOR = _broken(
+    FAKE_SIMULATOR, "broken_fake_simulator_raising_advance", BrokenRaisingAdvanceSimulator, "advance raises on non-finite targets.",
 )
 
 
@@ -370,12 +397,15 @@ INTENDED_FAILURES: dict[str, str] = {
     BROKEN_CHAINED_BATCH_SIMULATOR.name: "simulator.batched_equals_sequential",
     BROKEN_LEAKY_SIMULATOR.name: "simulator.rollout_leaves_state_unchanged",
     BROKEN_RAISING_SIMULATOR.name: "simulator.unstable_flagged_not_raised",
+    BROKEN_FORGETFUL_ADVANCE_SIMULATOR.name: "simulator.advance_in_pieces_equals_one_rollout",
+    BROKEN_RAISING_ADVANCE_SIMULATOR.name: "simulator.unstable_advance_leaves_state",
     BROKEN_KEYERROR_TASK_SUITE.name: "task_suite.unknown_name_is_a_clear_error",
     BROKEN_TABLE_RELATION_PROPOSER.name: "relation_proposer.relations_name_task_objects",
     BROKEN_CAMERA_FRAME_TWIN_BUILDER.name: "twin_builder.places_objects_where_seen",
     **SKILL_INTENDED_FAILURES,
     **PLANNING_INTENDED_FAILURES,
     **TRANSIT_INTENDED_FAILURES,
+    **POLICY_INTENDED_FAILURES,
     BROKEN_OVERLAPPING_TEMPORAL_SEGMENTER.name: "temporal_segmenter.segments_well_formed",
     BROKEN_NONDETERMINISTIC_TEMPORAL_SEGMENTER.name: "temporal_segmenter.deterministic",
     BROKEN_STRIDE_TEMPORAL_SEGMENTER.name: "temporal_segmenter.boundaries_near_truth",
@@ -387,5 +417,5 @@ INTENDED_FAILURES: dict[str, str] = {
 
 BROKEN_SPECS: tuple[PluginSpec, ...] = tuple(
     spec for spec in globals().copy().values() if isinstance(spec, PluginSpec) and spec.name in INTENDED_FAILURES
-) + BROKEN_SKILL_SPECS + BROKEN_PLANNING_SPECS + BROKEN_TRANSIT_SPECS
+) + BROKEN_SKILL_SPECS + BROKEN_PLANNING_SPECS + BROKEN_TRANSIT_SPECS + BROKEN_POLICY_SPECS
 """Every broken fake's spec."""

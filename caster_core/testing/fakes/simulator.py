@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import io
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -74,7 +74,8 @@ class FakeSimulator:
     the held object overlaps it (the held object itself reports 0). Joint limits are the box
     ``joint_lower``..``joint_upper``. Rows with non-finite targets are flagged unstable and hold
     NaN. The EE orientation is the identity. Capability ``render``: a flat table with objects
-    as discs (:func:`caster_core.testing.synthetic.render_scene`).
+    as discs (:func:`caster_core.testing.synthetic.render_scene`). Capability ``closed_loop``:
+    :meth:`advance`.
     """
 
     def __init__(self, config: FakeSimulatorConfig) -> None:
@@ -137,7 +138,25 @@ class FakeSimulator:
     # --- rollout -------------------------------------------------------------------------
 
     def rollout(self, joint_targets: F, gripper_targets: F, fps: float) -> RolloutBatch:
-        state = self._loaded()
+        return self._run(self._loaded(), joint_targets, gripper_targets, fps)[0]
+
+    def advance(self, joint_targets: F, gripper_targets: F, fps: float) -> RolloutBatch:
+        """Capability ``closed_loop``: :meth:`rollout` of one trajectory (``(T, 3)``, ``(T,)``)
+        whose end becomes the state (tool, gripper, held object, object positions); an
+        unstable one leaves the state as it was. Exactly equal to a rollout of the pieces
+        joined (the toy has no physics steps)."""
+        q = np.asarray(joint_targets, float)
+        g = np.asarray(gripper_targets, float)
+        if q.ndim != 2 or g.ndim != 1:
+            raise BadInputError(f"advance takes one trajectory: joint_targets (T, {self.num_joints}) and gripper_targets (T,), "
+                                f"got shapes {q.shape} and {g.shape}")
+        result, end = self._run(self._loaded(), q[None], g[None], fps)
+        if not result.unstable[0]:
+            self._state = end
+        return result
+
+    def _run(self, state: _State, joint_targets: F, gripper_targets: F, fps: float) -> tuple[RolloutBatch, _State]:
+        """The rollout from ``state`` (not modified) and the end state of its first row."""
         q_target = np.asarray(joint_targets, float)
         g_target = np.asarray(gripper_targets, float)
         if q_target.ndim != 3 or q_target.shape[2] != self.num_joints or q_target.shape[1] < 1:
@@ -150,7 +169,9 @@ class FakeSimulator:
         # Diverged rows are run as "hold still" so that nothing non-finite is computed, then blanked.
         q_target = np.where(unstable[:, None, None], state.tool, q_target)
         g_target = np.where(unstable[:, None], 0.0, g_target)
-        objects, tool, peak = self._simulate(state, q_target, g_target, fps)
+        objects, tool, peak, (closed, held, offset) = self._simulate(state, q_target, g_target, fps)
+        end = replace(state, tool=tool[0, -1].copy(), closed=bool(closed[0]), held=int(held[0]), offset=offset[0].copy(),
+                      positions=objects[0, -1].copy())
         movable = np.array([not o.fixed for o in state.scene.objects], bool)
         B, T = q_target.shape[:2]
         quats = np.broadcast_to(state.quats[movable], (B, T, int(movable.sum()), 4))
@@ -160,14 +181,16 @@ class FakeSimulator:
         peak = peak[:, movable]
         for array in (object_poses, ee_poses, tool, peak, margin):
             array[unstable] = np.nan
-        return RolloutBatch(
+        batch = RolloutBatch(
             object_names=self.object_names, object_poses=object_poses, ee_poses=ee_poses, joint_positions=tool,
             peak_contact_force_n=peak, joint_limit_margin=margin, unstable=unstable,
         )
+        return batch, end
 
-    def _simulate(self, state: _State, q_target: F, g_target: F, fps: float) -> tuple[F, F, F]:
+    def _simulate(self, state: _State, q_target: F, g_target: F, fps: float) -> tuple[F, F, F, tuple[F, F, F]]:
         """Object positions ``(B, T, N, 3)``, tool positions ``(B, T, 3)`` and peak contact
-        forces ``(B, N)`` of every scene object, from ``state`` (not modified)."""
+        forces ``(B, N)`` of every scene object, from ``state`` (not modified), and each row's
+        gripper at the end: closed ``(B,)``, held object ``(B,)`` and its offset ``(B, 3)``."""
         B, T = q_target.shape[:2]
         N = len(state.scene.objects)
         radius = np.array([object_radius(o.shape) for o in state.scene.objects], float)
@@ -211,7 +234,7 @@ class FakeSimulator:
             closed = want
             objects_out[:, t] = positions
             tool_out[:, t] = tool
-        return objects_out, tool_out, peak
+        return objects_out, tool_out, peak, (closed, held, offset)
 
     # --- rendering -----------------------------------------------------------------------
 
@@ -227,6 +250,6 @@ FAKE_SIMULATOR = PluginSpec(
     name="fake_simulator",
     factory=FakeSimulator,
     config=FakeSimulatorConfig,
-    capabilities=frozenset({"render"}),
+    capabilities=frozenset({"render", "closed_loop"}),
     summary="Test fake: a kinematic toy twin (tool position joints, grasp within 5 cm, speed-based contact force).",
 )

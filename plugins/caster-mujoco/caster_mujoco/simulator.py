@@ -101,10 +101,17 @@ def diverged(
 class _Schedule:
     """The physics steps of ``T`` frames at ``fps``: ``ends`` ``(T,)`` steps done at the end of
     each frame, ``frame_of_step`` ``(N + 1,)`` the frame whose targets step n holds (the extra
-    last step only lines the sensors up with the final state)."""
+    last step only lines the sensors up with the final state). ``done_s``: the time already
+    simulated since load; the frames are then the next ones of the clock that starts at load,
+    so that pieces of a trajectory step as the whole would."""
 
-    def __init__(self, num_frames: int, fps: float, timestep_s: float) -> None:
-        self.ends = frame_ends(num_frames, fps, timestep_s)
+    def __init__(self, num_frames: int, fps: float, timestep_s: float, done_s: float = 0.0) -> None:
+        done_frames = int(round(done_s * fps))
+        done_steps = int(round(done_s / timestep_s))
+        self.ends = frame_ends(done_frames + num_frames, fps, timestep_s)[done_frames:] - done_steps
+        if self.ends[0] < 1:
+            raise BadInputError(f"the twin's clock ({done_s:.4f} s) is not on the frames of {fps} fps",
+                                "advance a twin on one fps from load")
         self.num_steps = int(self.ends[-1]) + 1
         frame = np.searchsorted(self.ends, np.arange(self.num_steps), side="right")
         self.frame_of_step = np.minimum(frame, num_frames - 1)
@@ -121,6 +128,7 @@ class MujocoSimulator:
         self._free: queue.SimpleQueue[tuple[Any, mujoco.MjData]] | None = None
         self._thread_data: list[mujoco.MjData] = []
         self._renderer: Any = None
+        self._stepper: tuple[mujoco.MjModel, Any, mujoco.MjData] | None = None
         self._threads = config.num_threads or os.cpu_count() or 1
 
     # --- scene and state -----------------------------------------------------------------
@@ -147,7 +155,7 @@ class MujocoSimulator:
 
     @property
     def data(self) -> mujoco.MjData:
-        """The current state (after :meth:`load` or :meth:`restore`); rollouts never change it."""
+        """The current state (after :meth:`load`, :meth:`restore` or :meth:`advance`); rollouts never change it."""
         self._require()
         assert self._data is not None
         return self._data
@@ -196,6 +204,7 @@ class MujocoSimulator:
             while not self._free.empty():
                 self._free.get()[0].close()
         self._pool, self._free, self._thread_data = None, None, []
+        self._stepper = None
         if self._renderer is not None:
             self._renderer.close()
         self._renderer = None
@@ -298,19 +307,10 @@ class MujocoSimulator:
             list(self._pool.map(row, range(n)))
         return state, sensordata
 
-    def _simulate(self, q: F, g: F, fps: float, keep_states: bool = False) -> dict[str, Any]:
+    def _blank(self, B: int, T: int, finite: NDArray[np.bool_], keep_states: bool) -> dict[str, Any]:
+        """What a rollout of ``B`` rows of ``T`` frames reports before any row is simulated."""
         built = self._require()
-        model = built.model
-        B, T, J = q.shape
-        M = len(built.object_names)
-        schedule = _Schedule(T, float(fps), model.opt.timestep)
-        finite = np.isfinite(q).all(axis=(1, 2)) & np.isfinite(g).all(axis=1)
-
-        initial, warmstart = self.initial_state()
-        time_off = _offset(model, _FULL, int(mujoco.mjtState.mjSTATE_TIME))
-        qpos_off = _offset(model, _FULL, int(mujoco.mjtState.mjSTATE_QPOS))
-        qvel_off = _offset(model, _FULL, int(mujoco.mjtState.mjSTATE_QVEL))
-
+        M, J = len(built.object_names), built.num_joints
         out: dict[str, Any] = {
             "object_poses": np.full((B, T, M, 7), np.nan),
             "ee_poses": np.full((B, T, 7), np.nan),
@@ -320,53 +320,130 @@ class MujocoSimulator:
             "unstable": ~finite,
         }
         if keep_states:
-            out["states"] = np.full((B, T, initial.shape[0]), np.nan)
+            out["states"] = np.full((B, T, mujoco.mj_stateSize(built.model, _FULL)), np.nan)
+        return out
+
+    def _simulate(self, q: F, g: F, fps: float, keep_states: bool = False) -> dict[str, Any]:
+        built = self._require()
+        model = built.model
+        B, T, _ = q.shape
+        schedule = _Schedule(T, float(fps), model.opt.timestep)
+        finite = np.isfinite(q).all(axis=(1, 2)) & np.isfinite(g).all(axis=1)
+        out = self._blank(B, T, finite, keep_states)
         rows = np.flatnonzero(finite)
         if rows.size == 0:
             return out
+        initial, warmstart = self.initial_state()
         self._ensure_pool()
+        for start in range(0, rows.size, self.config.rows_per_call):
+            chunk = rows[start:start + self.config.rows_per_call]
+            control = self._controls(q[chunk], g[chunk], schedule)
+            state, sensordata = self._run_rows(model, initial, warmstart, control, schedule.num_steps)
+            self._fill(out, chunk, q[chunk], state, sensordata, schedule, initial, keep_states)
+        return out
+
+    def _fill(self, out: dict[str, Any], chunk: NDArray[np.int64], q: F, state: F, sensordata: F, schedule: _Schedule,
+              initial: F, keep_states: bool) -> NDArray[np.bool_]:
+        """Write rows ``chunk`` of ``out`` from their physics: ``state`` ``(n, N + 1, S)`` after
+        each step and ``sensordata`` ``(n, N + 1, K)`` before it, from ``initial``, under joint
+        targets ``q`` ``(n, T, J)``. Returns which rows diverged (flagged unstable)."""
+        built = self._require()
+        model = built.model
+        n, T = q.shape[:2]
+        M = len(built.object_names)
+        time_off = _offset(model, _FULL, int(mujoco.mjtState.mjSTATE_TIME))
+        qpos_off = _offset(model, _FULL, int(mujoco.mjtState.mjSTATE_QPOS))
+        qvel_off = _offset(model, _FULL, int(mujoco.mjtState.mjSTATE_QVEL))
         frames_state = schedule.ends - 1  # state[n] is recorded after step n + 1
         frames_sensor = schedule.ends  # sensordata[n] is computed from the state before step n + 1
         expected_time = initial[time_off] + model.opt.timestep * np.arange(1, schedule.num_steps + 1)
         max_speed = speed_limits(model, self.config.unstable_speed_m_s, self.config.unstable_spin_rad_s)
-        for start in range(0, rows.size, self.config.rows_per_call):
-            chunk = rows[start:start + self.config.rows_per_call]
-            n = chunk.size
-            control = self._controls(q[chunk], g[chunk], schedule)
-            state, sensordata = self._run_rows(model, initial, warmstart, control, schedule.num_steps)
-            qpos = state[:, frames_state, qpos_off:qpos_off + model.nq]
-            sensors = sensordata[:, frames_sensor]
-            bad = diverged(
-                state, sensordata, expected_time, model.opt.timestep, max_speed,
-                time_index=time_off, qvel=slice(qvel_off, qvel_off + model.nv),
-            )
-            # --- poses and joints at the end of each frame
-            objects = np.zeros((n, T, M, 7))
-            for m, (address, sensor) in enumerate(zip(built.object_qpos, built.object_sensor)):
-                objects[:, :, m] = qpos[..., address:address + 7] if address >= 0 else sensors[..., sensor:sensor + 7]
-            objects[..., 3:] = normalize_quat(objects[..., 3:])
-            ee = sensors[..., built.tcp_sensor:built.tcp_sensor + 7].copy()
-            ee[..., 3:] = normalize_quat(ee[..., 3:])
-            joints = qpos[..., built.arm_qpos]
-            # --- contact forces over every step
-            peak = self._peak_forces(built, sensordata)
-            # --- joint limits over targets (every frame) and simulated joints (every step)
-            reached = state[:, :, qpos_off + built.arm_qpos]
-            margin = np.minimum(
-                np.minimum(q[chunk] - built.lower, built.upper - q[chunk]).min(axis=(1, 2)),
-                np.minimum(reached - built.lower, built.upper - reached).min(axis=(1, 2)),
-            )
-            ok = ~bad
-            good_rows = chunk[ok]
-            out["object_poses"][good_rows] = objects[ok]
-            out["ee_poses"][good_rows] = ee[ok]
-            out["joint_positions"][good_rows] = joints[ok]
-            out["peak_contact_force_n"][good_rows] = peak[ok]
-            out["joint_limit_margin"][good_rows] = margin[ok]
-            out["unstable"][chunk[bad]] = True
-            if keep_states:
-                out["states"][good_rows] = state[ok][:, frames_state]
-        return out
+        qpos = state[:, frames_state, qpos_off:qpos_off + model.nq]
+        sensors = sensordata[:, frames_sensor]
+        bad = diverged(
+            state, sensordata, expected_time, model.opt.timestep, max_speed,
+            time_index=time_off, qvel=slice(qvel_off, qvel_off + model.nv),
+        )
+        # --- poses and joints at the end of each frame
+        objects = np.zeros((n, T, M, 7))
+        for m, (address, sensor) in enumerate(zip(built.object_qpos, built.object_sensor)):
+            objects[:, :, m] = qpos[..., address:address + 7] if address >= 0 else sensors[..., sensor:sensor + 7]
+        objects[..., 3:] = normalize_quat(objects[..., 3:])
+        ee = sensors[..., built.tcp_sensor:built.tcp_sensor + 7].copy()
+        ee[..., 3:] = normalize_quat(ee[..., 3:])
+        joints = qpos[..., built.arm_qpos]
+        # --- contact forces over every step
+        peak = self._peak_forces(built, sensordata)
+        # --- joint limits over targets (every frame) and simulated joints (every step)
+        reached = state[:, :, qpos_off + built.arm_qpos]
+        margin = np.minimum(
+            np.minimum(q - built.lower, built.upper - q).min(axis=(1, 2)),
+            np.minimum(reached - built.lower, built.upper - reached).min(axis=(1, 2)),
+        )
+        ok = ~bad
+        good_rows = chunk[ok]
+        out["object_poses"][good_rows] = objects[ok]
+        out["ee_poses"][good_rows] = ee[ok]
+        out["joint_positions"][good_rows] = joints[ok]
+        out["peak_contact_force_n"][good_rows] = peak[ok]
+        out["joint_limit_margin"][good_rows] = margin[ok]
+        out["unstable"][chunk[bad]] = True
+        if keep_states:
+            out["states"][good_rows] = state[ok][:, frames_state]
+        return bad
+
+    def advance(self, joint_targets: F, gripper_targets: F, fps: float) -> RolloutBatch:
+        """Capability ``closed_loop``: :meth:`rollout` of one trajectory (``(T, J)`` rad, ``(T,)``
+        in [0, 1]) whose end becomes the current state (:class:`~caster_core.protocols.ClosedLoopSimulator`).
+
+        The frames are the next ones of the clock that starts at load (the physics steps of
+        frame ``t`` of a piece are those of frame ``k + t`` of one whole rollout, ``k`` the
+        frames already advanced), so advancing in pieces reproduces a whole rollout's states
+        bit for bit: the piece's steps run in ``mujoco.rollout`` from the current state and warm
+        start, and the ``MjData`` they end in (state, warm start, controls) becomes the twin's.
+        The returned frames are exactly :meth:`rollout`'s for the same targets from the same
+        state: the step after the last frame, which rollout also records, is taken on a copy.
+        An unstable piece (non-finite targets, divergence) leaves the state unchanged. With
+        ``sleep`` on, sleeping bodies wake at every piece (their sleep is not part of the state)."""
+        built = self._require()
+        model = built.model
+        q_in, g_in = np.asarray(joint_targets, dtype=np.float64), np.asarray(gripper_targets, dtype=np.float64)
+        if q_in.ndim != 2 or g_in.ndim != 1:
+            raise BadInputError(f"advance takes one trajectory: joint_targets (T, {built.num_joints}) and gripper_targets (T,), "
+                                f"got shapes {q_in.shape} and {g_in.shape}", "rollout takes batches")
+        q, g = self._check_targets(q_in[None], g_in[None], fps)
+        T = q.shape[1]
+        finite = bool(np.isfinite(q).all() and np.isfinite(g).all())
+        out = self._blank(1, T, np.array([finite]), keep_states=False)
+        if finite:
+            schedule = _Schedule(T, float(fps), model.opt.timestep, done_s=float(self.data.time))
+            control = self._controls(q, g, schedule)
+            steps = schedule.num_steps - 1
+            initial, warmstart = self.initial_state()
+            if self._stepper is None or self._stepper[0] is not model:
+                self._stepper = (model, mj_rollout.Rollout(nthread=0), mujoco.MjData(model))
+            _, runner, data = self._stepper
+            mujoco.mj_resetData(model, data)
+            state = np.empty((1, steps, initial.shape[0]))
+            sensordata = np.empty((1, steps, model.nsensordata))
+            runner.rollout(model, data, initial[None], control[:, :steps], initial_warmstart=warmstart[None], nstep=steps,
+                           state=state, sensordata=sensordata)
+            end = np.empty(mujoco.mj_stateSize(model, _INTEGRATION))
+            mujoco.mj_getState(model, data, end, _INTEGRATION)
+            # the step after the last frame, as rollout records it (on the data, whose end is kept in `end`)
+            data.ctrl[:] = control[0, steps]
+            mujoco.mj_step(model, data)
+            extra = np.empty(initial.shape[0])
+            mujoco.mj_getState(model, data, extra, _FULL)
+            state = np.concatenate([state, extra[None, None]], axis=1)
+            sensordata = np.concatenate([sensordata, data.sensordata.copy()[None, None]], axis=1)
+            bad = self._fill(out, np.array([0]), q, state, sensordata, schedule, initial, keep_states=False)
+            if not bad[0]:
+                mujoco.mj_setState(model, self.data, end, _INTEGRATION)
+                mujoco.mj_forward(model, self.data)
+        return RolloutBatch(object_names=built.object_names, object_poses=out["object_poses"], ee_poses=out["ee_poses"],
+                            joint_positions=out["joint_positions"], peak_contact_force_n=out["peak_contact_force_n"],
+                            joint_limit_margin=out["joint_limit_margin"], unstable=out["unstable"])
 
     @staticmethod
     def _peak_forces(built: BuiltModel, sensordata: F) -> F:

@@ -103,7 +103,7 @@ MUJOCO = PluginSpec(
     factory="caster_mujoco.simulator:MujocoSimulator",
     config=MujocoConfig,
     summary="MuJoCo twin: the Panda from its URDF, friction grasps, batched rollouts, RGB-D and segmentation renders.",
-    capabilities=frozenset({"render", "robot", "pose_render", "record"}),
+    capabilities=frozenset({"render", "robot", "pose_render", "record", "closed_loop"}),
     install_hint=(
         "pip install -e plugins/caster-mujoco; rendering needs EGL (apt-get install libegl1 libgl1-mesa-dri) "
         "or MUJOCO_GL=osmesa with libosmesa6"
