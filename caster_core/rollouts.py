@@ -12,8 +12,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from caster_core.errors import BadInputError
+from caster_core.types import RolloutBatch
 
-__all__ = ["check_rollout_targets", "frame_ends"]
+__all__ = ["check_rollout_targets", "frame_ends", "join_pieces"]
 
 F = NDArray[np.float64]
 
@@ -46,3 +47,17 @@ def frame_ends(num_frames: int, fps: float, timestep_s: float) -> NDArray[np.int
             "lower the fps or the simulator's timestep_s",
         )
     return ends
+
+
+def join_pieces(pieces: Sequence[RolloutBatch]) -> RolloutBatch:
+    """One-row rollouts of consecutive pieces (``Simulator.advance``) as one: frames joined,
+    contact-force peaks the largest, joint-limit margins the smallest, unstable if any piece was."""
+    return RolloutBatch(
+        object_names=pieces[0].object_names,
+        object_poses=np.concatenate([p.object_poses for p in pieces], axis=1),
+        ee_poses=np.concatenate([p.ee_poses for p in pieces], axis=1),
+        joint_positions=np.concatenate([p.joint_positions for p in pieces], axis=1),
+        peak_contact_force_n=np.max([p.peak_contact_force_n for p in pieces], axis=0),
+        joint_limit_margin=np.min([p.joint_limit_margin for p in pieces], axis=0),
+        unstable=np.any([p.unstable for p in pieces], axis=0),
+    )

@@ -14,6 +14,7 @@ import numpy as np
 
 from caster_core.geometry import compose_poses, is_valid_pose, quat_angle, quat_from_rotvec
 from caster_core.plugin import Kind
+from caster_core.rollouts import join_pieces
 from caster_core.specs import SceneSpec
 from caster_core.testing.contracts.base import (
     CheckContext,
@@ -333,19 +334,6 @@ from the whole rollout's: each piece also counts the physics step after its last
 that frame's targets, where the whole rollout runs the next frame's."""
 
 
-def _joined(pieces: list[RolloutBatch]) -> RolloutBatch:
-    """One-row pieces as one rollout: frames joined, peaks the largest, margins the smallest."""
-    return RolloutBatch(
-        object_names=pieces[0].object_names,
-        object_poses=np.concatenate([p.object_poses for p in pieces], axis=1),
-        ee_poses=np.concatenate([p.ee_poses for p in pieces], axis=1),
-        joint_positions=np.concatenate([p.joint_positions for p in pieces], axis=1),
-        peak_contact_force_n=np.max([p.peak_contact_force_n for p in pieces], axis=0),
-        joint_limit_margin=np.min([p.joint_limit_margin for p in pieces], axis=0),
-        unstable=np.any([p.unstable for p in pieces], axis=0),
-    )
-
-
 @contract(Kind.SIMULATOR, requires={"closed_loop"})
 def advance_in_pieces_equals_one_rollout(ctx: CheckContext) -> None:
     """advance keeps the end state: advancing a fresh twin by 5 frames, then 11, gives the
@@ -363,7 +351,7 @@ def advance_in_pieces_equals_one_rollout(ctx: CheckContext) -> None:
     difference = _difference(first, alone, atol=PIECE_TOLERANCE)
     require(difference is None, f"advance of {cut} frames differs from the rollout of the same targets in {difference}")
     second = twin.advance(q[0, cut:], g[0, cut:], FPS)
-    joined = _joined([first, second])
+    joined = join_pieces([first, second])
     for name in ("object_poses", "ee_poses", "joint_positions", "unstable"):
         a, b = np.asarray(getattr(joined, name), float), np.asarray(getattr(whole, name), float)
         require(a.shape == b.shape, f"the pieces' {name} are {a.shape}, the whole rollout's {b.shape}")

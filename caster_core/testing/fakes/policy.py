@@ -21,6 +21,9 @@ __all__ = ["FAKE_POLICY", "FakePolicy", "FakePolicyConfig"]
 
 F = NDArray[np.float64]
 
+MAX_QUERY_POINTS = 256
+"""An observation's cloud is thinned to about this many points (every k-th) before the lookup."""
+
 
 class FakePolicyConfig(PluginConfig):
     horizon: int = Field(default=8, ge=1, description="K: frames of targets per step.")
@@ -49,7 +52,7 @@ class FakePolicy:
     """Remembers every training observation's cloud with the commanded TCP and gripper of the
     ``horizon`` frames after it (the last frame repeated past the end) and how far through its
     demonstration it lies (:func:`~caster_core.policy.motion_progress`); ``act`` answers with those of the training
-    cloud nearest the observation's (symmetric mean nearest-point distance; ties: the first),
+    cloud nearest the observation's (thinned to about :data:`MAX_QUERY_POINTS`) (symmetric mean nearest-point distance; ties: the first),
     ``done`` once that frame's progress reaches ``done_progress``. No randomness."""
 
     def __init__(self, config: FakePolicyConfig) -> None:
@@ -90,7 +93,8 @@ class FakePolicy:
             raise BadInputError("fake_policy: act before fit or load", "fit the policy on demonstrations, or load a saved one")
         if observation.num_points == 0:
             raise BadInputError("fake_policy: the observation has no points", "check the workspace box and the cameras")
-        k = int(np.argmin(_chamfer(observation.points_W, self._clouds)))
+        points = observation.points_W[:: max(1, observation.num_points // MAX_QUERY_POINTS)]
+        k = int(np.argmin(_chamfer(points, self._clouds)))
         return PolicyStep(self._targets[k], self._grips[k], bool(self._progress[k] >= self.config.done_progress))
 
     def save(self, path: Path) -> None:
