@@ -12,6 +12,7 @@ from caster_core.cli.main import state
 from caster_core.errors import MissingFileError
 from caster_core.pipeline.rundir import json_dumps, write_text
 from caster_core.pipeline.spec import load_pipeline
+from caster_core.pipeline.stack import is_stack_spec, load_stack_pipeline, read_spec, run_stack_pipeline
 
 app = typer.Typer(help="Run and validate pipeline specs.", no_args_is_help=True)
 
@@ -25,6 +26,11 @@ def validate(ctx: typer.Context, spec: Path = SPEC, overrides: list[str] = SET) 
     from caster_core.tasks import resolve_task
 
     registry = state(ctx).registry
+    data = read_spec(spec, overrides)
+    if is_stack_spec(data):
+        stack = load_stack_pipeline(data, registry, str(spec), spec.resolve().parent)
+        typer.echo(f"ok: {stack.spec.name} (stack: {', '.join(f'{k}={p.name}' for k, (p, _) in stack.stages.items())})")
+        return
     resolved = load_pipeline(spec, registry, overrides)
     resolve_task(resolved.spec.task, registry)
     if resolved.spec.observation is not None and not resolved.spec.observation.is_file():
@@ -46,6 +52,14 @@ def run(
     from caster_core.pipeline.runner import default_run_dir, run_pipeline
 
     registry = state(ctx).registry
+    data = read_spec(spec, overrides)
+    if is_stack_spec(data):
+        stack = load_stack_pipeline(data, registry, str(spec), spec.resolve().parent)
+        run_dir = out or Path("runs") / stack.spec.name
+        summary = run_stack_pipeline(stack, registry, run_dir, resume=resume, echo=lambda line: typer.echo(line, err=True))
+        typer.echo(f"run directory: {run_dir}")
+        typer.echo(json.dumps({v: {k: s[k] for k in ("successes", "trials", "interval95", "partial")} for v, s in summary["variants"].items()}))
+        return
     resolved = load_pipeline(spec, registry, overrides)
     progress = RichProgress() if sys.stderr.isatty() else NoProgress()
     result = run_pipeline(resolved, registry, out or default_run_dir(resolved), resume=resume, progress=progress)
