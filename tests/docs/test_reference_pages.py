@@ -27,7 +27,7 @@ PAGES = [
     *(DOCS / "interfaces" / f"{name}.md" for name in (
         "README", "validator", "depth_estimator", "segmenter", "tracker", "feature_extractor",
         "simulator", "twin_builder", "relation_proposer", "task_suite", "executor", "temporal_segmenter",
-        "skill_sampler", "effect_model", "skeleton_proposer", "transit_planner", "planner",
+        "skill_sampler", "effect_model", "skeleton_proposer", "transit_planner", "planner", "policy",
     )),
 ]
 FENCE = re.compile(r"^```([^\n]*)\n(.*?)^```[ \t]*$", re.S | re.M)
@@ -95,7 +95,7 @@ def test_relative_links_resolve(page: Path) -> None:
 
 KIND_PAGES = ("validator", "depth_estimator", "segmenter", "tracker", "feature_extractor", "simulator",
               "twin_builder", "relation_proposer", "task_suite", "executor", "temporal_segmenter",
-              "skill_sampler", "effect_model", "skeleton_proposer", "transit_planner", "planner")
+              "skill_sampler", "effect_model", "skeleton_proposer", "transit_planner", "planner", "policy")
 
 
 @pytest.mark.parametrize("kind", KIND_PAGES)

@@ -22,7 +22,7 @@ __all__ = ["FAKE_POLICY", "FakePolicy", "FakePolicyConfig"]
 F = NDArray[np.float64]
 
 MAX_QUERY_POINTS = 256
-"""An observation's cloud is thinned to about this many points (every k-th) before the lookup."""
+"""Training clouds and an observation's cloud are thinned to about this many points (every k-th)."""
 
 
 class FakePolicyConfig(PluginConfig):
@@ -49,11 +49,13 @@ def _chamfer(points: NDArray[np.float32], clouds: list[NDArray[np.float32]]) -> 
 
 
 class FakePolicy:
-    """Remembers every training observation's cloud with the commanded TCP and gripper of the
-    ``horizon`` frames after it (the last frame repeated past the end) and how far through its
-    demonstration it lies (:func:`~caster_core.policy.motion_progress`); ``act`` answers with those of the training
-    cloud nearest the observation's (thinned to about :data:`MAX_QUERY_POINTS`) (symmetric mean nearest-point distance; ties: the first),
-    ``done`` once that frame's progress reaches ``done_progress``. No randomness."""
+    """Remembers every training observation's cloud (thinned to about :data:`MAX_QUERY_POINTS`)
+    with the commanded TCP and gripper of the ``horizon`` frames after it (the last frame
+    repeated past the end) and how far through its demonstration it lies
+    (:func:`~caster_core.policy.motion_progress`); ``act`` answers with those of the training
+    cloud nearest the observation's, thinned alike (symmetric mean nearest-point distance;
+    ties: the first), ``done`` once that frame's progress reaches ``done_progress``. No
+    randomness."""
 
     def __init__(self, config: FakePolicyConfig) -> None:
         self.config = config
@@ -76,7 +78,8 @@ class FakePolicy:
             labels = motion_progress(X_WT, demo.gripper_targets)
             for item in demo_observations(demo, self.cloud_settings, seed, X_WT):
                 rows = np.minimum(np.arange(item.frame + 1, item.frame + 1 + K), demo.num_frames - 1)
-                clouds.append(np.array(item.observation.points_W))
+                points = item.observation.points_W
+                clouds.append(np.array(points[:: max(1, len(points) // MAX_QUERY_POINTS)]))
                 targets.append(X_WT[rows])
                 grips.append(np.clip(demo.gripper_targets[rows], 0.0, 1.0))
                 done.append(labels[item.frame])

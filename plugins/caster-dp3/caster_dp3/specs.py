@@ -15,8 +15,10 @@ from typing import Any
 
 from caster_core.plugin import Kind, PluginSpec
 from caster_dp3.config import DP3Config
+from caster_dp3.policy_config import DP3PolicyConfig
 
-__all__ = ["CHECK_CONFIG", "DP3_EFFECT_MODEL", "DP3_SKILL_SAMPLER", "INSTALL", "check_config"]
+__all__ = ["CHECK_CONFIG", "DP3_EFFECT_MODEL", "DP3_POLICY", "DP3_SKILL_SAMPLER", "INSTALL", "POLICY_CHECK_CONFIG", "check_config",
+           "policy_check_config"]
 
 INSTALL = "pip install -e 'plugins/caster-dp3[models]'"
 
@@ -81,3 +83,48 @@ DP3_EFFECT_MODEL = PluginSpec(
     check_config=check_config,
 )
 """The ``dp3_diffusion`` effect model."""
+
+POLICY_CHECK_CONFIG: dict[str, Any] = {
+    "num_points": 64,
+    "pool_factor": 1.0,
+    "encoder_hidden": (32, 64),
+    "encoder_dim": 32,
+    "step_embed_dim": 16,
+    "channels": (32,),
+    "horizon": 8,
+    "progress_hidden": 16,
+    "train_timesteps": 100,
+    "beta_max": 0.2,
+    "prediction": "sample",
+    "ddim_steps": 8,
+    "iterations": 300,
+    "batch_size": 32,
+    "lr": 3e-3,
+    "warmup_iterations": 10,
+    "ema_max_decay": 0.0,
+    "device": "cpu",
+    "num_threads": 1,
+    "checkpoint_every": 1000,
+}
+"""A tiny, fast policy for the contract checks (as :data:`CHECK_CONFIG` for the skill models):
+a one-level U-Net of 32 channels over 8 rows, 300 steps of 32 observations, the denoiser
+predicting the clean rows, no moving average, one torch thread. Its first targets on the
+carried block's frames lie 2-4 cm from the demonstrated ones (the check allows 5)."""
+
+
+def policy_check_config(folder: Path) -> dict[str, Any]:
+    """The policies' contract-check config: :data:`POLICY_CHECK_CONFIG`."""
+    return dict(POLICY_CHECK_CONFIG)
+
+
+DP3_POLICY = PluginSpec(
+    kind=Kind.POLICY,
+    name="dp3_policy",
+    factory="caster_dp3.policy:DP3Policy",
+    config=DP3PolicyConfig,
+    summary="DP3-LONG: one point-cloud diffusion policy over whole demonstrations (fused scene cloud in, the next H "
+            "commanded TCP poses and gripper out, a progress head), no proprioception.",
+    install_hint=INSTALL,
+    check_config=policy_check_config,
+)
+"""The ``dp3_policy`` closed-loop policy (DP3-LONG)."""
