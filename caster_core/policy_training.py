@@ -68,14 +68,16 @@ def train_policy(registry: Any, demos: Path, out: Path, *, policy: str = "dp3_po
     return record
 
 
-def load_policy(registry: Any, folder: Path) -> tuple[dict[str, Any], Any]:
-    """``policy.json`` and the policy it names, loaded from ``folder``."""
+def load_policy(registry: Any, folder: Path, overrides: Mapping[str, Any] | None = None) -> tuple[dict[str, Any], Any]:
+    """``policy.json`` and the policy it names, loaded from ``folder``; ``overrides`` change
+    config fields that do not change what was learned (how it runs: threads, device, ...;
+    the plugin's ``load`` refuses others)."""
     path = folder / POLICY_FILE
     if not path.is_file():
         raise BadInputError(f"{folder}: no {POLICY_FILE}", "train a policy first: caster policy train DEMOS --out FOLDER")
     record = json.loads(path.read_text())
     plugin = record["plugin"]
-    policy = registry.create(Kind.POLICY, plugin["name"], plugin["config"])
+    policy = registry.create(Kind.POLICY, plugin["name"], {**plugin["config"], **dict(overrides or {})})
     policy.load(folder / POLICY_BIN)
     return record, policy
 

@@ -58,6 +58,7 @@ def bench(
     control_every: int = typer.Option(8, "--control-every", min=1, help="Frames between control steps (24 fps: 8 asks three times a second)."),
     simulator: str = typer.Option("mujoco", "--simulator", help="Simulator plugin (capability closed_loop)."),
     simulator_set: list[str] = typer.Option([], "--simulator-set", help="KEY=VALUE for the simulator's config (repeatable)."),
+    policy_set: list[str] = typer.Option([], "--policy-set", help="KEY=VALUE for how the policy runs (threads, device; repeatable)."),
 ) -> None:
     """Run a policy closed loop per variant and seed; count successes and partial success."""
     from caster_core.policy_training import POLICY_FILE, load_policy, policy_trial
@@ -77,7 +78,7 @@ def bench(
     config = {"policy": str(policy_dir), "domain": domain, "variants": [v.strip() for v in variants.split(",") if v.strip()],
               "seeds": seed_list, "method": method or name, "control_every_frames": control_every,
               "plugins": {"policy": name, "simulator": simulator},
-              "settings": {"policy": record["plugin"]["config"], "simulator": parse_settings(simulator_set)}}
+              "settings": {"policy": {**record["plugin"]["config"], **parse_settings(policy_set)}, "simulator": parse_settings(simulator_set)}}
 
     def kit() -> Any:
         registry = state(ctx).registry
@@ -85,7 +86,7 @@ def bench(
         for v in config["variants"]:
             if v not in the_domain.variants():
                 raise BadInputError(f"--variants: {domain} has no variant '{v}'", f"its variants: {', '.join(the_domain.variants())}")
-        _, the_policy = load_policy(registry, policy_dir)
+        _, the_policy = load_policy(registry, policy_dir, parse_settings(policy_set))
         twin = registry.create(Kind.SIMULATOR, simulator, config["settings"]["simulator"])
         trial_goal = getattr(the_domain, "trial_goal", None)
         skills_for = getattr(the_policy, "skill_sequence", None)
