@@ -84,25 +84,74 @@ def cartesian_path(X_WT_from: F, X_WT: F, max_step_m: float = 0.01, max_step_rad
     return np.stack(poses), np.asarray(along)
 
 
-def ik_path(kinematics: RobotKinematics, X_WB: F, X_WT: F, q_start: F, path_tolerance_m: float = 0.005) -> tuple[F, F, bool]:
+JOINT_MOVE_RAD = (1.2, 0.15)
+"""When the TCP turns between consecutive waypoints by more than the first (rad), the stretch
+around it where every step turns by more than the second is a move in joint space: the
+straight Cartesian motions of the demonstrations turn the hand by at most 0.77 rad between rows
+(the mug tree's carry, 32 rows per skill), the cabinet's scripted wrist turn into a level
+grasp by 1.4-1.5 rad in its learned samples; the waypoints inside the stretch are samples of
+that move, not Cartesian targets."""
+
+
+def _joint_moves(turns: F, fast_rad: float, slow_rad: float) -> list[tuple[int, int]]:
+    """``(a, b)`` stretches of points ``a`` to ``b`` (``turns[i]`` from point ``i`` to ``i + 1``)
+    to go through in joint space, in order, not overlapping."""
+    moves: list[tuple[int, int]] = []
+    for i in np.flatnonzero(turns > fast_rad):
+        if moves and i < moves[-1][1]:
+            continue
+        a, b = int(i), int(i) + 1
+        while a > 0 and turns[a - 1] > slow_rad:
+            a -= 1
+        while b < len(turns) and turns[b] > slow_rad:
+            b += 1
+        a = max(a, moves[-1][1] if moves else 0)
+        moves.append((a, b))
+    return moves
+
+
+def ik_path(kinematics: RobotKinematics, X_WB: F, X_WT: F, q_start: F, path_tolerance_m: float = 0.005,
+            joint_move_rad: tuple[float, float] = JOINT_MOVE_RAD) -> tuple[F, F, bool]:
     """Joint path for TCP waypoints ``X_WT`` ``(H, 4, 4)`` in ``W``, reached from ``q_start``
     along :func:`cartesian_path` (as the demonstrations' scripts move: straight in Cartesian
-    space), solved in turn. Returns the joint positions ``(N, J)``, where each lies in waypoint
-    units ``(N,)``, and whether the path passes: every pose solved within the joint limits, and
-    the joint-linear motion between consecutive poses keeping the TCP within
+    space), solved in turn; a stretch that turns as only a joint-space move does
+    (:data:`JOINT_MOVE_RAD`) is one: its last waypoint solved, with restarts, from where the arm
+    is, the joints linear in between (at most 0.05 rad per step), the waypoints inside it
+    passed by. Returns the joint positions ``(N, J)``, where each lies in waypoint units
+    ``(N,)``, and whether the path passes: every pose solved within the joint limits, and along
+    the Cartesian runs the joint-linear motion between consecutive poses keeping the TCP within
     ``path_tolerance_m`` of the straight line between them at its midpoint (a jump to another
     IK branch sweeps the hand away)."""
-    X_WT_from = X_WB @ pose_to_matrix(kinematics.tcp_pose(q_start))
-    X_dense, along = cartesian_path(X_WT_from, X_WT)
+    X_WT = np.asarray(X_WT, float)
     X_BW = np.linalg.inv(X_WB)
-    X_BT = np.stack([matrix_to_pose(X_BW @ x) for x in X_dense])
-    result = kinematics.solve_ik(X_BT, q_start, restarts=0)
-    q = np.asarray(result.q)
-    path = np.concatenate([np.asarray(q_start, float)[None], q])
-    reached = kinematics.tcp_pose(path)[:, :3]
-    halfway = kinematics.tcp_pose(0.5 * (path[:-1] + path[1:]))[:, :3]
-    deviation = np.linalg.norm(halfway - 0.5 * (reached[:-1] + reached[1:]), axis=1)
-    return q, along, bool(np.all(result.success)) and bool(np.all(deviation <= path_tolerance_m))
+    q_here = np.asarray(q_start, float)
+    points = np.concatenate([(X_WB @ pose_to_matrix(kinematics.tcp_pose(q_here)))[None], X_WT])  # the start, then each waypoint
+    turns = np.array([quat_angle(matrix_to_quat(points[i, :3, :3]), matrix_to_quat(points[i + 1, :3, :3])) for i in range(len(X_WT))])
+    qs, alongs, ok, at = [], [], True, 0  # at: the point the arm is at
+    for a, b in [*_joint_moves(turns, *joint_move_rad), (len(X_WT), len(X_WT))]:
+        if a > at:  # the Cartesian run through points at + 1 .. a
+            X_dense, along = cartesian_path(points[at], X_WT[at:a])
+            result = kinematics.solve_ik(np.stack([matrix_to_pose(X_BW @ x) for x in X_dense]), q_here, restarts=0)
+            q = np.asarray(result.q)
+            path = np.concatenate([q_here[None], q])
+            reached = kinematics.tcp_pose(path)[:, :3]
+            halfway = kinematics.tcp_pose(0.5 * (path[:-1] + path[1:]))[:, :3]
+            deviation = np.linalg.norm(halfway - 0.5 * (reached[:-1] + reached[1:]), axis=1)
+            ok = ok and bool(np.all(result.success)) and bool(np.all(deviation <= path_tolerance_m))
+            qs.append(q)
+            alongs.append(along + at)
+            q_here = q[-1]
+        if b > a:  # the joint-space move from point a to point b
+            result = kinematics.solve_ik(matrix_to_pose(X_BW @ X_WT[b - 1])[None], q_here, restarts=8)
+            q_to = np.asarray(result.q)[0]
+            steps = max(1, int(np.ceil(np.abs(q_to - q_here).max() / 0.05)))
+            fraction = np.arange(1, steps + 1) / steps
+            qs.append(q_here + fraction[:, None] * (q_to - q_here))
+            alongs.append(a - 1 + fraction * (b - a))
+            ok = ok and bool(np.all(result.success))
+            q_here = q_to
+        at = b
+    return np.concatenate(qs), np.concatenate(alongs), ok
 
 
 def retimed(q_path: F, along: F, q_from: F, spacing_s: float, velocity_limits: F) -> F:

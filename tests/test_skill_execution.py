@@ -4,7 +4,7 @@ waypoints, its joint path and check, and the retiming to the joint velocity limi
 import numpy as np
 import pytest
 
-from caster_core.geometry import matrix_to_quat, pose_to_matrix, quat_angle, quat_from_rotvec, quat_multiply
+from caster_core.geometry import matrix_to_quat, pose_to_matrix, quat_angle, quat_from_rotvec, quat_multiply, quat_to_matrix
 from caster_core.kinematics import RobotKinematics
 from caster_core.skill_execution import cartesian_path, ik_path, retimed
 
@@ -57,6 +57,34 @@ def test_ik_path_follows_a_reachable_path_and_refuses_an_unreachable_one(kin):
     far = target.copy()
     far[:3, 3] = [1.5, 0.0, 0.3]  # beyond the Panda's reach
     assert not ik_path(kin, X_WB, far[None], q0)[2]
+
+
+def test_ik_path_goes_through_a_fast_turn_in_joint_space(kin):
+    X_WB = np.eye(4)
+    q0 = kin.home
+    X_from = pose_to_matrix(kin.tcp_pose(q0))
+    turned = np.eye(4)
+    turned[:3, :3] = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])  # a quarter turn about y
+    slow = [X_from.copy() for _ in range(3)]
+    for k, x in enumerate(slow):
+        x[:3, 3] += [0.0, 0.0, -0.02 * (k + 1)]
+    during = X_from.copy()  # the hand halfway through the turn, where a joint-space move happens to pass
+    during[:3, :3] = X_from[:3, :3] @ quat_to_matrix(quat_from_rotvec([0.0, 1.3, 0.0]))  # faster than a straight move turns
+    during[:3, 3] = slow[-1][:3, 3] + [0.03, 0.0, 0.0]
+    after = slow[-1].copy()
+    after[:3, :3] = X_from[:3, :3] @ turned[:3, :3]
+    after[:3, 3] += [0.02, 0.0, 0.0]
+    waypoints = np.stack([*slow, during, after])
+    q, along, ok = ik_path(kin, X_WB, waypoints, q0)
+    assert ok and np.all(np.diff(along) > 0) and along[-1] == 4.0
+    steps = np.abs(np.diff(np.concatenate([q0[None], q]), axis=0)).max(axis=1)
+    assert steps.max() <= 0.05 + 1e-9  # the joint-space move comes in small steps
+    end = kin.tcp_pose(q[-1])
+    assert np.linalg.norm(end[:3] - after[:3, 3]) < 1e-3
+    assert quat_angle(end[3:], matrix_to_quat(after[:3, :3])) < 1e-2
+    # the Cartesian start is still followed straight: the first waypoints lie on the path
+    for k in range(3):
+        assert np.linalg.norm(kin.tcp_pose(q[np.flatnonzero(along == k)[0]])[:3] - slow[k][:3, 3]) < 1e-3
 
 
 def test_retimed_keeps_the_spacing_unless_a_joint_would_be_too_fast():
