@@ -10,7 +10,8 @@ demonstration under a folder and writes to the policy folder:
 - ``checkpoints/``: the plugin's checkpoints (a second run resumes from them).
 
 :func:`load_policy` reads such a folder back; :func:`policy_trial` runs one layout's goal
-closed loop (:func:`caster_core.closed_loop.run_policy`) and writes its ``result.json``.
+closed loop (:func:`caster_core.closed_loop.run_policy`) and writes its ``result.json``; for a
+policy made of skills, :func:`first_skeleton` says which of its skills to run for a goal.
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ from caster_core.errors import BadInputError
 from caster_core.plugin import Kind
 from caster_core.specs import TaskSpec
 
-__all__ = ["POLICY_FILE", "load_policy", "policy_trial", "train_policy"]
+__all__ = ["POLICY_FILE", "first_skeleton", "load_policy", "policy_trial", "train_policy"]
 
 POLICY_FILE = "policy.json"
 POLICY_BIN = "policy.bin"
@@ -83,16 +84,23 @@ def load_policy(registry: Any, folder: Path, overrides: Mapping[str, Any] | None
 
 
 def policy_trial(task: TaskSpec, goal: str, *, twin: Any, policy: Any, seed: int, out: Path, video: bool = False,
-                 control_every_frames: int = 8, skills: Sequence[str] = ()) -> dict[str, Any]:
+                 control_every_frames: int = 8, skills: Sequence[str] | None = ()) -> dict[str, Any]:
     """Run ``policy`` closed loop on ``task`` (the layout with ``goal``'s success predicate),
     write ``out/result.json`` (and ``out/rollout.mp4`` with ``video``) and return the result:
     the episode's report (:func:`caster_core.closed_loop.run_policy`) with the task, goal,
-    seed and the skills run; parts named by their goal atoms where there is one per atom."""
+    seed and the skills run; parts named by their goal atoms where there is one per atom.
+    ``skills`` None (no skeleton for a policy made of skills): nothing runs, the trial fails
+    with ``found`` false."""
     from caster_core.closed_loop import run_policy
     from caster_core.planning import parse_goal
     from caster_core.stack import RESULT_FILE
 
     out.mkdir(parents=True, exist_ok=True)
+    if skills is None:
+        result = {"task": task.name, "goal": goal, "seed": seed, "skills": None, "found": False, "success": False,
+                  "reason": "no skeleton of the policy's skills for the goal", "partial": 0.0, "parts": [], "wall_s": 0.0}
+        (out / RESULT_FILE).write_text(json.dumps(result, indent=1))
+        return result
     episode = run_policy(task, twin, policy, control_every_frames=control_every_frames, seed=seed, skills=skills,
                          video=out / "rollout.mp4" if video else None)
     result: dict[str, Any] = {"task": task.name, "goal": goal, "seed": seed, "skills": list(skills), **episode.report}
@@ -102,3 +110,17 @@ def policy_trial(task: TaskSpec, goal: str, *, twin: Any, policy: Any, seed: int
     result["wall_s"] = result["cost"]["wall_s"]
     (out / RESULT_FILE).write_text(json.dumps(result, indent=1))
     return result
+
+
+def first_skeleton(registry: Any, skills: Sequence[str], task: TaskSpec, goal: str, proposer: str = "enumerate") -> tuple[str, ...] | None:
+    """The learned skill keys (``skills``) of the SkeletonProposer ``proposer``'s first skeleton
+    for ``goal`` in ``task``'s scene, each scene call replaced by the learned key it runs (a
+    call on a look-alike runs the key learned on the original,
+    :class:`~caster_core.skill_planning.SkillLibrary`); None where it proposes none."""
+    from caster_core.planning import PlanningProblem
+    from caster_core.skill_planning import SkillLibrary
+
+    library = SkillLibrary.on(task.scene, None, None, {key: {} for key in skills})
+    problem = PlanningProblem(goal, library.calls, task.object_descriptions())
+    found = registry.create(Kind.SKELETON_PROPOSER, proposer).propose(problem, (), 1)
+    return tuple(library.grounding[call] for call in found[0]) if found else None

@@ -59,9 +59,10 @@ def bench(
     simulator: str = typer.Option("mujoco", "--simulator", help="Simulator plugin (capability closed_loop)."),
     simulator_set: list[str] = typer.Option([], "--simulator-set", help="KEY=VALUE for the simulator's config (repeatable)."),
     policy_set: list[str] = typer.Option([], "--policy-set", help="KEY=VALUE for how the policy runs (threads, device; repeatable)."),
+    proposer: str = typer.Option("enumerate", "--proposer", help="SkeletonProposer whose first skeleton a policy made of skills runs."),
 ) -> None:
     """Run a policy closed loop per variant and seed; count successes and partial success."""
-    from caster_core.policy_training import POLICY_FILE, load_policy, policy_trial
+    from caster_core.policy_training import POLICY_FILE, first_skeleton, load_policy, policy_trial
     from caster_core.stack import run_bench
 
     path = policy_dir / POLICY_FILE
@@ -77,7 +78,7 @@ def bench(
     name = record["plugin"]["name"]
     config = {"policy": str(policy_dir), "domain": domain, "variants": [v.strip() for v in variants.split(",") if v.strip()],
               "seeds": seed_list, "method": method or name, "control_every_frames": control_every,
-              "plugins": {"policy": name, "simulator": simulator},
+              "plugins": {"policy": name, "simulator": simulator, "proposer": proposer},
               "settings": {"policy": {**record["plugin"]["config"], **parse_settings(policy_set)}, "simulator": parse_settings(simulator_set)}}
 
     def kit() -> Any:
@@ -89,12 +90,12 @@ def bench(
         _, the_policy = load_policy(registry, policy_dir, parse_settings(policy_set))
         twin = registry.create(Kind.SIMULATOR, simulator, config["settings"]["simulator"])
         trial_goal = getattr(the_domain, "trial_goal", None)
-        skills_for = getattr(the_policy, "skill_sequence", None)
+        learned = getattr(the_policy, "skills", None)  # a policy made of skills runs the proposer's first skeleton
 
         def trial(seed: int, variant: str, folder: Path, video: bool) -> dict[str, Any]:
             goal = trial_goal(seed, variant) if callable(trial_goal) else the_domain.demonstration_goal(seed, variant)
             task = the_domain.task(seed, variant, goal)
-            skills = tuple(skills_for(task, goal)) if callable(skills_for) else ()
+            skills = first_skeleton(registry, learned(), task, goal, proposer) if callable(learned) else ()
             return policy_trial(task, goal, twin=twin, policy=the_policy, seed=seed, out=folder, video=video,
                                 control_every_frames=control_every, skills=skills)
 

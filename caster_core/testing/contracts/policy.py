@@ -123,18 +123,24 @@ def acts_with_valid_steps(ctx: CheckContext) -> None:
 @contract(Kind.POLICY)
 def imitates_the_demonstrations(ctx: CheckContext) -> None:
     """Shown a training observation while the block is carried, the first target lies within
-    5 cm of the commanded TCP of the frame after it."""
+    5 cm of the commanded TCP of the frame after it. A policy made of skills (capability
+    ``skills``: ``skills()`` lists the learned keys, ``reset`` takes the ones to run) is asked
+    with each learned skill alone, and its best skill must: in these clouds the block does not
+    move until it is grasped, so no progress head can tell when the first skill ends."""
     from caster_core.skill_data import commanded_tcp
 
     policy = fitted(ctx)
     X_WT = commanded_tcp(demonstrations()[0])
-    policy.reset(PROMPT, 0)
+    runs: list[tuple[str, ...]] = [(key,) for key in policy.skills()] if "skills" in ctx.spec.capabilities else [()]
     misses = []
     for frame, observation in carried_frames():
-        step = policy.act(observation)
-        error = float(np.linalg.norm(step.X_WT[0, :3, 3] - X_WT[frame + 1, :3, 3]))
-        if not error <= IMITATION_TOLERANCE_M:
-            misses.append(f"frame {frame}: {error:.3f} m")
+        errors = []
+        for skills in runs:
+            policy.reset(PROMPT, 0, skills)
+            step = policy.act(observation)
+            errors.append(float(np.linalg.norm(step.X_WT[0, :3, 3] - X_WT[frame + 1, :3, 3])))
+        if not min(errors) <= IMITATION_TOLERANCE_M:
+            misses.append(f"frame {frame}: {min(errors):.3f} m")
     require(not misses, f"the first target misses the demonstrated next TCP by more than {IMITATION_TOLERANCE_M} m: {misses}")
 
 

@@ -1,4 +1,5 @@
-"""The ``dp3_policy`` Policy (DP3-LONG): one DP3-style diffusion policy over whole demonstrations.
+"""The ``dp3_policy`` Policy (DP3-LONG): one DP3-style diffusion policy over whole demonstrations;
+and ``dp3_short`` (DP3-SHORT, :class:`DP3ShortPolicy`): one such policy per learned skill.
 
 Each step the observation's cloud (cropped to ``workspace_W``) is reduced to ``num_points`` by
 farthest point sampling, encoded, and one chain of ``H x 10`` rows is denoised by DDIM from
@@ -29,7 +30,7 @@ from caster_core.skills import ACTION_SIZE, actions_from_poses, pose_from_9d
 from caster_dp3.policy_config import DP3PolicyConfig, policy_fields_dump, policy_fingerprint
 from caster_dp3.specs import INSTALL
 
-__all__ = ["DP3Policy", "EPISODE", "POLICY_FORMAT"]
+__all__ = ["DP3Policy", "DP3ShortPolicy", "EPISODE", "POLICY_FORMAT"]
 
 POLICY_FORMAT = "caster-dp3-policy/1"
 EPISODE = "episode"
@@ -205,3 +206,88 @@ class DP3Policy:
         self._trained = trained
         self._nets = {key: t.build(self.config, self.device) for key, t in trained.items()}
         self._load_extra(state)
+
+
+class DP3ShortPolicy(DP3Policy):
+    """DP3-SHORT: one policy (as ``dp3_policy``'s) per learned skill, trained on the frames of
+    that skill's segments (a TemporalSegmenter, ``temporal_segmenter``, cuts the
+    demonstrations; its targets past the segment's end hold the segment's last frame, its
+    progress head learns the share of the segment's motion). An episode runs the skills given
+    to ``reset`` in order (none given: the first demonstration's order); when the running
+    skill's progress head reaches ``done_progress`` the next skill acts on the same
+    observation, and after the last one the step is ``done``."""
+
+    name = "dp3_short"
+    kind = "dp3_short"
+
+    def __init__(self, config: Any) -> None:
+        super().__init__(config)
+        self._order: tuple[str, ...] = ()
+        self._sequence: tuple[str, ...] = ()
+        self._current = 0
+
+    def fit(self, demos: Sequence[Demonstration], seed: int, folder: Path,
+            progress: Callable[[Mapping[str, Any]], None] | None = None) -> None:
+        """Cut every demonstration into skills and learn one policy per skill key that has at
+        least ``min_examples`` segments."""
+        from caster_core.plugin import Kind
+        from caster_core.registry import Registry
+        from caster_core.skill_data import commanded_tcp
+
+        if not demos:
+            raise BadInputError(f"{self.name}: fit got no demonstrations", "pass the demonstrations to learn from")
+        cutter = Registry.discover().create(Kind.TEMPORAL_SEGMENTER, self.config.temporal_segmenter)
+        groups: dict[str, list[Any]] = {}
+        counts: dict[str, int] = {}
+        order: tuple[str, ...] = ()
+        for demo in demos:
+            segments = cutter.segment(demo, demo.task.object_descriptions())
+            if segments and not order:
+                order = tuple(s.key for s in segments)
+            spans = [(s.start, s.end) for s in segments]
+            for segment, examples in zip(segments, self._examples(demo, seed, commanded_tcp(demo), spans) if spans else []):
+                groups.setdefault(segment.key, []).extend(examples)
+                counts[segment.key] = counts.get(segment.key, 0) + 1
+        kept = {key: examples for key, examples in groups.items() if counts[key] >= self.config.min_examples}
+        if not kept:
+            raise BadInputError(f"{self.name}: the temporal segmenter found no skill with {self.config.min_examples} or more segments",
+                                "check the demonstrations' gripper signals, or lower min_examples")
+        self._train(kept, seed, Path(folder), progress)
+        self._order = tuple(key for key in order if key in kept) or self.policies()[:1]
+
+    def skills(self) -> tuple[str, ...]:
+        """The learned skill keys, sorted."""
+        return self.policies()
+
+    def reset(self, task_prompt: str, seed: int, skills: Sequence[str] = ()) -> None:
+        """A new episode running ``skills`` (learned keys) in order; none: the first
+        demonstration's order. An unknown key is a BadInputError."""
+        super().reset(task_prompt, seed, skills)
+        unknown = [key for key in skills if key not in self._trained]
+        if unknown:
+            raise BadInputError(f"{self.name}: no learned skill {', '.join(unknown)}",
+                                f"learned: {', '.join(self.policies()) or 'none (fit or load first)'}")
+        self._sequence = tuple(skills) or self._order
+        self._current = 0
+
+    def act(self, observation: PolicyObservation) -> PolicyStep:
+        if not self._sequence:
+            raise BadInputError(f"{self.name}: act before fit or load (no skills to run)", "fit the policy, or load a saved one")
+        while True:
+            X_WT, grip, progress = self._draw(self._sequence[self._current], observation)
+            if progress < self.config.done_progress:
+                return PolicyStep(X_WT, grip, done=False)
+            if self._current + 1 == len(self._sequence):
+                return PolicyStep(X_WT, grip, done=True)
+            self._current += 1
+
+    def running(self) -> str | None:
+        """The skill key acting now (None before an episode)."""
+        return self._sequence[self._current] if self._sequence else None
+
+    def _extra_state(self) -> dict[str, Any]:
+        return {"order": list(self._order)}
+
+    def _load_extra(self, state: Mapping[str, Any]) -> None:
+        self._order = tuple(state.get("order", [])) or self.policies()[:1]
+        self._sequence, self._current = (), 0

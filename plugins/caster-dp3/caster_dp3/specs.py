@@ -15,10 +15,10 @@ from typing import Any
 
 from caster_core.plugin import Kind, PluginSpec
 from caster_dp3.config import DP3Config
-from caster_dp3.policy_config import DP3PolicyConfig
+from caster_dp3.policy_config import DP3PolicyConfig, DP3ShortConfig
 
-__all__ = ["CHECK_CONFIG", "DP3_EFFECT_MODEL", "DP3_POLICY", "DP3_SKILL_SAMPLER", "INSTALL", "POLICY_CHECK_CONFIG", "check_config",
-           "policy_check_config"]
+__all__ = ["CHECK_CONFIG", "DP3_EFFECT_MODEL", "DP3_POLICY", "DP3_SHORT", "DP3_SKILL_SAMPLER", "INSTALL", "POLICY_CHECK_CONFIG", "check_config",
+           "policy_check_config", "short_check_config"]
 
 INSTALL = "pip install -e 'plugins/caster-dp3[models]'"
 
@@ -128,3 +128,23 @@ DP3_POLICY = PluginSpec(
     check_config=policy_check_config,
 )
 """The ``dp3_policy`` closed-loop policy (DP3-LONG)."""
+
+def short_check_config(folder: Path) -> dict[str, Any]:
+    """DP3-SHORT's contract-check config: :data:`POLICY_CHECK_CONFIG` with 150 steps per skill
+    (two skills in the fixture; the place skill's first targets on the carried block's frames
+    then lie 0.5-4 cm from the demonstrated ones)."""
+    return {**POLICY_CHECK_CONFIG, "iterations": 150}
+
+
+DP3_SHORT = PluginSpec(
+    kind=Kind.POLICY,
+    name="dp3_short",
+    factory="caster_dp3.policy:DP3ShortPolicy",
+    config=DP3ShortConfig,
+    capabilities=frozenset({"skills"}),
+    summary="DP3-SHORT: one point-cloud diffusion policy per learned skill (segments from a TemporalSegmenter), each with "
+            "a progress head that ends it; the skills run in the order reset gives.",
+    install_hint=INSTALL,
+    check_config=short_check_config,
+)
+"""The ``dp3_short`` closed-loop policy (DP3-SHORT)."""
