@@ -71,8 +71,9 @@ def run_policy(task: TaskSpec, twin: Any, policy: Any, *, control_every_frames: 
 
     The :class:`Episode`'s report holds ``success``, ``reason``, ``partial``, ``parts`` (as
     :func:`~caster_core.skill_execution.execute_plan`), ``done_frame`` (the frame the policy
-    said done at, or None), ``ik_misses`` (targets inverse kinematics did not reach) and
-    ``cost``: ``control_steps`` and the wall seconds ``render_s`` (render and fuse the clouds),
+    said done at, or None), ``ik_misses`` (targets inverse kinematics did not reach),
+    ``skills_run`` (for a policy with ``running()``, the skill it names: each change with its
+    frame) and ``cost``: ``control_steps`` and the wall seconds ``render_s`` (render and fuse the clouds),
     ``policy_s``, ``ik_s``, ``physics_s`` and ``wall_s`` (the whole episode)."""
     started = time.perf_counter()
     if int(control_every_frames) < 1:
@@ -101,6 +102,8 @@ def run_policy(task: TaskSpec, twin: Any, policy: Any, *, control_every_frames: 
     pieces: list[RolloutBatch] = []
     joints: list[F] = []
     grips: list[F] = []
+    running = getattr(policy, "running", None)  # a policy made of skills says which one acts
+    handovers: list[dict[str, Any]] = []
     frame, done_frame, ik_misses, failure = 0, None, 0, None
     while frame < T:
         t0 = time.perf_counter()
@@ -109,6 +112,8 @@ def run_policy(task: TaskSpec, twin: Any, policy: Any, *, control_every_frames: 
         t1 = time.perf_counter()
         step = policy.act(PolicyObservation(points, time_s=frame / fps, tcp_W=tcp_W, grip=grip_command))
         t2 = time.perf_counter()
+        if callable(running) and (not handovers or handovers[-1]["skill"] != running()):
+            handovers.append({"frame": frame, "skill": running()})
         n = min(int(control_every_frames), T - frame)
         take = np.minimum(np.arange(n), step.num_frames - 1)
         X_BT = np.stack([matrix_to_pose(X_BW @ X) for X in step.X_WT[take]])
@@ -152,7 +157,7 @@ def run_policy(task: TaskSpec, twin: Any, policy: Any, *, control_every_frames: 
     if failure is not None:
         cost["wall_s"] = round(time.perf_counter() - started, 3)
         return Episode({"success": False, "reason": failure, "partial": 0.0, "parts": [], "done_frame": done_frame,
-                        "ik_misses": ik_misses, "cost": cost}, q_all, g_all, None)
+                        "ik_misses": ik_misses, "skills_run": handovers, "cost": cost}, q_all, g_all, None)
     rollout = join_pieces(pieces)
     report = evaluate_rollout(task.success, task, rollout)
     parts = [(part.label(), bool(evaluate_rollout(part, task, rollout).passed[0])) for part in goal_parts(task)]
@@ -163,5 +168,5 @@ def run_policy(task: TaskSpec, twin: Any, policy: Any, *, control_every_frames: 
     report_json = {"success": bool(report.passed[0]), "reason": report.explain(0),
                    "partial": float(np.mean([ok for _, ok in parts])) if parts else float(report.passed[0]),
                    "parts": [{"part": label, "holds": ok} for label, ok in parts], "done_frame": done_frame,
-                   "ik_misses": ik_misses, "cost": cost}
+                   "ik_misses": ik_misses, "skills_run": handovers, "cost": cost}
     return Episode(report_json, q_all, g_all, rollout)

@@ -71,7 +71,7 @@ def test_an_episode_steps_the_twin_and_counts_its_cost(tiny_task, twin) -> None:
     # the TCP went down as told, and the next observation knew where it was
     assert policy.seen[1].tcp_W[2, 3] < first.tcp_W[2, 3] - 0.004
     assert report["success"] is False and report["partial"] == 0.0 and len(report["parts"]) == 2
-    assert report["done_frame"] is None and report["ik_misses"] == 0
+    assert report["done_frame"] is None and report["ik_misses"] == 0 and report["skills_run"] == []
     # the pieces are one rollout of the targets sent, from the start
     twin.load(tiny_task.scene)
     whole = twin.rollout(episode.joint_targets[None], episode.gripper_targets[None], 24.0)

@@ -112,7 +112,7 @@ class DP3PolicyConfig(PluginConfig):
 class DP3ShortConfig(DP3PolicyConfig):
     """DP3-SHORT: one such policy per learned skill, each with a progress head that ends it."""
 
-    iterations: int = Field(default=5_000, ge=1, description="Optimiser steps per skill (each skill has a sixth of the observations on the mug tree).")
+    iterations: int = Field(default=3_000, ge=1, description="Optimiser steps per skill (on the mug tree each skill has about a sixth of the observations).")
     temporal_segmenter: str = Field(default="contact", description="The TemporalSegmenter plugin that cuts the demonstrations into skills.")
     min_examples: int = Field(default=1, ge=1, description="Skills with fewer demonstrated segments than this are not learned.")
 
