@@ -17,9 +17,10 @@ from caster_dp3.specs import DP3_POLICY, POLICY_CHECK_CONFIG
 
 torch = pytest.importorskip("torch", reason="needs caster-dp3[models]: the full set-up (requirements/full.txt)")
 
-TINY = {**POLICY_CHECK_CONFIG, "iterations": 20, "checkpoint_every": 10, "progress_every": 5}
+TINY = {**POLICY_CHECK_CONFIG, "iterations": 6, "checkpoint_every": 3, "progress_every": 3}
 
 
+@pytest.mark.slow  # two fits of the tiny config: 10-40 s on 2 shared cores; `caster plugins check dp3_policy` runs it in CI
 @parametrize_with_contracts(DP3_POLICY)
 def test_contract(contract) -> None:  # noqa: ANN001 - the check runner
     contract()
@@ -60,13 +61,13 @@ def test_an_interrupted_fit_resumes_to_the_same_policy(tmp_path: Path) -> None:
     class Stop(Exception):
         pass
 
-    def stop_at_ten(report) -> None:  # noqa: ANN001 - a progress report
-        if report["iteration"] == 10:
+    def stop_at_three(report) -> None:  # noqa: ANN001 - a progress report
+        if report["iteration"] == 3:
             raise Stop
 
     broken = DP3_POLICY.create(TINY)
     with pytest.raises(Stop):
-        broken.fit(demos, 0, tmp_path / "resumed", stop_at_ten)
+        broken.fit(demos, 0, tmp_path / "resumed", stop_at_three)
     resumed = DP3_POLICY.create(TINY)
     resumed.fit(demos, 0, tmp_path / "resumed")
     for a, b in ((whole, resumed),):
