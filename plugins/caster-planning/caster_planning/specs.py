@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 import string
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 from pydantic import Field, field_validator
 
@@ -189,6 +189,9 @@ class StackDfsConfig(PluginConfig):
     use_effects: bool = Field(default=True, description=(
         "Predict each skill's effect with the effect model; off (the ablation without effect model): entities stay where "
         "the first pictures show them."))
+    sample_order: Literal["drawn", "consensus"] = Field(default="drawn", description=(
+        "Which passing sample is tried first: in the order drawn, or the most typical (end pose and predicted effect closest "
+        "to the other samples')."))
     sweep_margin_m: float | None = Field(default=0.0, ge=0.0, le=0.1, description=(
         "Clearance a sampled trajectory's arm must keep from the entities the skill does not act on (the collision spheres "
         "are already 1-2 cm larger than the links); null: not checked."))

@@ -20,7 +20,10 @@ For each skeleton the proposer gives (one at a time, the failed prefixes so far 
       a closed door in front of what it reaches for);
    d. per sample, the **effect**: the entities moved by the paired predicted effect; a moved
       entity whose points collide with any other entity's or sink under the table is rejected;
-   e. the samples that pass become children, pushed so that sample 0 is popped first;
+   e. the samples that pass become children, pushed so that the first is popped first: in the
+      order drawn, or with ``sample_order: consensus`` the most typical first (the samples whose
+      end pose and predicted effect lie closest to the others', :func:`consensus_order`): one
+      sample among M that strays from what the others agree on is the likeliest to miss;
 
    With ``use_effects`` off (the ablation *without effect model*) nothing is predicted to
    move: every entity stays where the first pictures show it.
@@ -227,7 +230,8 @@ class _Search:
         duration = float(entry["mean_duration_s"])
         children: list[_Child] = []
         reasons: list[str] = []
-        for i in range(c.samples_per_skill):
+        order = consensus_order(drawn, effects) if c.sample_order == "consensus" else range(c.samples_per_skill)
+        for i in order:
             child_path = path + ((call.key, i),)
             candidate = follow(self.kinematics, scene.X_WB, X_WA, drawn[i], start.q, start.grip)
             if not candidate.ok:
@@ -259,3 +263,12 @@ class _Search:
         self._expansions[memo] = result
         return result
 
+
+def consensus_order(actions: np.ndarray, effects: np.ndarray) -> list[int]:
+    """Sample indices, the most typical first: each sample's final TCP position ``(3,)`` and its
+    predicted effect's translations ``(E, 3)`` (m, in ``A``) against the other samples', by the
+    median distance to them (ties by index). ``actions`` ``(M, H, 10)``, ``effects`` ``(M, E, 9)``."""
+    features = np.concatenate([actions[:, -1, :3], effects[:, :, :3].reshape(len(effects), -1)], axis=1)
+    distance = np.linalg.norm(features[:, None, :] - features[None, :, :], axis=-1)
+    typical = np.median(distance, axis=1)
+    return sorted(range(len(features)), key=lambda i: (round(float(typical[i]), 9), i))
