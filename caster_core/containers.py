@@ -200,6 +200,21 @@ LOWERINGS = {
 }
 
 
+_LOWERED: dict[tuple[type, str], tuple[GeomPart, ...]] = {}
+_LOWERED_MAX = 256
+
+
 def container_parts(shape: PanShape | BowlShape | BucketShape | BasketShape | TrayShape | ToasterShape) -> tuple[GeomPart, ...]:
-    """The convex parts of a parametric container, in its frame ``O``."""
-    return tuple(LOWERINGS[shape.type](shape))
+    """The convex parts of a parametric container, in its frame ``O``. Each distinct shape (by
+    its fields) is lowered once; its parts, vertex arrays read-only, are shared by every call."""
+    key = (type(shape), shape.model_dump_json())
+    parts = _LOWERED.get(key)
+    if parts is None:
+        parts = tuple(LOWERINGS[shape.type](shape))
+        for part in parts:
+            if part.vertices is not None:
+                part.vertices.setflags(write=False)
+        if len(_LOWERED) >= _LOWERED_MAX:
+            _LOWERED.clear()
+        _LOWERED[key] = parts
+    return parts

@@ -63,6 +63,19 @@ class GeomPart:
         if (self.kind == "mesh") != (self.vertices is not None):
             raise ValueError("a mesh part needs vertices, and only a mesh part has them")
 
+    @functools.cached_property
+    def matrix_OP(self) -> F:
+        """``X_OP`` as a read-only ``(4, 4)`` matrix, computed once per part."""
+        X = pose_to_matrix(np.asarray(self.X_OP, float))
+        X.flags.writeable = False
+        return X
+
+    @functools.cached_property
+    def collision_geometry(self) -> Any:
+        """The part's ``coal`` geometry in its own frame, built once per part and shared by
+        every :class:`PlacedPart` of it."""
+        return _coal_geometry(self)
+
 
 # --- lowering -----------------------------------------------------------------------------------
 
@@ -84,13 +97,28 @@ def shape_parts(shape: Any, base_dir: Path | None = None) -> tuple[GeomPart, ...
         from caster_core.meshes import mesh_convex_pieces
 
         path = shape.path if shape.path.is_absolute() or base_dir is None else Path(base_dir) / shape.path
-        pieces = mesh_convex_pieces(path, shape.scale, shape.convex_decomposition, shape.resolution, shape.max_parts)
-        return tuple(GeomPart("mesh", (), vertices=piece) for piece in pieces)
+        return _mesh_parts(mesh_convex_pieces(path, shape.scale, shape.convex_decomposition, shape.resolution, shape.max_parts))
     if getattr(shape, "type", None) in CONTAINER_TYPES:
         from caster_core.containers import container_parts
 
         return container_parts(shape)
     raise TypeError(f"unknown shape {type(shape).__name__}")
+
+
+_MESH_PARTS: dict[int, tuple[tuple[F, ...], tuple[GeomPart, ...]]] = {}
+
+
+def _mesh_parts(pieces: tuple[F, ...]) -> tuple[GeomPart, ...]:
+    """One mesh part per convex piece; the same parts for the same (cached) pieces, so that
+    their collision geometry is built once."""
+    held = _MESH_PARTS.get(id(pieces))
+    if held is not None and held[0] is pieces:
+        return held[1]
+    parts = tuple(GeomPart("mesh", (), vertices=piece) for piece in pieces)
+    if len(_MESH_PARTS) >= 64:
+        _MESH_PARTS.clear()
+    _MESH_PARTS[id(pieces)] = (pieces, parts)
+    return parts
 
 
 def object_parts(obj: ObjectSpec, base_dir: Path | None = None) -> tuple[GeomPart, ...]:
@@ -178,7 +206,11 @@ def part_aabb(part: GeomPart, X_WO: F | None = None) -> tuple[F, F]:
     """Lower and upper corners ``(3,)`` of an axis-aligned box in ``W`` that holds ``part``
     on an object at ``X_WO`` ``(4, 4)`` (default: identity, i.e. in ``O``); exact for boxes,
     meshes and spheres, tight for the other primitives."""
-    X_WP = (np.eye(4) if X_WO is None else np.asarray(X_WO, float)) @ pose_to_matrix(np.asarray(part.X_OP, float))
+    return _placed_aabb((np.eye(4) if X_WO is None else np.asarray(X_WO, float)) @ part.matrix_OP, part)
+
+
+def _placed_aabb(X_WP: F, part: GeomPart) -> tuple[F, F]:
+    """:func:`part_aabb` of ``part`` placed at ``X_WP`` ``(4, 4)``, the part frame in ``W``."""
     R, t = X_WP[:3, :3], X_WP[:3, 3]
     s = part.size
     if part.kind == "mesh":
@@ -214,17 +246,17 @@ def object_aabb(obj: ObjectSpec, X_WO: F | None = None, base_dir: Path | None = 
 
 @dataclass(frozen=True, eq=False)
 class PlacedPart:
-    """A part at its pose in ``W``, ready for distance queries (its collision geometry is
-    built on the first query that gets past the boxes)."""
+    """A part at its pose in ``W``, ready for distance queries (its part's collision geometry
+    is built on the first query that gets past the boxes)."""
 
     part: GeomPart
     X_WP: F
     lower: F
     upper: F
 
-    @functools.cached_property
+    @property
     def geometry(self) -> Any:
-        return _coal_geometry(self.part)
+        return self.part.collision_geometry
 
     def transform(self) -> Any:
         import coal
@@ -254,9 +286,10 @@ def _coal_geometry(part: GeomPart) -> Any:
 def place_parts(parts: tuple[GeomPart, ...] | list[GeomPart], X_WO: F) -> list[PlacedPart]:
     """``parts`` of an object at ``X_WO`` ``(4, 4)`` in ``W``."""
     placed = []
+    X_WO = np.asarray(X_WO, float)
     for part in parts:
-        X_WP = np.asarray(X_WO, float) @ pose_to_matrix(np.asarray(part.X_OP, float))
-        lower, upper = part_aabb(part, X_WO)
+        X_WP = X_WO @ part.matrix_OP
+        lower, upper = _placed_aabb(X_WP, part)
         placed.append(PlacedPart(part, X_WP, lower, upper))
     return placed
 

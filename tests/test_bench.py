@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import csv
 import json
+import shutil
 from pathlib import Path
 from typing import Any
 
@@ -112,6 +113,23 @@ def test_results_files_agree_with_the_run_directories(bench: BenchResult) -> Non
         assert any(line.startswith(f"| {TASK} | {method} | {failures['success']} |") for line in table.splitlines())
 
 
+def test_a_task_runs_in_a_worker_process_with_the_same_result(
+        bench: BenchResult, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """jobs > 1 runs the task in a worker process of the local executor; the seeded cem gives
+    there what it gave in this process (two tasks at once: the slow test below)."""
+    # the worker finds the fakes as any process would: through CASTER_PLUGINS
+    monkeypatch.setenv("CASTER_PLUGINS", "caster_core.testing.fakes:fake_specs")
+    registry = Registry.discover()
+    pipelines = write_pipelines(tmp_path / "pipelines")
+    worker = run_bench(["caster"], [TASK], tmp_path / "out", registry=registry, pipelines_dir=pipelines, jobs=2)
+    alone, there = bench.cell(TASK, "caster"), worker.cell(TASK, "caster")
+    assert there.status == "finished" and there.summary == alone.summary and there.failures == alone.failures
+    assert [p["jobs"] for p in read_json(tmp_path / "out" / "results.json")["pieces"]] == [2]
+    with pytest.raises(BadInputError, match="--jobs -1"):
+        run_bench(METHODS, [TASK], tmp_path / "other", registry=registry, pipelines_dir=pipelines, jobs=-1)
+
+
+@pytest.mark.slow  # two tasks of three methods in two worker processes: about half a minute on 2 cores
 def test_jobs_run_tasks_in_worker_processes_with_the_same_results(
         bench: BenchResult, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     # the workers find the fakes as any process would: through CASTER_PLUGINS
@@ -243,10 +261,9 @@ def test_cli_prints_the_table(bench: BenchResult, capsys: pytest.CaptureFixture[
     assert json.loads((bench.out / "results.json").read_text())["results"][TASK]["caster"]["status"] == "read back"
 
 
-def test_a_copied_stage_that_is_recomputed_is_an_error(tmp_path: Path, registry: Registry) -> None:
-    pipelines = write_pipelines(tmp_path / "pipelines")
-    out = tmp_path / "out"
-    run_bench(["retarget"], [TASK], out, registry=registry, pipelines_dir=pipelines)
+def test_a_copied_stage_that_is_recomputed_is_an_error(bench: BenchResult, tmp_path: Path, registry: Registry) -> None:
+    pipelines, out = bench.out.parent / "pipelines", tmp_path / "out"
+    shutil.copytree(bench.out / TASK / "retarget", out / TASK / "retarget")  # a finished retarget run of these pipelines
     record = out / TASK / "retarget" / "tracker" / "seed_000.record.json"
     record.write_text(record.read_text().replace('"key": "', '"key": "0'))  # a stale cache key
     with pytest.raises(CasterError, match="instead of reusing"):

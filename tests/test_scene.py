@@ -14,12 +14,12 @@ import pytest
 import trimesh
 import yaml
 
+from caster_core.cli.main import main
 from caster_core.errors import MissingFileError, SpecError
 from caster_core.geometry import matrix_to_pose, transform_points
 from caster_core.scene import CameraSpec, SceneSpec, check_scene, initial_poses
 from caster_core.tasks import load_scene_file, load_task_file
 from caster_core.testing.fixtures import tiny_scene
-from tests.conftest import run_caster
 
 ROOT = Path(__file__).resolve().parents[1]
 FAKES = {"CASTER_PLUGINS": "caster_core.testing.fakes:fake_specs"}
@@ -51,10 +51,13 @@ def write_bowl(path: Path) -> None:
     trimesh.creation.revolve(profile, sections=48).export(path)
 
 
-@pytest.fixture
-def scene_dir(tmp_path: Path) -> Path:
-    write_bowl(tmp_path / "scenes" / "meshes" / "bowl.stl")
-    return tmp_path / "scenes"
+@pytest.fixture(scope="module")
+def scene_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A folder with the bowl's mesh, shared by the module's tests so that the mesh is decomposed
+    once (the decomposition is cached by file); each test writes the files it loads."""
+    folder = tmp_path_factory.mktemp("scene") / "scenes"
+    write_bowl(folder / "meshes" / "bowl.stl")
+    return folder
 
 
 def write_scene(folder: Path, data: dict, name: str = "scene.yaml") -> Path:
@@ -267,16 +270,20 @@ def pipeline(folder: Path) -> Path:
     ({"bowl": {"shape": {"type": "mesh", "path": "meshes/gone.stl"}}}, ("objects[2].shape.path", "'bowl'")),
     ({"block": {"pose": [0.5, -0.02, 0.025, 1, 0, 0, 0]}}, ("'pan'", "'block'", "inside each other")),
 ])
-def test_pipeline_validate_reports_scene_errors_with_exit_code_2(scene_dir, change, fragments):
+def test_pipeline_validate_reports_scene_errors_with_exit_code_2(scene_dir, change, fragments, capsys, monkeypatch):
     write_scene(scene_dir, changed(**change))
-    result = run_caster("pipeline", "validate", str(pipeline(scene_dir)), env=FAKES)
+    monkeypatch.setenv("CASTER_PLUGINS", FAKES["CASTER_PLUGINS"])
+    monkeypatch.delenv("CASTER_DEBUG", raising=False)
+    capsys.readouterr()
+    code = main(["pipeline", "validate", str(pipeline(scene_dir))])  # what the caster script runs and exits with
+    printed = capsys.readouterr()
     if not fragments:
-        assert result.returncode == 0, result.stderr
+        assert code == 0, printed.err
         return
-    assert result.returncode == 2, result.stdout + result.stderr
-    assert "Traceback" not in result.stderr and "hint:" in result.stderr
+    assert code == 2, printed.out + printed.err
+    assert "Traceback" not in printed.err and "hint:" in printed.err
     for fragment in fragments:
-        assert fragment in result.stderr, result.stderr
+        assert fragment in printed.err, printed.err
 
 
 # --- the documented example -------------------------------------------------------------------------

@@ -201,8 +201,19 @@ def render_square_video(
 def square_masks(frames: NDArray[np.uint8], rgb: Sequence[int] = SQUARE_RGB, tolerance: int = 30) -> NDArray[np.bool_]:
     """``bool (T, H, W)``: pixels of ``frames`` ``(T, H, W, 3)`` within ``tolerance`` of ``rgb``
     in every channel."""
-    difference = np.abs(np.asarray(frames, np.int16) - np.asarray(rgb, np.int16))
-    return np.all(difference <= tolerance, axis=-1)
+    frames = np.asarray(frames)
+    if frames.dtype != np.uint8 or len(rgb) != frames.shape[-1]:
+        difference = np.abs(np.asarray(frames, np.int16) - np.asarray(rgb, np.int16))
+        return np.all(difference <= tolerance, axis=-1)
+    # the same test channel by channel on the uint8 planes, without an int16 copy of the video
+    mask = np.ones(frames.shape[:-1], bool)
+    for channel, value in enumerate(np.asarray(rgb, np.int16).tolist()):
+        low, high = max(value - tolerance, 0), min(value + tolerance, 255)
+        if low > high:
+            return np.zeros(frames.shape[:-1], bool)
+        plane = frames[..., channel]
+        mask &= (plane >= low) & (plane <= high)
+    return mask
 
 
 @dataclass(frozen=True, eq=False)

@@ -1,13 +1,17 @@
-"""`caster pipeline` from a shell: exit codes, one-line errors with hints, no tracebacks."""
+"""`caster pipeline` from a shell: exit codes, one-line errors with hints, no tracebacks. The
+spec errors of `caster pipeline validate` run in this process (``main``, which the ``caster``
+script calls and exits with), the rest in a ``caster`` process of their own."""
 
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
 import yaml
 
+from caster_core.cli.main import main
 from tests.conftest import run_caster
 
 FAKES = {"CASTER_PLUGINS": "caster_core.testing.fakes:fake_specs"}
@@ -38,6 +42,28 @@ def with_stage(**changes: object) -> dict:
     return spec
 
 
+@dataclass(frozen=True)
+class Ran:
+    returncode: int
+    stdout: str
+    stderr: str
+
+
+@pytest.fixture
+def caster_here(capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch):
+    """``caster ARGS`` in this process with the fakes: its exit code and what it printed."""
+    monkeypatch.setenv("CASTER_PLUGINS", FAKES["CASTER_PLUGINS"])
+    monkeypatch.delenv("CASTER_DEBUG", raising=False)
+
+    def run(*args: str) -> Ran:
+        capsys.readouterr()
+        code = main(list(args))
+        printed = capsys.readouterr()
+        return Ran(code, printed.out, printed.err)
+
+    return run
+
+
 def assert_bad_input(result, *fragments: str) -> None:
     output = result.stdout + result.stderr
     assert result.returncode == 2, output
@@ -53,53 +79,53 @@ def test_validate_good_spec(tmp_path):
     assert "ok: cli-demo" in result.stdout
 
 
-def test_typo_in_plugin_name_suggests_the_right_one(tmp_path):
+def test_typo_in_plugin_name_suggests_the_right_one(tmp_path, caster_here):
     spec = write(tmp_path, with_stage(validator={"plugin": "fake_validatr"}))
-    assert_bad_input(run_caster("pipeline", "validate", str(spec), env=FAKES),
+    assert_bad_input(caster_here("pipeline", "validate", str(spec)),
                      "stages.validator.plugin", "fake_validatr", "did you mean 'fake_validator'")
 
 
-def test_wrongly_typed_field_prints_its_dotted_path(tmp_path):
+def test_wrongly_typed_field_prints_its_dotted_path(tmp_path, caster_here):
     spec = write(tmp_path, with_stage(video_generator={"plugin": "fake_video", "square_px": "big"}))
-    assert_bad_input(run_caster("pipeline", "validate", str(spec), env=FAKES), "stages.video_generator.square_px")
+    assert_bad_input(caster_here("pipeline", "validate", str(spec)), "stages.video_generator.square_px")
 
 
-def test_wrongly_typed_top_level_field(tmp_path):
+def test_wrongly_typed_top_level_field(tmp_path, caster_here):
     spec = write(tmp_path, {**GOOD, "num_videos": "many"})
-    assert_bad_input(run_caster("pipeline", "validate", str(spec), env=FAKES), "num_videos")
+    assert_bad_input(caster_here("pipeline", "validate", str(spec)), "num_videos")
 
 
-def test_unknown_field(tmp_path):
+def test_unknown_field(tmp_path, caster_here):
     spec = write(tmp_path, with_stage(validator={"plugin": "fake_validator", "treshold": 0.3}))
-    assert_bad_input(run_caster("pipeline", "validate", str(spec), env=FAKES), "stages.validator", "unknown field 'treshold'")
+    assert_bad_input(caster_here("pipeline", "validate", str(spec)), "stages.validator", "unknown field 'treshold'")
 
 
-def test_unknown_stage(tmp_path):
+def test_unknown_stage(tmp_path, caster_here):
     spec = write(tmp_path, with_stage(trackr={"plugin": "fake_tracker"}))
-    assert_bad_input(run_caster("pipeline", "validate", str(spec), env=FAKES), "stages.trackr", "did you mean 'tracker'")
+    assert_bad_input(caster_here("pipeline", "validate", str(spec)), "stages.trackr", "did you mean 'tracker'")
 
 
-def test_malformed_yaml_gives_the_line(tmp_path):
+def test_malformed_yaml_gives_the_line(tmp_path, caster_here):
     spec = write(tmp_path, "name: x\ntask: tiny_block_in_bowl\nstages:\n  validator: {plugin: fake_validator\n  other: 1\n")
-    result = run_caster("pipeline", "validate", str(spec), env=FAKES)
+    result = caster_here("pipeline", "validate", str(spec))
     assert_bad_input(result, "malformed YAML", f"{spec}:")
 
 
-def test_missing_spec_file(tmp_path):
-    assert_bad_input(run_caster("pipeline", "validate", str(tmp_path / "nope.yaml"), env=FAKES), "not found", "nope.yaml")
+def test_missing_spec_file(tmp_path, caster_here):
+    assert_bad_input(caster_here("pipeline", "validate", str(tmp_path / "nope.yaml")), "not found", "nope.yaml")
 
 
-def test_missing_task_file_and_unknown_task(tmp_path):
-    assert_bad_input(run_caster("pipeline", "validate", str(write(tmp_path, {**GOOD, "task": "missing.yaml"})), env=FAKES), "missing.yaml")
-    assert_bad_input(run_caster("pipeline", "validate", str(write(tmp_path, {**GOOD, "task": "tiny_block_in_bwl"})), env=FAKES),
+def test_missing_task_file_and_unknown_task(tmp_path, caster_here):
+    assert_bad_input(caster_here("pipeline", "validate", str(write(tmp_path, {**GOOD, "task": "missing.yaml"}))), "missing.yaml")
+    assert_bad_input(caster_here("pipeline", "validate", str(write(tmp_path, {**GOOD, "task": "tiny_block_in_bwl"}))),
                      "did you mean 'tiny_block_in_bowl'")
 
 
-def test_set_overrides_before_validation(tmp_path):
+def test_set_overrides_before_validation(tmp_path, caster_here):
     spec = write(tmp_path, GOOD)
-    ok = run_caster("pipeline", "validate", str(spec), "--set", "stages.validator.threshold=0.9", env=FAKES)
+    ok = caster_here("pipeline", "validate", str(spec), "--set", "stages.validator.threshold=0.9")
     assert ok.returncode == 0, ok.stderr
-    assert_bad_input(run_caster("pipeline", "validate", str(spec), "--set", "stages.validator.threshold=7", env=FAKES),
+    assert_bad_input(caster_here("pipeline", "validate", str(spec), "--set", "stages.validator.threshold=7"),
                      "stages.validator.threshold")
 
 

@@ -9,21 +9,18 @@ from pathlib import Path
 import pytest
 
 from caster_core.cli.main import main
+from tests.cli.conftest import SKILL_FAKES, LearnedSkills
 
 pytest.importorskip("mujoco")
 pytest.importorskip("caster_tasks")
 
-FAKES = "caster_core.testing.fakes.skills:FAKE_SKILL_SAMPLER,caster_core.testing.fakes.skills:FAKE_EFFECT_MODEL"
+FAKES = SKILL_FAKES
 
 
-def test_train_then_evaluate(tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch) -> None:
+def test_train_then_evaluate(mug_tree_skills: LearnedSkills, tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                             monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("CASTER_PLUGINS", FAKES)
-    demos, skills = tmp_path / "demos", tmp_path / "skills"
-    assert main(["demos", "record", "mug_tree", "--seeds", "2", "--out", str(demos), "--stride", "8"]) == 0
-    capsys.readouterr()
-    assert main(["skills", "train", str(demos), "--out", str(skills), "--sampler", "fake_skill_sampler",
-                 "--effect-model", "fake_effect_model"]) == 0
-    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    skills, summary = mug_tree_skills.skills, mug_tree_skills.train_summary  # recorded and trained in conftest.py
     assert summary["skills"] == {"pick[mug_short]": 1, "place[mug_short,peg_low_1]": 1}
     record = json.loads((skills / "skills.json").read_text())
     assert 0.0 <= record["segmentation"]["mIoU"] <= 1.0 and record["effect_labels"]["entities"] == 2

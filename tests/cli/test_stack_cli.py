@@ -9,25 +9,20 @@ from pathlib import Path
 import pytest
 
 from caster_core.cli.main import main
+from tests.cli.conftest import SKILL_FAKES, LearnedSkills
 
 pytest.importorskip("mujoco")
 pytest.importorskip("caster_tasks")
 pytest.importorskip("caster_planning")
 
-FAKES = ("caster_core.testing.fakes.skills:FAKE_SKILL_SAMPLER,caster_core.testing.fakes.skills:FAKE_EFFECT_MODEL,"
-         "caster_core.testing.fakes.transit:FAKE_TRANSIT_PLANNER")
+FAKES = f"{SKILL_FAKES},caster_core.testing.fakes.transit:FAKE_TRANSIT_PLANNER"
 SMALL = ["--transit", "fake_transit_planner", "--planner-set", "samples_per_skill=2", "--planner-set", "max_expansions=6"]
 
 
 @pytest.fixture(scope="module")
-def skills(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    root = tmp_path_factory.mktemp("stack")
-    with pytest.MonkeyPatch.context() as patch:
-        patch.setenv("CASTER_PLUGINS", FAKES)
-        assert main(["demos", "record", "mug_tree", "--seeds", "2", "--out", str(root / "demos"), "--stride", "8"]) == 0
-        assert main(["skills", "train", str(root / "demos"), "--out", str(root / "skills"), "--sampler", "fake_skill_sampler",
-                     "--effect-model", "fake_effect_model"]) == 0
-    return root / "skills"
+def skills(mug_tree_skills: LearnedSkills) -> Path:
+    """The skills of ``caster skills train`` on one recorded demonstration (tests/cli/conftest.py)."""
+    return mug_tree_skills.skills
 
 
 def test_plan_writes_the_plan_the_tree_and_the_verdict(skills: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str],

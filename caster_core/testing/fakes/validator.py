@@ -42,9 +42,10 @@ class FakeValidator:
             return 0.0, ("the square is never seen",)
         rows = np.arange(masks.shape[1], dtype=float)
         cols = np.arange(masks.shape[2], dtype=float)
-        m = masks[seen].astype(float)
+        m = masks[seen]
         n = counts[seen].astype(float)
-        centroids = np.stack([(m.sum(axis=1) @ cols) / n, (m.sum(axis=2) @ rows) / n], axis=-1)
+        # pixel counts per column and per row (exact integers, as float sums of the mask would be)
+        centroids = np.stack([(m.sum(axis=1).astype(float) @ cols) / n, (m.sum(axis=2).astype(float) @ rows) / n], axis=-1)
         travel = float(np.max(np.hypot(*(centroids - centroids[0]).T)))
         seen_fraction = float(seen.mean())
         score = seen_fraction * min(1.0, travel / self.config.min_travel_px)

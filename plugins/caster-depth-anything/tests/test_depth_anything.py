@@ -56,6 +56,9 @@ def estimator_factory(tmp_path):
     return build
 
 
+# The same suite as `caster plugins check --all`, which CI (.ci/run) runs for every installed plugin: slow here, so
+# the default run does not run it twice.
+@pytest.mark.slow
 def test_contracts(tmp_path):
     pytest.importorskip("torch", reason="needs caster-depth-anything[models]: the full set-up (requirements/full.txt)")
     pytest.importorskip("transformers", reason="needs caster-depth-anything[models]: the full set-up (requirements/full.txt)")

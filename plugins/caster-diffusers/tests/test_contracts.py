@@ -11,6 +11,10 @@ pytest.importorskip("torch", reason="needs caster-diffusers[models]: the full se
 from caster_core.testing import parametrize_with_contracts  # noqa: E402
 from caster_diffusers.specs import COGVIDEOX, HUNYUANVIDEO15, LTX, LTX2, WAN22  # noqa: E402
 
+# The same suite as `caster plugins check --all`, which CI (.ci/run) runs for every installed plugin: slow here, so
+# the default run does not run it twice.
+pytestmark = pytest.mark.slow
+
 
 @parametrize_with_contracts(HUNYUANVIDEO15)
 def test_hunyuanvideo15_contract(contract) -> None:

@@ -204,6 +204,9 @@ def test_listed_as_not_installed_without_torch():
 # --- with torch -------------------------------------------------------------------------------
 
 
+# The same suite as `caster plugins check --all`, which CI (.ci/run) runs for every installed plugin: slow here, so
+# the default run does not run it twice.
+@pytest.mark.slow
 @pytest.mark.parametrize("spec", [DP3_SKILL_SAMPLER, DP3_EFFECT_MODEL], ids=lambda s: s.kind.value)
 def test_contracts(spec):
     _torch()

@@ -77,6 +77,9 @@ def test_config_needs_both_folders_and_a_known_device():
 # --- on the tiny models ---------------------------------------------------------------------
 
 
+# The same suite as `caster plugins check --all`, which CI (.ci/run) runs for every installed plugin: slow here, so
+# the default run does not run it twice.
+@pytest.mark.slow
 @parametrize_with_contracts(OWLV2_SAM2)
 def test_contract(contract):
     _need_models()

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import json
 
+import pytest
+
 from caster_core.plots import search_tree_picture
 from caster_core.testing import parametrize_with_contracts
 from caster_core.testing.fakes.planner import block_problem, fake_block_world
@@ -15,6 +17,9 @@ from caster_planning.specs import STACK_DFS, StackDfsConfig
 from caster_planning.stack_dfs import StackDfsPlanner
 
 
+# The same suite as `caster plugins check --all`, which CI (.ci/run) runs for every installed plugin: slow here, so
+# the default run does not run it twice (the fakes' runs in tests/testing keep the planner suite in it).
+@pytest.mark.slow
 @parametrize_with_contracts(STACK_DFS)
 def test_stack_dfs_contract(contract) -> None:  # noqa: ANN001 - the check runner
     contract()

@@ -5,12 +5,17 @@ from __future__ import annotations
 import subprocess
 import sys
 
+import pytest
+
 from caster_core.registry import Registry
 from caster_core.testing import parametrize_with_contracts
 from caster_core.testing.contracts.base import checks_for
 from caster_pybullet.specs import PYBULLET
 
 
+# The same suite as `caster plugins check --all`, which CI (.ci/run) runs for every installed plugin: slow here, so
+# the default run does not run it twice (mujoco's run of the simulator suite stays in it).
+@pytest.mark.slow
 @parametrize_with_contracts(PYBULLET)
 def test_contract(contract) -> None:
     contract()

@@ -316,11 +316,15 @@ class Planner:
 
     def _body(self, name: str, R_WO: F, position: F) -> list[Any]:
         """``name``'s convex parts placed with the rotation ``R_WO`` (3, 3) at ``position`` (3,)."""
-        if name not in self._parts:
-            self._parts[name] = object_parts(self.scene.object(name))
         X = np.eye(4)
         X[:3, :3], X[:3, 3] = R_WO, position
-        return place_parts(self._parts[name], X)
+        return place_parts(self._object_parts(name), X)
+
+    def _object_parts(self, name: str) -> Any:
+        """``name``'s convex parts in its frame, lowered once per plan."""
+        if name not in self._parts:
+            self._parts[name] = object_parts(self.scene.object(name))
+        return self._parts[name]
 
     def _others(self, name: str) -> list[Any]:
         """The placed parts of the table and of every object but ``name``, what rides on it and
@@ -330,7 +334,7 @@ class Planner:
         skip |= set(self.scene.all_particle_names()) | {name}
         return [table_part(self.scene.table)] + [
             part for other in self.scene.objects if other.name not in skip
-            for part in place_parts(object_parts(other), pose_to_matrix(self.placed[other.name]) if other.name in self.placed
+            for part in place_parts(self._object_parts(other.name), pose_to_matrix(self.placed[other.name]) if other.name in self.placed
                                     else g.X[other.name])]
 
     def _turned(self, name: str, yaw: float) -> F:
@@ -355,11 +359,17 @@ class Planner:
         """Smallest distance (m) between the placed parts ``body`` and ``others``, capped at
         :data:`INSIDE_CLEARANCE_M` (part pairs whose boxes lie farther apart are not measured)."""
         nearest = INSIDE_CLEARANCE_M
-        for a in body:
-            for b in others:
-                if np.any(a.lower > b.upper + nearest) or np.any(b.lower > a.upper + nearest):
-                    continue
-                nearest = min(nearest, signed_distance(a, b))
+        if not body or not others:
+            return float(nearest)
+        lower_a, upper_a = np.array([a.lower for a in body]), np.array([a.upper for a in body])
+        lower_b, upper_b = np.array([b.lower for b in others]), np.array([b.upper for b in others])
+        # the pairs within the cap, in the order of a loop over body then others; the cap only shrinks
+        near = ~(np.any(lower_a[:, None] > upper_b[None] + nearest, axis=2) | np.any(lower_b[None] > upper_a[:, None] + nearest, axis=2))
+        for i, j in zip(*np.nonzero(near), strict=True):
+            a, b = body[i], others[j]
+            if np.any(a.lower > b.upper + nearest) or np.any(b.lower > a.upper + nearest):
+                continue
+            nearest = min(nearest, signed_distance(a, b))
         return float(nearest)
 
     def inside_pose(self, name: str, container: str, rng: np.random.Generator) -> tuple[F, float]:

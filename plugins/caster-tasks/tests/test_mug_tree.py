@@ -75,7 +75,7 @@ def test_demos_record_writes_demonstrations_and_refuses_failures(tmp_path, capsy
     assert 0.05 < demo.gripper_width[truth.segments[1].start + 5] < 0.065  # the fingers rest on the 6 cm mug
     assert demo.gripper_width[0] == pytest.approx(0.08, abs=1e-3)
     assert main(["demos", "record", "mug_tree", "--seeds", "3", "--goal", "hang(mug_tall, peg_low_2)",
-                 "--out", str(tmp_path), "--cameras", "front"]) == 1
+                 "--out", str(tmp_path), "--cameras", "front", "--stride", "16"]) == 1  # fewer frames to render: it fails either way
     assert not (tmp_path / "seed_0003").exists()
     assert main(["demos", "record", "mug_tree", "--seeds", "2", "--out", str(tmp_path), "--cameras", "nowhere", "--overwrite"]) == 2
     assert "no camera ['nowhere']" in capsys.readouterr().err

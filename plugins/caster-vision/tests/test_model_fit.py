@@ -110,6 +110,7 @@ def test_a_hinged_lid_is_followed_past_edge_on() -> None:
     assert flow_only > 30.0, flow_only
 
 
+@pytest.mark.slow  # 169 frames at 640 x 480, tracked twice; test_vision's test_a_lost_object_is_found_again covers colour re-detection
 def test_an_orange_carried_hidden_in_the_hand_is_found_again_by_its_colour() -> None:
     """plate_orange (seed 1): the hand hides the orange while carrying it; flow and ORB lose
     it, and only its colour finds it again on the plate."""

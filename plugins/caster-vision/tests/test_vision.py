@@ -18,7 +18,7 @@ from caster_core.testing.synthetic import square_scene
 from caster_core.types import CameraIntrinsics, Observation, Video
 from caster_core.videofile import read_video
 from caster_vision.depth.video_depth import VideoDepthEstimator
-from caster_vision.evaluation import ScriptedCase, scripted_case, track_errors
+from caster_vision.evaluation import ScriptedCase, scripted_case, sized_task, track_errors
 from caster_vision.specs import RIGID_FLOW, VIDEO_DEPTH, RigidFlowConfig, VideoDepthConfig
 from caster_vision.tracking.model_fit import ColourModel
 from caster_vision.tracking.rigid_flow import (
@@ -314,9 +314,19 @@ def banana_in_pan_picture():
     return registry, task, simulator.render("front")
 
 
+@pytest.fixture(scope="module")
+def small_banana_in_pan_picture(banana_in_pan_picture):
+    """The same at 320 x 240 (pinhole scaled): a quarter of the pixels to render and track."""
+    registry, task, _ = banana_in_pan_picture
+    task = sized_task(task, 320, 240)
+    simulator = registry.create("simulator", "mujoco")
+    simulator.load(task.scene)
+    return registry, task, simulator.render(task.scene.cameras[0].name)
+
+
 @pytest.mark.parametrize("label", ["vanish", "morph"])
-def test_frames_where_the_object_is_gone_or_changed_are_lost(banana_in_pan_picture, label) -> None:
-    registry, task, observation = banana_in_pan_picture
+def test_frames_where_the_object_is_gone_or_changed_are_lost(small_banana_in_pan_picture, label) -> None:
+    registry, task, observation = small_banana_in_pan_picture
     generator = registry.create("video_generator", "scripted", {
         "profile": "typical", "depth": "monocular", "visibility_truth": True, f"{label}_rate": 1.0})
     video, truth = generator.generate_with_truth(task, observation, 0, 121, 24.0)
