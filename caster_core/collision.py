@@ -10,8 +10,9 @@ conservative (they cover more than the link) and there is no self-collision test
 
 :class:`CollisionWorld` is what a transit planner stays clear of: obstacle points ``(P, 3)`` in
 ``W`` (a scene's point cloud, object surfaces), the table's top plane ``z = table_z`` and a
-clearance ``margin_m``. A configuration collides when a sphere's surface comes closer than the
-margin to a point or to the table plane. The world builds, once, a distance grid (1 cm cells)
+clearance ``margin_m`` (negative: how far a sphere may sink in). A configuration collides when a
+sphere's surface comes closer than the margin to a point or to the table plane. The world
+builds, once, a distance grid (1 cm cells)
 of its points within the arm's reach; a sphere whose grid distance is clearly above or below
 its reach is decided from the grid alone, and only those in the band of the grid's error
 (a cell diagonal) are measured against every point, so the answer is exact.
@@ -220,7 +221,10 @@ class _Grid:
 class CollisionWorld:
     """What the arm of ``robot`` (based at ``X_WB``, 4x4) must keep ``margin_m`` away from:
     the points ``points_W`` ``(P, 3)`` (m, in W; ``(0, 3)`` for none) and the table top, the
-    plane ``z = table_z`` in W (the arm stays above it)."""
+    plane ``z = table_z`` in W (the arm stays above it). A negative ``margin_m`` lets each
+    sphere sink that far into the points and below the plane (for points whose place is only
+    predicted, off by about that much; the spheres are 1-2 cm larger than the links); it must
+    stay above minus the smallest sphere's radius."""
 
     robot: str
     X_WB: F
@@ -238,15 +242,18 @@ class CollisionWorld:
             points = np.zeros((0, 3))
         if points.ndim != 2 or points.shape[1] != 3 or not np.all(np.isfinite(points)):
             raise BadInputError(f"points_W must be finite (P, 3) m, got shape {points.shape}", "obstacle points in W; (0, 3) for none")
-        if not (np.isfinite(self.table_z) and np.isfinite(self.margin_m) and self.margin_m >= 0):
-            raise BadInputError(f"table_z {self.table_z} and margin_m {self.margin_m} must be finite, margin_m >= 0", "metres")
+        if not (np.isfinite(self.table_z) and np.isfinite(self.margin_m)):
+            raise BadInputError(f"table_z {self.table_z} and margin_m {self.margin_m} must be finite", "metres")
         for array in (X_WB, points):
             array.setflags(write=False)
         object.__setattr__(self, "X_WB", X_WB)
         object.__setattr__(self, "points_W", points)
         object.__setattr__(self, "table_z", float(self.table_z))
         object.__setattr__(self, "margin_m", float(self.margin_m))
-        robot_spheres(self.robot)  # an unknown robot is an error here, not at the first check
+        smallest = float(np.min(robot_spheres(self.robot).radii))  # an unknown robot is an error here, not at the first check
+        if not self.margin_m > -smallest:
+            raise BadInputError(f"margin_m {self.margin_m} must be above minus the smallest sphere's radius ({-smallest:.4f} m)",
+                                "a clearance in metres; negative lets the spheres sink that far into the points")
         object.__setattr__(self, "_grid", self._distance_grid())
 
     @property

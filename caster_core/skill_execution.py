@@ -275,7 +275,7 @@ def execute_plan(task: TaskSpec, steps: Sequence[Any], twin: Any, *, video: Path
             owner.append(None)
         pieces.append((step.times_s, step.q, step.grip))
         owner.append(k)
-    q, g, ends = _on_clock(pieces, task, np.asarray(kinematics.home, float), 0.0)
+    q, g, ends = on_clock(pieces, task.clock.fps, task.clock.num_frames, np.asarray(kinematics.home, float), 0.0)
     duration = float(sum(piece[0][-1] for piece in pieces))
     rollout = twin.rollout(q[None], g[None], task.clock.fps)
     report = evaluate_rollout(task.success, task, rollout)
@@ -300,18 +300,20 @@ def execute_plan(task: TaskSpec, steps: Sequence[Any], twin: Any, *, video: Path
             "parts": [{"part": label, "holds": ok} for label, ok in parts], "duration_s": round(duration, 3), "effect_errors": errors}
 
 
-def _on_clock(pieces: Sequence[tuple[F, F, F]], task: TaskSpec, q_start: F, grip_start: float) -> tuple[F, F, list[int]]:
-    """Joint targets ``(T, J)`` and gripper targets ``(T,)`` on the task clock, from ``q_start``
-    at time 0 through each piece's waypoints at its times (``(times (H,), q (H, J), grip (H,))``,
-    from the piece's start), linear in between, the last held; and each piece's last frame."""
-    fps, T = task.clock.fps, task.clock.num_frames
+def on_clock(pieces: Sequence[tuple[F, F, F]], fps: float, num_frames: int, q_start: F, grip_start: float) -> tuple[F, F, list[int]]:
+    """Joint targets ``(T, J)`` and gripper targets ``(T,)`` on a clock of ``num_frames``
+    frames at ``fps``, from ``q_start`` at time 0 through each piece's waypoints at its times
+    (``(times (H,), q (H, J), grip (H,))``, from the piece's start; a piece may be empty),
+    linear in between, the last held; and each piece's last frame."""
+    T = int(num_frames)
     times, qs, gs, ends = [np.zeros(1)], [np.asarray(q_start, float)[None]], [np.array([grip_start])], []
     t0 = 0.0
     for at, q_path, grip in pieces:
-        times.append(t0 + at)
-        qs.append(q_path)
-        gs.append(grip)
-        t0 += float(at[-1])
+        if len(at):
+            times.append(t0 + at)
+            qs.append(q_path)
+            gs.append(grip)
+            t0 += float(at[-1])
         ends.append(min(T - 1, int(round(t0 * fps))))
     t = np.concatenate(times)
     q_way, g_way = np.concatenate(qs), np.concatenate(gs)

@@ -38,8 +38,8 @@ from caster_core.specs import SceneSpec, TaskSpec
 from caster_core.transit import TransitPath, TransitRequest
 
 __all__ = [
-    "REJECTED", "Candidate", "Plan", "PlanState", "PlannedSkill", "SearchNode", "SkillLibrary", "SkillScene", "after_effect",
-    "collision_world", "effect_collisions", "follow", "look_alikes", "skeleton_record", "skill_query", "sweep_exempt", "timed",
+    "REJECTED", "Candidate", "Plan", "PlanState", "PlannedSkill", "SearchNode", "SkillLibrary", "SkillScene", "SweepCheck", "after_effect",
+    "collision_world", "effect_collisions", "follow", "look_alikes", "skeleton_record", "skill_query", "sweep_check", "sweep_exempt", "timed",
     "to_demonstrated_start", "transit_request",
 ]
 
@@ -92,8 +92,18 @@ class SkillScene:
         Points on the robot itself (within :data:`ROBOT_FILTER_M` of its collision spheres at
         home, where the pictures show it) are dropped: a segmenter that takes the grey arm for
         a grey object would otherwise put an obstacle where the arm stands."""
+        twin.load(task.scene)
+        kinematics = RobotKinematics.load(task.scene.robot.name)
+        return cls.in_twin(task, twin, segmenter, np.asarray(kinematics.home, float), initial_poses(task.scene),
+                           max_points=max_points, seed=seed)
+
+    @classmethod
+    def in_twin(cls, task: TaskSpec, twin: Any, segmenter: Any, q: F, poses_W: Mapping[str, F], *, max_points: int = 1024,
+                seed: int = 0) -> SkillScene:
+        """The scene as ``twin`` shows it now, the arm at ``q`` ``(J,)`` and the entities at
+        ``poses_W`` (``X_WO`` ``(4, 4)``): pictured and segmented as :meth:`of_task` does, the
+        robot's points dropped where it stands. ``q`` becomes ``q_start``."""
         scene = task.scene
-        twin.load(scene)
         views = [twin.render(camera.name) for camera in scene.cameras]
         descriptions = task.object_descriptions()
         memo: dict[tuple[str, ...], Points] = {}
@@ -108,12 +118,11 @@ class SkillScene:
                 memo[entities] = found[keep], labels[keep]
             return memo[entities]
 
-        kinematics = RobotKinematics.load(scene.robot.name)
+        q = np.asarray(q, float)
         X_WB = pose_to_matrix(np.asarray(scene.robot.base_pose, float))
         spheres = robot_spheres(scene.robot.name)
-        robot = _RobotFilter(spheres.centres_W(np.asarray(kinematics.home, float)[None], X_WB)[0], spheres.radii + ROBOT_FILTER_M)
-        return cls(robot=scene.robot.name, X_WB=X_WB,
-                   q_start=np.asarray(kinematics.home, float), poses_W=initial_poses(scene),
+        robot = _RobotFilter(spheres.centres_W(q[None], X_WB)[0], spheres.radii + ROBOT_FILTER_M)
+        return cls(robot=scene.robot.name, X_WB=X_WB, q_start=q, poses_W=dict(poses_W),
                    fixed=frozenset(o.name for o in scene.objects if o.fixed), table_z=float(scene.table.height), points=points,
                    attached={o.name: o.attached.parent for o in scene.objects if o.attached is not None})
 
@@ -356,6 +365,33 @@ def to_demonstrated_start(scene: SkillScene, library: SkillLibrary, kinematics: 
 def _close(X_a: F, X_b: F, metres: float = 0.01, radians: float = 0.05) -> bool:
     return (float(np.linalg.norm(X_a[:3, 3] - X_b[:3, 3])) <= metres
             and quat_angle(matrix_to_quat(X_a[:3, :3]), matrix_to_quat(X_b[:3, :3])) <= radians)
+
+
+@dataclass(frozen=True)
+class SweepCheck:
+    """What a sampled skill's arm must stay clear of: the collision worlds of
+    :func:`sweep_check`, each with its own clearance."""
+
+    worlds: tuple[CollisionWorld, ...]
+
+    def path_free(self, q: F) -> bool:
+        """Whether the joint-linear path through the rows of ``q`` ``(N, J)`` rad is free in every world."""
+        return all(world.path_free(q) for world in self.worlds)
+
+
+def sweep_check(scene: SkillScene, state: PlanState, call: SkillCall, margin_m: float, predicted_allowance_m: float = 0.0) -> SweepCheck:
+    """The entities ``call``'s arm may not touch in ``state`` (all but :func:`sweep_exempt`'s)
+    and the table, kept ``margin_m`` from; those among them that only a predicted effect put
+    where they are (``state.motions_W``) ``predicted_allowance_m`` less: their points are the
+    effect model's guess, off by a centimetre or more, so a sample that grazes them may well
+    clear them (the spheres are already 1-2 cm larger than the links)."""
+    exempt = sweep_exempt(scene, call)
+    predicted = tuple(e for e in scene.entities if e in state.motions_W and e not in exempt) if predicted_allowance_m > 0 else ()
+    worlds = [collision_world(scene, state, margin_m, without=exempt + predicted)]
+    if predicted:
+        rest = tuple(e for e in scene.entities if e not in predicted)
+        worlds.append(collision_world(scene, state, margin_m - predicted_allowance_m, without=rest))
+    return SweepCheck(tuple(worlds))
 
 
 def sweep_exempt(scene: SkillScene, call: SkillCall) -> tuple[str, ...]:

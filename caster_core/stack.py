@@ -38,14 +38,25 @@ BENCH_FILE = "bench.json"
 
 def run_trial(task: TaskSpec, goal: str, *, twin: Any, segmenter: Any, record: Mapping[str, Any], sampler: Any, effects: Any,
               planner: Any, proposer: Any, transit: Any, seed: int, out: Path, video: bool = False,
-              symbols: Callable[[TaskSpec, Mapping[str, Any]], SymbolicDomain] | None = None) -> dict[str, Any]:
+              symbols: Callable[[TaskSpec, Mapping[str, Any]], SymbolicDomain] | None = None, replan: bool = False) -> dict[str, Any]:
     """Plan ``goal`` in ``task``'s layout and judge the plan in the twin; the result is
     written to ``out`` (module docstring) and returned. ``symbols`` (a Domain's) gives the
-    problem its symbolic description from the entities' poses at the start."""
+    problem its symbolic description from the entities' poses at the start; ``replan`` runs
+    the plan with replanning whenever the hand is empty (:func:`caster_core.replanning.run_replanning`)
+    instead of open loop."""
     out.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
-    scene = SkillScene.of_task(task, twin, segmenter, seed=seed)
     library = SkillLibrary.on(task.scene, sampler, effects, record["skills"])
+    if replan:
+        from caster_core.replanning import run_replanning
+
+        result = {"task": task.name, "goal": goal, "seed": seed}
+        result.update(run_replanning(task, goal, twin=twin, segmenter=segmenter, library=library, planner=planner, proposer=proposer,
+                                     transit=transit, seed=seed, out=out, video=video, symbols=symbols))
+        result["wall_s"] = round(time.perf_counter() - started, 2)
+        (out / RESULT_FILE).write_text(json.dumps(result, indent=1))
+        return result
+    scene = SkillScene.of_task(task, twin, segmenter, seed=seed)
     problem = PlanningProblem(goal, library.calls, task.object_descriptions(), symbols(task, scene.poses_W) if symbols else None)
     plan = planner.plan(problem, scene, library, proposer, transit, seed)
     plan_s = time.perf_counter() - started

@@ -97,6 +97,18 @@ def test_margin_counts(spheres, home) -> None:  # noqa: ANN001
     assert CollisionWorld("panda", np.eye(4), near, 0.0, margin_m=0.0).in_collision(home[None]).tolist() == [False]
 
 
+def test_a_negative_margin_lets_spheres_sink_that_far(spheres, home) -> None:  # noqa: ANN001
+    centres = spheres.centres_W(home[None], np.eye(4))[0]
+    points = np.random.default_rng(1).uniform([-0.3, -0.4, 0.2], [0.5, 0.4, 0.9], size=(20000, 3))
+    depth = -np.min(np.linalg.norm(points[:, None] - centres[None], axis=-1) - spheres.radii, axis=1)
+    inside = points[(depth > 0.004) & (depth < 0.008)][:1]  # 4 to 8 mm into a sphere
+    assert len(inside) == 1
+    assert CollisionWorld("panda", np.eye(4), inside, -1.0, margin_m=0.0).in_collision(home[None]).tolist() == [True]
+    assert CollisionWorld("panda", np.eye(4), inside, -1.0, margin_m=-0.01).in_collision(home[None]).tolist() == [False]
+    with pytest.raises(BadInputError, match="smallest sphere"):
+        CollisionWorld("panda", np.eye(4), inside, -1.0, margin_m=-float(spheres.radii.min()))
+
+
 @pytest.mark.parametrize("low, high", [([0.2, -0.4, 0.0], [0.7, 0.4, 0.7]), ([-1.5, -1.5, 0.0], [1.5, 1.5, 1.2])],
                          ids=["1 cm cells", "coarser cells, points beyond reach"])
 def test_distance_grid_agrees_with_brute_force(spheres, low, high) -> None:  # noqa: ANN001

@@ -14,6 +14,7 @@ from caster_core.skill_planning import (
     collision_world,
     effect_collisions,
     look_alikes,
+    sweep_check,
 )
 from caster_core.skills import pose_to_9d
 from caster_core.testing.fakes.planner import fake_block_world
@@ -77,3 +78,19 @@ def test_the_arms_world_leaves_out_what_it_already_overlaps():
     assert not world.in_collision(np.asarray(state.q, float)[None])[0]
     without = collision_world(scene, state, 0.01, without=("crate", "block"))
     assert len(without.points_W) < len(world.points_W)
+
+
+def test_the_sweep_asks_less_clearance_of_what_only_a_prediction_put_there():
+    scene, _ = fake_block_world()
+    state = scene.start()
+    call = SkillCall.parse("place[block,pad_a]")
+    moved = after_effect(scene, state, SkillCall.parse("place[crate,pad_b]"), np.stack([_shift(0.0, 0.0, 0.01), IDENTITY_9D]),
+                         np.eye(4), _ended(scene))
+    assert "crate" in moved.motions_W
+    plain = sweep_check(scene, moved, call, 0.01)
+    allowing = sweep_check(scene, moved, call, 0.01, predicted_allowance_m=0.02)
+    assert len(plain.worlds) == 1 and [w.margin_m for w in allowing.worlds] == [0.01, pytest.approx(-0.01)]
+    # the crate's points are in the second world only; the block (the call's own) in neither
+    crate, _ = moved.points_W(scene, ("crate",), whole=True)
+    assert len(allowing.worlds[1].points_W) <= len(crate) and len(allowing.worlds[0].points_W) < len(plain.worlds[0].points_W)
+    assert sweep_check(scene, state, call, 0.01, predicted_allowance_m=0.02).worlds[0].margin_m == 0.01  # nothing predicted yet

@@ -47,14 +47,14 @@ class _Kit:
         self.twin = registry.create(Kind.SIMULATOR, simulator)
         self.segmenter = registry.create(Kind.SEGMENTER, segmenter or self.record["plugins"]["segmenter"])
 
-    def trial(self, seed: int, variant: str, goal: str | None, out: Path, video: bool) -> dict[str, Any]:
+    def trial(self, seed: int, variant: str, goal: str | None, out: Path, video: bool, replan: bool = False) -> dict[str, Any]:
         from caster_core.stack import run_trial
 
         goal = goal or _trial_goal(self.domain, seed, variant)
         task = self.domain.task(seed, variant, goal)
         return run_trial(task, goal, twin=self.twin, segmenter=self.segmenter, record=self.record, sampler=self.sampler,
                          effects=self.effects, planner=self.planner, proposer=self.proposer, transit=self.transit,
-                         seed=seed, out=out, video=video, symbols=getattr(self.domain, "symbols", None))
+                         seed=seed, out=out, video=video, symbols=getattr(self.domain, "symbols", None), replan=replan)
 
 
 def _settings(planner_set: list[str], proposer_set: list[str], transit_set: list[str]) -> dict[str, dict[str, Any]]:
@@ -67,6 +67,8 @@ _TRANSIT = typer.Option("ompl", "--transit", help="TransitPlanner plugin.")
 _PLANNER_SET = typer.Option([], "--planner-set", help="Planner setting key=value (repeatable).")
 _PROPOSER_SET = typer.Option([], "--proposer-set", help="Proposer setting key=value (repeatable).")
 _TRANSIT_SET = typer.Option([], "--transit-set", help="Transit planner setting key=value (repeatable).")
+_REPLAN = typer.Option(False, "--replan", help=(
+    "Run the plan up to the next time the hand is empty, look at the twin again and plan what is left (default: the whole plan open loop)."))
 
 
 @app.command("plan")
@@ -82,11 +84,12 @@ def plan(
     planner_set: list[str] = _PLANNER_SET, proposer_set: list[str] = _PROPOSER_SET, transit_set: list[str] = _TRANSIT_SET,
     simulator: str = typer.Option("mujoco", "--simulator", help="Simulator plugin."),
     segmenter: str = typer.Option(None, "--segmenter", help="Segmenter (default: the one the skills were trained with)."),
+    replan: bool = _REPLAN,
 ) -> None:
     """Plan one layout's goal with learned skills; judge the plan in the twin."""
     kit = _Kit(ctx, skills, domain, planner, proposer, transit, simulator, segmenter, _settings(planner_set, proposer_set, transit_set))
     variant = variant or kit.domain.variants()[0]
-    result = kit.trial(seed, variant, goal, out, video=True)
+    result = kit.trial(seed, variant, goal, out, video=True, replan=replan)
     typer.echo(f"{'success' if result['success'] else 'failure'}: {result['reason']}", err=True)
     typer.echo(json.dumps({k: result[k] for k in ("goal", "found", "success", "partial", "plan_s", "skeletons_tried", "nodes", "rejected")}))
 
@@ -106,6 +109,7 @@ def bench(
     planner_set: list[str] = _PLANNER_SET, proposer_set: list[str] = _PROPOSER_SET, transit_set: list[str] = _TRANSIT_SET,
     simulator: str = typer.Option("mujoco", "--simulator", help="Simulator plugin."),
     segmenter: str = typer.Option(None, "--segmenter", help="Segmenter (default: the one the skills were trained with)."),
+    replan: bool = _REPLAN,
 ) -> None:
     """Run trials per variant and seed; count successes (95 % intervals) and partial success."""
     from caster_core.stack import run_bench
@@ -114,14 +118,14 @@ def bench(
     config = {"skills": str(skills), "domain": domain, "variants": [v.strip() for v in variants.split(",") if v.strip()],
               "seeds": parse_seeds(seeds), "method": method,
               "plugins": {"planner": planner, "proposer": proposer, "transit": transit, "simulator": simulator, "segmenter": segmenter},
-              "settings": settings}
+              "settings": settings, **({"replan": True} if replan else {})}
 
     def kit() -> Any:
         built = _Kit(ctx, skills, domain, planner, proposer, transit, simulator, segmenter, settings)
         for v in config["variants"]:
             if v not in built.domain.variants():
                 raise BadInputError(f"--variants: {domain} has no variant '{v}'", f"its variants: {', '.join(built.domain.variants())}")
-        return lambda seed, variant, folder, video: built.trial(seed, variant, None, folder, video)
+        return lambda seed, variant, folder, video: built.trial(seed, variant, None, folder, video, replan)
 
     summary = run_bench(config, kit, out, resume=resume, videos=videos, echo=lambda line: typer.echo(line, err=True))
     typer.echo(json.dumps({v: {k: s[k] for k in ("successes", "trials", "interval95", "partial")} for v, s in summary["variants"].items()}))

@@ -89,6 +89,8 @@ class BenchSpec(StrictModel):
     seeds: list[int] = Field(default_factory=lambda: list(range(5000, 5010)), min_length=1, description=(
         "Trial layouts' seeds, fixed before development; no demonstration may use them."))
     videos: int = Field(default=1, ge=0, description="Rollout videos for this many trials per variant.")
+    replan: bool = Field(default=False, description=(
+        "Run each plan up to the next time the hand is empty, look at the twin again and plan what is left; false: the whole plan open loop."))
 
     _seeds = field_validator("seeds", mode="before")(_seed_list)
 
@@ -210,7 +212,7 @@ def run_stack_pipeline(resolved: ResolvedStackPipeline, registry: Registry, out:
     stage = {k: p.create(c) for k, (p, c) in resolved.stages.items()}
     config = {"skills": str(skills_dir), "domain": spec.domain, "variants": spec.bench.variants, "seeds": spec.bench.seeds,
               "method": spec.bench.method, "plugins": {k: p.name for k, (p, _) in resolved.stages.items()},
-              "settings": {k: c.model_dump(mode="json") for k, (_, c) in resolved.stages.items()}}
+              "settings": {k: c.model_dump(mode="json") for k, (_, c) in resolved.stages.items()}, **({"replan": True} if spec.bench.replan else {})}
 
     def make_trial() -> Callable[[int, str, Path, bool], dict[str, Any]]:
         record, sampler, effects = load_skills(registry, skills_dir)
@@ -226,7 +228,7 @@ def run_stack_pipeline(resolved: ResolvedStackPipeline, registry: Registry, out:
             return run_trial(domain.task(seed, variant, goal), goal, twin=stage["simulator"], segmenter=segmenter, record=record,
                              sampler=sampler, effects=effects, planner=stage["planner"], proposer=stage["skeleton_proposer"],
                              transit=stage["transit_planner"], seed=seed, out=folder, video=video,
-                             symbols=getattr(domain, "symbols", None))
+                             symbols=getattr(domain, "symbols", None), replan=spec.bench.replan)
 
         return trial
 

@@ -62,3 +62,24 @@ def test_bench_will_not_write_into_a_folder_of_something_else(skills: Path, tmp_
     assert main(["stack", "bench", str(skills), "--out", str(tmp_path)]) == 2
     assert "not empty" in capsys.readouterr().err
     assert (tmp_path / "notes.txt").read_text() == "mine"
+
+
+def test_replan_runs_the_same_first_plan_round_by_round(skills: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                                        monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("CASTER_PLUGINS", FAKES)
+    # layout 2, the demonstration's own: the fake sampler replays what it was shown
+    args = ["stack", "plan", str(skills), "--seed", "2", "--goal", "hang(mug_short, ?)", *SMALL]
+    assert main([*args, "--out", str(tmp_path / "open")]) == 0
+    assert main([*args, "--out", str(tmp_path / "replan"), "--replan"]) == 0
+    capsys.readouterr()
+    open_loop = json.loads((tmp_path / "open" / "plan.json").read_text())
+    first = json.loads((tmp_path / "replan" / "rounds" / "round_0" / "plan.json").read_text())
+    # the first round sees the scene the open-loop plan saw, so it plans the same
+    assert first["skeleton"] == open_loop["skeleton"] and first["steps"] == open_loop["steps"]
+    result = json.loads((tmp_path / "replan" / "result.json").read_text())
+    assert result["replanned"] and (tmp_path / "replan" / "rollout.mp4").is_file()
+    assert open_loop["found"]
+    # one round: the pick and the place that lets go; then no atom is left
+    assert [r["ran"] for r in result["rounds"]] == [[s["call"] for s in open_loop["steps"]]] == [["pick[mug_short]", "place[mug_short,peg_low_1]"]]
+    assert result["duration_s"] > 0 and [e["skill"] for e in result["effect_errors"]] == result["rounds"][0]["ran"]
+    assert result["success"] == json.loads((tmp_path / "open" / "result.json").read_text())["success"] is True

@@ -195,6 +195,9 @@ class StackDfsConfig(PluginConfig):
     sweep_margin_m: float | None = Field(default=0.0, ge=0.0, le=0.1, description=(
         "Clearance a sampled trajectory's arm must keep from the entities the skill does not act on (the collision spheres "
         "are already 1-2 cm larger than the links); null: not checked."))
+    sweep_predicted_allowance_m: float = Field(default=0.0, ge=0.0, le=0.03, description=(
+        "How much less clearance the sweep check asks of an entity that only a predicted effect put where it is (a hung mug): "
+        "the effect model's points are off by about this much, so the arm may sink this far into the spheres' margin of them."))
 
 
 STACK_DFS = PluginSpec(

@@ -17,7 +17,8 @@ For each skeleton the proposer gives (one at a time, the failed prefixes so far 
    c. per sample, the **transition check**: its straight Cartesian path from the arm's
       state has IK within the limits (:func:`caster_core.skill_planning.follow`), and the arm
       along it stays clear of every entity the skill does not act on (``sweep_margin_m``;
-      a closed door in front of what it reaches for);
+      a closed door in front of what it reaches for), of one that only a predicted effect
+      put where it is ``sweep_predicted_allowance_m`` less (the prediction is that far off);
    d. per sample, the **effect**: the entities moved by the paired predicted effect; a moved
       entity whose points collide with any other entity's or sink under the table is rejected;
    e. the samples that pass become children, pushed so that the first is popped first: in the
@@ -61,12 +62,11 @@ from caster_core.skill_planning import (
     SkillLibrary,
     SkillScene,
     after_effect,
-    collision_world,
     effect_collisions,
     follow,
     skeleton_record,
     skill_query,
-    sweep_exempt,
+    sweep_check,
     timed,
     to_demonstrated_start,
 )
@@ -220,7 +220,7 @@ class _Search:
             self._expansions[memo] = result
             self._nodes[parent] = replace(self._nodes[parent], reason=f"{call.key}: {why}")
             return result
-        sweep = None if c.sweep_margin_m is None else collision_world(scene, start, c.sweep_margin_m, without=sweep_exempt(scene, call))
+        sweep = None if c.sweep_margin_m is None else sweep_check(scene, start, call, c.sweep_margin_m, c.sweep_predicted_allowance_m)
         query, X_WA = skill_query(scene, library, start, call)
         seed = self._seed(path, call)
         drawn = library.sampler.sample(query, c.samples_per_skill, seed)
