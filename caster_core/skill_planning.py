@@ -279,7 +279,7 @@ def after_effect(scene: SkillScene, state: PlanState, call: SkillCall, effect: F
 
 
 def effect_collisions(scene: SkillScene, before: PlanState, after: PlanState, call: SkillCall, *, distance_m: float = 0.005,
-                      min_points: int = 5, below_table_m: float = 0.01) -> tuple[str, ...]:
+                      min_points: int = 5, below_table_m: float = 0.01, allowance_m: float = 0.0) -> tuple[str, ...]:
     """What the entities ``call`` moved run into in ``after``: each other movable entity (not
     the call's own; fixed parts are exempt as in :func:`sweep_exempt`) that at least ``min_points`` of the moved entities' points come within
     ``distance_m`` of, having been farther in ``before``, and ``table`` where that many sink
@@ -287,7 +287,10 @@ def effect_collisions(scene: SkillScene, before: PlanState, after: PlanState, ca
     touched before the skill (a mug on the table, a segment that spilled onto its
     neighbour) is not the effect's doing. Points are the first pictures' (the whole scene's
     segmentation) moved by the predicted motions, so an entity sees only its visible
-    surface: two predicted objects in one place overlap there."""
+    surface: two predicted objects in one place overlap there. With ``allowance_m``, a
+    contact that the moved entities' points shifted that far along any axis (six shifts) no
+    longer make is not counted: the predicted place is off by about that much, and only an
+    overlap deeper than the prediction's error is sure."""
     moved = tuple(e for e in call.entities if e not in scene.fixed
                   and not np.allclose(after.poses_W[e], before.poses_W[e], atol=1e-6))
     if not moved:
@@ -302,9 +305,11 @@ def effect_collisions(scene: SkillScene, before: PlanState, after: PlanState, ca
     floor = scene.table_z - below_table_m
     if int(((mine[:, 2] < floor) & (was[:, 2] >= floor)).sum()) >= min_points:
         hits.add("table")
+    shifts = [np.zeros(3)] + [sign * allowance_m * axis for axis in np.eye(3) for sign in (1.0, -1.0)] if allowance_m > 0 else [np.zeros(3)]
     for k in np.unique(rest_labels):
         theirs = rest[rest_labels == k]
-        if int((_near(mine, theirs, distance_m) & ~_near(was, theirs, distance_m)).sum()) >= min_points:
+        away = ~_near(was, theirs, distance_m)
+        if all(int((_near(mine + shift, theirs, distance_m) & away).sum()) >= min_points for shift in shifts):
             hits.add(others[int(k)])
     return tuple(sorted(hits))
 

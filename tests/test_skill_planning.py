@@ -69,6 +69,11 @@ def test_effect_collisions_name_what_the_moved_entity_lands_in():
     assert effect_collisions(scene, state, sunk, call) == ("table",)
     still = after_effect(scene, state, call, np.stack([IDENTITY_9D, IDENTITY_9D]), np.eye(4), _ended(scene))
     assert effect_collisions(scene, state, still, call) == ()
+    # face to face with the crate, 3 mm apart: a contact, which a 1 cm error in the prediction undoes
+    beside = after_effect(scene, state, call, np.stack([_shift(*(crate + [0.043, 0.0, 0.0])), IDENTITY_9D]), np.eye(4), _ended(scene))
+    assert effect_collisions(scene, state, beside, call) == ("crate",)
+    assert effect_collisions(scene, state, beside, call, allowance_m=0.01) == ()
+    assert effect_collisions(scene, state, into_crate, call, allowance_m=0.01) == ("crate",)  # no shift undoes that
 
 
 def test_the_arms_world_leaves_out_what_it_already_overlaps():

@@ -185,6 +185,9 @@ class StackDfsConfig(PluginConfig):
     collision_distance_m: float = Field(default=0.005, gt=0.0, le=0.05, description=(
         "A predicted entity's point this close to another entity's point touches it."))
     collision_min_points: int = Field(default=5, ge=1, description="Touching points that make a collision (fewer are noise).")
+    collision_allowance_m: float = Field(default=0.0, ge=0.0, le=0.05, description=(
+        "A predicted effect's collision counts only if shifting the moved entities' points this far along any axis does not undo "
+        "it (the predicted place is off by about this much); 0: every contact counts."))
     transit_margin_m: float = Field(default=0.01, ge=0.0, le=0.1, description="Clearance the transit keeps from the scene's points and the table.")
     use_effects: bool = Field(default=True, description=(
         "Predict each skill's effect with the effect model; off (the ablation without effect model): entities stay where "

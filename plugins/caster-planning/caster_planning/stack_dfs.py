@@ -20,7 +20,8 @@ For each skeleton the proposer gives (one at a time, the failed prefixes so far 
       a closed door in front of what it reaches for), of one that only a predicted effect
       put where it is ``sweep_predicted_allowance_m`` less (the prediction is that far off);
    d. per sample, the **effect**: the entities moved by the paired predicted effect; a moved
-      entity whose points collide with any other entity's or sink under the table is rejected;
+      entity whose points collide with any other entity's (by more than a shift of
+      ``collision_allowance_m`` undoes) or sink under the table is rejected;
    e. the samples that pass become children, pushed so that the first is popped first: in the
       order drawn, or with ``sample_order: consensus`` the most typical first (the samples whose
       end pose and predicted effect lie closest to the others', :func:`consensus_order`): one
@@ -245,7 +246,8 @@ class _Search:
             after = after_effect(scene, start, call, effects[i], X_WA, candidate)
             moved = {e: tuple(float(v) for v in after.poses_W[e][:3, 3]) for e in call.entities
                      if e not in scene.fixed and not np.allclose(after.poses_W[e], start.poses_W[e], atol=1e-6)}
-            hits = effect_collisions(scene, start, after, call, distance_m=c.collision_distance_m, min_points=c.collision_min_points)
+            hits = effect_collisions(scene, start, after, call, distance_m=c.collision_distance_m, min_points=c.collision_min_points,
+                                    allowance_m=c.collision_allowance_m)
             if hits:
                 self._node(child_path, parent, index, call.key, i, "collision", f"predicted effect collides with {', '.join(hits)}", moved)
                 reasons.append(f"collision with {', '.join(hits)}")
