@@ -16,7 +16,11 @@ For each skill segment of a demonstration (from a TemporalSegmenter):
   identity. Others: ICP of the entity's points at the end of the segment onto those at its
   start, started from the gripper-attached motion (an object held in the segment) or the
   identity, and from turns of that about the anchor's axes (a released mug swings); the best
-  fit wins. An entity without points on either side keeps its start guess.
+  fit wins. An entity hinged to a fixed parent (a door) turns about its hinge only: the angle
+  the hand swept about the hinge axis while the gripper was closed in the segment (none when
+  it never closed), kept
+  unless a turn within 20 deg of it fits the end points clearly better. An entity without
+  points on either side keeps its start guess.
 
 Shapes: ``N`` points; poses ``[x, y, z, qw, qx, qy, qz]``; matrices ``(4, 4)``.
 """
@@ -158,6 +162,15 @@ class DemoScene:
         ``start`` to ``end``: ``X_WT(end) X_WT(start)^-1``."""
         return self.X_WT[end] @ np.linalg.inv(self.X_WT[start])
 
+    def hinge_W(self, name: str) -> tuple[F, F] | None:
+        """For an object hinged to a fixed parent (a door on its cabinet): the hinge's unit
+        axis ``(3,)`` and a point on it ``(3,)`` in ``W``; None for any other object."""
+        obj = self.demo.task.scene.object(name)
+        if obj.attached is None or obj.attached.parent not in self.fixed:
+            return None
+        X_WP = self.poses[obj.attached.parent]
+        return X_WP[:3, :3] @ obj.attached.axis_unit(), (X_WP @ np.array([*obj.attached.anchor, 1.0]))[:3]
+
     def move(self, name: str, motion: F) -> None:
         """Apply ``motion`` (a ``W`` motion) to ``name``'s known pose (fixed objects stay)."""
         if name not in self.fixed:
@@ -229,9 +242,17 @@ def examples_from_demo(demo: Demonstration, segments: Sequence[SkillSegment], se
                     opened = np.flatnonzero(demo.gripper_targets[start:end + 1] < 0.5)
                     later = opened[opened > 0]
                     release = start + int(later[0]) if later.size else end
-                guess = known.carried(start, release) if name == held else np.eye(4)
-                motion_W, residual = _fit_motion(points_W[labels == k], views, end_views, end_masks, name, guess,
-                                                 X_WA, settings, rng, max_turn_deg=None if name == held else settings.icp_max_unheld_turn_deg)
+                hinge = known.hinge_W(name)
+                if hinge is not None:
+                    axis_W, about_W = hinge
+                    grasp = _held_span(demo.gripper_targets, start, end)
+                    guess_rad = 0.0 if grasp is None else _swept_angle(axis_W, about_W, X_WT[grasp[0], :3, 3], X_WT[grasp[1], :3, 3])
+                    end_points, _ = fuse_points(end_views, end_masks, [name], settings.max_points, rng)
+                    motion_W, residual = fit_hinge(points_W[labels == k], end_points, axis_W, about_W, guess_rad, settings.icp_min_gain_m)
+                else:
+                    guess = known.carried(start, release) if name == held else np.eye(4)
+                    motion_W, residual = _fit_motion(points_W[labels == k], views, end_views, end_masks, name, guess, X_WA, settings, rng,
+                                                     max_turn_deg=None if name == held else settings.icp_max_unheld_turn_deg)
             effects.append(pose_to_9d(matrix_to_pose(X_AW @ motion_W @ X_WA)))
             residuals.append(residual)
         if held is not None:
@@ -251,6 +272,52 @@ def _motion_of(effect_row: F, X_WA: F) -> F:
     from caster_core.skills import pose_from_9d
 
     return X_WA @ pose_to_matrix(pose_from_9d(effect_row)) @ np.linalg.inv(X_WA)
+
+
+def _held_span(gripper: F, start: int, end: int) -> tuple[int, int] | None:
+    """The first frame in ``[start, end]`` the gripper command is closed (0.5 or more) and the
+    first after it that it is open again (or ``end``); None where it never closes."""
+    closed = np.flatnonzero(np.asarray(gripper[start:end + 1]) >= 0.5)
+    if closed.size == 0:
+        return None
+    first = start + int(closed[0])
+    opened = np.flatnonzero(np.asarray(gripper[first:end + 1]) < 0.5)
+    return first, first + int(opened[0]) if opened.size else end
+
+
+def _swept_angle(axis_W: F, about_W: F, p_start: F, p_end: F) -> float:
+    """The signed angle (rad, right-handed about ``axis_W``) that carries ``p_start`` ``(3,)``
+    to ``p_end`` about the axis through ``about_W``, both projected onto its normal plane."""
+    a, b = np.asarray(p_start, float) - about_W, np.asarray(p_end, float) - about_W
+    a, b = a - (a @ axis_W) * axis_W, b - (b @ axis_W) * axis_W
+    return float(np.arctan2(axis_W @ np.cross(a, b), a @ b))
+
+
+def fit_hinge(start_points: F, end_points: F, axis_W: F, about_W: F, guess_rad: float, min_gain_m: float = 0.002) -> tuple[F, float]:
+    """The ``W`` motion ``(4, 4)`` of a hinged entity from its points at a segment's start
+    ``(N, 3)`` to those at its end ``(M, 3)`` (m, in ``W``): a turn about the hinge
+    (``axis_W`` through ``about_W``) by the angle of ``guess_rad`` + [-20, 20] deg (1 deg
+    apart) whose turned start points lie nearest the end points (trimmed mean distance), and
+    that distance (m). The guess (the hand's swept angle) is kept unless a turn explains the
+    end clearly better (by ``min_gain_m`` and 30 %), as :func:`_fit_motion` keeps its guess:
+    the entity's visible face changes as it turns, so a free six-degree fit drifts, and the
+    hinge leaves one degree of freedom. With fewer than 10 points on a side: the guess, NaN."""
+    guess = _turned(np.eye(4), axis_W, guess_rad, about_W)
+    if len(start_points) < 10 or len(end_points) < 10:
+        return guess, float("nan")
+    source, target = np.asarray(start_points, float), np.asarray(end_points, float)
+
+    def residual(T: F) -> float:
+        _, dist = _nearest(source @ T[:3, :3].T + T[:3, 3], target)
+        return float(np.sort(dist)[: max(3, int(0.8 * len(dist)))].mean())
+
+    turns = [_turned(np.eye(4), axis_W, guess_rad + np.radians(d), about_W) for d in range(-20, 21)]
+    scores = [residual(T) for T in turns]
+    best = int(np.argmin(scores))
+    kept = residual(guess)
+    if kept - scores[best] < max(min_gain_m, 0.3 * kept):
+        return guess, kept
+    return turns[best], scores[best]
 
 
 def _fit_motion(start_points: F, views: Sequence[Observation], end_views: Sequence[Observation],
