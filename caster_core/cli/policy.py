@@ -60,6 +60,8 @@ def bench(
     simulator_set: list[str] = typer.Option([], "--simulator-set", help="KEY=VALUE for the simulator's config (repeatable)."),
     policy_set: list[str] = typer.Option([], "--policy-set", help="KEY=VALUE for how the policy runs (threads, device; repeatable)."),
     proposer: str = typer.Option("enumerate", "--proposer", help="SkeletonProposer whose first skeleton a policy made of skills runs."),
+    goal: str = typer.Option(None, "--goal", help=(
+        "The goal of every trial (default: each layout's trial goal); one mug, 'hang(mug_short, ?)', asks what the demonstrations showed.")),
 ) -> None:
     """Run a policy closed loop per variant and seed; count successes and partial success."""
     from caster_core.policy_training import POLICY_FILE, first_skeleton, load_policy, policy_trial
@@ -79,7 +81,8 @@ def bench(
     config = {"policy": str(policy_dir), "domain": domain, "variants": [v.strip() for v in variants.split(",") if v.strip()],
               "seeds": seed_list, "method": method or name, "control_every_frames": control_every,
               "plugins": {"policy": name, "simulator": simulator, "proposer": proposer},
-              "settings": {"policy": {**record["plugin"]["config"], **parse_settings(policy_set)}, "simulator": parse_settings(simulator_set)}}
+              "settings": {"policy": {**record["plugin"]["config"], **parse_settings(policy_set)}, "simulator": parse_settings(simulator_set)},
+              **({"goal": goal} if goal else {})}
 
     def kit() -> Any:
         registry = state(ctx).registry
@@ -93,10 +96,10 @@ def bench(
         learned = getattr(the_policy, "skills", None)  # a policy made of skills runs the proposer's first skeleton
 
         def trial(seed: int, variant: str, folder: Path, video: bool) -> dict[str, Any]:
-            goal = trial_goal(seed, variant) if callable(trial_goal) else the_domain.demonstration_goal(seed, variant)
-            task = the_domain.task(seed, variant, goal)
-            skills = first_skeleton(registry, learned(), task, goal, proposer) if callable(learned) else ()
-            return policy_trial(task, goal, twin=twin, policy=the_policy, seed=seed, out=folder, video=video,
+            aim = goal or (trial_goal(seed, variant) if callable(trial_goal) else the_domain.demonstration_goal(seed, variant))
+            task = the_domain.task(seed, variant, aim)
+            skills = first_skeleton(registry, learned(), task, aim, proposer) if callable(learned) else ()
+            return policy_trial(task, aim, twin=twin, policy=the_policy, seed=seed, out=folder, video=video,
                                 control_every_frames=control_every, skills=skills)
 
         return trial

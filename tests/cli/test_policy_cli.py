@@ -57,6 +57,17 @@ def test_bench_runs_closed_loop_counts_and_resumes(policy: Path, tmp_path: Path,
     assert "kept" in capsys.readouterr().err
 
 
+def test_bench_takes_one_goal_for_every_trial(policy: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                             monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("CASTER_PLUGINS", FAKES)
+    out = tmp_path / "one_mug"
+    assert main(["policy", "bench", str(policy), "--variants", "sc", "--seeds", "10", "--out", str(out), "--videos", "0",
+                 "--goal", "hang(mug_short, ?)", *SPARSE]) == 0
+    result = json.loads((out / "sc" / "seed_0010" / "result.json").read_text())
+    assert result["goal"] == "hang(mug_short, ?)" and [p["atom"] for p in result["parts"]] == ["hang(mug_short, ?)"]
+    assert json.loads((out / "bench.json").read_text())["goal"] == "hang(mug_short, ?)"
+
+
 def test_bench_refuses_the_layouts_it_was_trained_on(policy: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str],
                                                      monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("CASTER_PLUGINS", FAKES)
