@@ -14,7 +14,7 @@ import string
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import Field, field_validator
+from pydantic import Field, field_validator, model_validator
 
 from caster_core.plugin import Kind, PluginSpec
 from caster_core.specs import PluginConfig
@@ -195,12 +195,19 @@ class StackDfsConfig(PluginConfig):
     sample_order: Literal["drawn", "consensus"] = Field(default="drawn", description=(
         "Which passing sample is tried first: in the order drawn, or the most typical (end pose and predicted effect closest "
         "to the other samples')."))
-    sweep_margin_m: float | None = Field(default=0.0, ge=0.0, le=0.1, description=(
+    sweep_margin_m: float | None = Field(default=0.0, ge=-0.02, le=0.1, description=(
         "Clearance a sampled trajectory's arm must keep from the entities the skill does not act on (the collision spheres "
-        "are already 1-2 cm larger than the links); null: not checked."))
+        "are already 1-2 cm larger than the links: negative lets them sink that far into the points); null: not checked."))
     sweep_predicted_allowance_m: float = Field(default=0.0, ge=0.0, le=0.03, description=(
         "How much less clearance the sweep check asks of an entity that only a predicted effect put where it is (a hung mug): "
         "the effect model's points are off by about this much, so the arm may sink this far into the spheres' margin of them."))
+
+    @model_validator(mode="after")
+    def _sweep_within_the_spheres(self) -> StackDfsConfig:
+        if self.sweep_margin_m is not None and self.sweep_margin_m - self.sweep_predicted_allowance_m < -0.03:
+            raise ValueError(f"sweep_margin_m - sweep_predicted_allowance_m = {self.sweep_margin_m - self.sweep_predicted_allowance_m:.3f} m "
+                             "sinks deeper than -0.03 m, about the smallest collision sphere's radius")
+        return self
 
 
 STACK_DFS = PluginSpec(
