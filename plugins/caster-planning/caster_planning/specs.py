@@ -185,7 +185,7 @@ class StackDfsConfig(PluginConfig):
     collision_distance_m: float = Field(default=0.005, gt=0.0, le=0.05, description=(
         "A predicted entity's point this close to another entity's point touches it."))
     collision_min_points: int = Field(default=5, ge=1, description="Touching points that make a collision (fewer are noise).")
-    collision_allowance_m: float = Field(default=0.0, ge=0.0, le=0.05, description=(
+    collision_allowance_m: float = Field(default=0.02, ge=0.0, le=0.05, description=(
         "A predicted effect's collision counts only if shifting the moved entities' points this far along any axis does not undo "
         "it (the predicted place is off by about this much); 0: every contact counts."))
     transit_margin_m: float = Field(default=0.01, ge=0.0, le=0.1, description="Clearance the transit keeps from the scene's points and the table.")
@@ -198,7 +198,7 @@ class StackDfsConfig(PluginConfig):
     sweep_margin_m: float | None = Field(default=0.0, ge=-0.02, le=0.1, description=(
         "Clearance a sampled trajectory's arm must keep from the entities the skill does not act on (the collision spheres "
         "are already 1-2 cm larger than the links: negative lets them sink that far into the points); null: not checked."))
-    sweep_predicted_allowance_m: float = Field(default=0.0, ge=0.0, le=0.03, description=(
+    sweep_predicted_allowance_m: float = Field(default=0.02, ge=0.0, le=0.03, description=(
         "How much less clearance the sweep check asks of an entity that only a predicted effect put where it is (a hung mug): "
         "the effect model's points are off by about this much, so the arm may sink this far into the spheres' margin of them."))
 
