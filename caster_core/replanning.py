@@ -36,14 +36,14 @@ from typing import Any
 import numpy as np
 
 from caster_core.errors import BadInputError
-from caster_core.geometry import matrix_to_quat, pose_to_matrix, quat_angle
+from caster_core.geometry import pose_to_matrix
 from caster_core.kinematics import RobotKinematics
 from caster_core.planning import PlanningProblem, SymbolicDomain, achieves
 from caster_core.plots import save_png, search_tree_picture
 from caster_core.predicates import evaluate_rollout
 from caster_core.rollouts import join_pieces
 from caster_core.scene import initial_poses
-from caster_core.skill_execution import goal_parts, on_clock
+from caster_core.skill_execution import effect_errors, goal_parts, on_clock
 from caster_core.skill_planning import REJECTED, Plan, PlannedSkill, SkillLibrary, SkillScene
 from caster_core.specs import TaskSpec
 from caster_core.types import RolloutBatch
@@ -155,7 +155,7 @@ def run_replanning(task: TaskSpec, goal: str, *, twin: Any, segmenter: Any, libr
                    "partial": float(np.mean([ok for _, ok in verdicts])) if verdicts else float(report.passed[0]),
                    "parts": [{"part": label, "holds": ok} for label, ok in verdicts],
                    "duration_s": round(active / fps, 3),
-                   "effect_errors": _effect_errors(ran, rollout)})
+                   "effect_errors": effect_errors(ran, rollout)})
     if video and callable(getattr(twin, "save_rollout_video", None)):
         twin.restore(start_state)
         twin.save_rollout_video(out / "rollout.mp4", np.concatenate(joints), np.concatenate(grips), fps, scene_spec.cameras[0].name)
@@ -195,14 +195,3 @@ def _summary(first: Plan | None, rounds: Sequence[Mapping[str, Any]]) -> dict[st
             "rejected": {s: sum(r["rejected"][s] for r in rounds) for s in REJECTED},
             "backtracked": any(r["skeletons_tried"] > 1 or any(r["rejected"].values()) for r in rounds),
             "replanned": True, "rounds": list(rounds)}
-
-
-def _effect_errors(ran: Sequence[tuple[PlannedSkill, int]], rollout: RolloutBatch) -> list[dict[str, Any]]:
-    """Each run step's predicted effects against the twin at the step's last frame."""
-    errors = []
-    for step, frame in ran:
-        for entity, X_pred in step.predicted.items():
-            X_true = pose_to_matrix(rollout.object_poses[0, frame, rollout.object_names.index(entity)])
-            errors.append({"skill": step.call.key, "entity": entity, "cm": 100.0 * float(np.linalg.norm(X_true[:3, 3] - X_pred[:3, 3])),
-                           "deg": float(np.degrees(quat_angle(matrix_to_quat(X_true[:3, :3]), matrix_to_quat(X_pred[:3, :3]))))})
-    return errors

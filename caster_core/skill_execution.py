@@ -280,16 +280,7 @@ def execute_plan(task: TaskSpec, steps: Sequence[Any], twin: Any, *, video: Path
     rollout = twin.rollout(q[None], g[None], task.clock.fps)
     report = evaluate_rollout(task.success, task, rollout)
     parts = [(part.label(), bool(evaluate_rollout(part, task, rollout).passed[0])) for part in goal_parts(task)]
-    errors = []
-    for piece, k in enumerate(owner):
-        if k is None:
-            continue
-        for entity, X_pred in steps[k].predicted.items():
-            i = rollout.object_names.index(entity)
-            X_true = pose_to_matrix(rollout.object_poses[0, ends[piece], i])
-            errors.append({"skill": steps[k].call.key, "entity": entity,
-                           "cm": 100.0 * float(np.linalg.norm(X_true[:3, 3] - X_pred[:3, 3])),
-                           "deg": float(np.degrees(quat_angle(matrix_to_quat(X_true[:3, :3]), matrix_to_quat(X_pred[:3, :3]))))})
+    errors = effect_errors([(steps[k], ends[piece]) for piece, k in enumerate(owner) if k is not None], rollout)
     if video is not None:
         twin.save_rollout_video(video, q, g, task.clock.fps, scene.cameras[0].name)
     clock_s = (task.clock.num_frames - 1) / task.clock.fps
@@ -298,6 +289,19 @@ def execute_plan(task: TaskSpec, steps: Sequence[Any], twin: Any, *, video: Path
         reason = f"the plan takes {duration:.1f} s, longer than the task clock's {clock_s:.1f} s; {reason}"
     return {"success": bool(report.passed[0]), "reason": reason, "partial": float(np.mean([ok for _, ok in parts])) if parts else float(report.passed[0]),
             "parts": [{"part": label, "holds": ok} for label, ok in parts], "duration_s": round(duration, 3), "effect_errors": errors}
+
+
+def effect_errors(ran: Sequence[tuple[Any, int]], rollout: Any) -> list[dict[str, Any]]:
+    """Each step's predicted effects (:class:`~caster_core.skill_planning.PlannedSkill`
+    ``predicted``) against the twin's poses at the step's last frame of ``rollout``: per moved
+    entity the skill, the entity and the error in cm and degrees. ``ran``: (step, frame) pairs."""
+    errors = []
+    for step, frame in ran:
+        for entity, X_pred in step.predicted.items():
+            X_true = pose_to_matrix(rollout.object_poses[0, frame, rollout.object_names.index(entity)])
+            errors.append({"skill": step.call.key, "entity": entity, "cm": 100.0 * float(np.linalg.norm(X_true[:3, 3] - X_pred[:3, 3])),
+                           "deg": float(np.degrees(quat_angle(matrix_to_quat(X_true[:3, :3]), matrix_to_quat(X_pred[:3, :3]))))})
+    return errors
 
 
 def on_clock(pieces: Sequence[tuple[F, F, F]], fps: float, num_frames: int, q_start: F, grip_start: float) -> tuple[F, F, list[int]]:
