@@ -153,7 +153,8 @@ def run_replanning(task: TaskSpec, goal: str, *, twin: Any, segmenter: Any, libr
     reason = report.explain(0)
     result.update({"success": bool(report.passed[0]), "reason": reason if report.passed[0] or not stop else f"{stop}; {reason}",
                    "partial": float(np.mean([ok for _, ok in verdicts])) if verdicts else float(report.passed[0]),
-                   "parts": [{"part": label, "holds": ok} for label, ok in verdicts],
+                   "parts": [{"part": label, "holds": ok, **({"atom": str(atoms[k])} if len(verdicts) == len(atoms) else {})}
+                             for k, (label, ok) in enumerate(verdicts)],
                    "duration_s": round(active / fps, 3),
                    "effect_errors": effect_errors(ran, rollout)})
     if video and callable(getattr(twin, "save_rollout_video", None)):
