@@ -17,6 +17,11 @@ plan made from the first pictures, every later skill sampled against predicted e
    place) run in the twin (Simulator capability ``closed_loop``: ``advance`` keeps the state),
    each transit then its skill, on the task clock.
 
+With ``every="skill"`` a round runs one skill, and the next round plans only the rest of the
+last plan's skeleton (:class:`RestOfPlan`) from what the twin shows: a place is sampled
+against the mug where the pick left it, not where the pick's predicted effect put it. Where the
+rest cannot be planned again from there, its steps run as they were planned.
+
 What replanning changes is what later skills are sampled against: the entities where the twin
 shows them (a hung mug where it hangs, a knocked one where it lies), not where effects predicted
 from the first pictures put them. It stops when every atom is done, when a round finds nothing
@@ -30,15 +35,16 @@ from __future__ import annotations
 import json
 import time
 from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
 from caster_core.errors import BadInputError
 from caster_core.geometry import pose_to_matrix
 from caster_core.kinematics import RobotKinematics
-from caster_core.planning import PlanningProblem, SymbolicDomain, achieves
+from caster_core.planning import PlanningProblem, Skeleton, SymbolicDomain, achieves
 from caster_core.plots import save_png, search_tree_picture
 from caster_core.predicates import evaluate_rollout
 from caster_core.rollouts import join_pieces
@@ -48,7 +54,7 @@ from caster_core.skill_planning import REJECTED, Plan, PlannedSkill, SkillLibrar
 from caster_core.specs import TaskSpec
 from caster_core.types import RolloutBatch
 
-__all__ = ["run_replanning", "until_hand_empty"]
+__all__ = ["RestOfPlan", "run_replanning", "until_hand_empty"]
 
 
 def until_hand_empty(steps: Sequence[PlannedSkill]) -> tuple[PlannedSkill, ...]:
@@ -62,11 +68,25 @@ def until_hand_empty(steps: Sequence[PlannedSkill]) -> tuple[PlannedSkill, ...]:
     return tuple(steps)
 
 
+@dataclass(frozen=True)
+class RestOfPlan:
+    """A SkeletonProposer of one skeleton, ``calls``: what is left of the plan a round ran the
+    first skill of (none where that skeleton starts with a failed prefix)."""
+
+    calls: Skeleton
+
+    def propose(self, problem: PlanningProblem, failed_prefixes: Sequence[Skeleton] = (), limit: int = 8) -> tuple[Skeleton, ...]:
+        if any(tuple(self.calls[:len(prefix)]) == tuple(prefix) for prefix in failed_prefixes):
+            return ()
+        return (tuple(self.calls),)
+
+
 def run_replanning(task: TaskSpec, goal: str, *, twin: Any, segmenter: Any, library: SkillLibrary, planner: Any, proposer: Any,
                    transit: Any, seed: int, out: Path, video: bool = False,
                    symbols: Callable[[TaskSpec, Mapping[str, Any]], SymbolicDomain] | None = None,
-                   max_rounds: int | None = None) -> dict[str, Any]:
-    """Plan ``goal`` in ``task``'s twin and run it with replanning (module docstring). Writes
+                   every: Literal["hand_empty", "skill"] = "hand_empty", max_rounds: int | None = None) -> dict[str, Any]:
+    """Plan ``goal`` in ``task``'s twin and run it with replanning (module docstring), a round
+    ``every`` time the hand is empty or after every skill. Writes
     each round's plan and tree picture to ``out/rounds/round_R/`` (the first round's also as
     ``out/plan.json`` and ``out/tree.png``) and returns the trial's result fields: those of
     :func:`~caster_core.skill_execution.execute_plan`, the planning figures summed over the
@@ -88,10 +108,11 @@ def run_replanning(task: TaskSpec, goal: str, *, twin: Any, segmenter: Any, libr
     joints: list[np.ndarray] = []
     grips: list[np.ndarray] = []
     ran: list[tuple[PlannedSkill, int]] = []  # each step run and its last frame
+    rest: tuple[PlannedSkill, ...] = ()  # with every="skill": what the last plan has still to run
     rounds: list[dict[str, Any]] = []
     first: Plan | None = None
     stop = ""
-    for r in range(max_rounds if max_rounds is not None else 2 * len(atoms) + 2):
+    for r in range(max_rounds if max_rounds is not None else (6 if every == "skill" else 2) * len(atoms) + 2):
         remaining = [atom for atom in atoms if not any(achieves(step.call, atom) for step, _ in ran)]
         if not remaining:
             break
@@ -99,19 +120,22 @@ def run_replanning(task: TaskSpec, goal: str, *, twin: Any, segmenter: Any, libr
             stop = "the clock ran out"
             break
         started = time.perf_counter()
-        scene = SkillScene.in_twin(task, twin, segmenter, q_now, poses, seed=seed + r)
+        scene = SkillScene.in_twin(task, twin, segmenter, q_now, poses, grip=grip_command, seed=seed + r)
         goal_r = " & ".join(str(a) for a in remaining)
         problem = PlanningProblem(goal_r, library.calls, task.object_descriptions(), symbols(task, scene.poses_W) if symbols else None)
-        plan = planner.plan(problem, scene, library, proposer, transit, seed + r)
+        plan = planner.plan(problem, scene, library, RestOfPlan(tuple(s.call for s in rest)) if rest else proposer, transit, seed + r)
         plan_s = time.perf_counter() - started
         if first is None:
             first = plan
         _write_round(out, r, goal_r, problem, plan, task.name)
-        unit = until_hand_empty(plan.steps or plan.partial)
+        # what is left of the last plan runs as planned where it cannot be planned again from here
+        steps = plan.steps or rest or plan.partial
+        unit = tuple(steps[:1]) if every == "skill" else until_hand_empty(steps)
         rounds.append({"round": r, "goal": goal_r, "found": plan.found, "reason": plan.reason, "plan_s": round(plan_s, 2),
                        "skeletons_tried": len(plan.skeletons), "nodes": len(plan.tree),
                        "rejected": {s: sum(1 for n in plan.tree if n.status == s) for s in REJECTED},
-                       "ran": [step.call.key for step in unit]})
+                       "ran": [step.call.key for step in unit], "as_planned_before": bool(rest) and not plan.found})
+        rest = tuple(steps[len(unit):]) if every == "skill" else ()
         if not unit:
             stop = f"round {r} found nothing to run ({plan.reason})"
             break

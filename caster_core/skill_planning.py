@@ -84,6 +84,7 @@ class SkillScene:
     table_z: float
     points: Callable[[tuple[str, ...]], Points]
     attached: Mapping[str, str] = field(default_factory=dict)
+    grip_start: float = 0.0
 
     @classmethod
     def of_task(cls, task: TaskSpec, twin: Any, segmenter: Any, *, max_points: int = 1024, seed: int = 0) -> SkillScene:
@@ -98,11 +99,12 @@ class SkillScene:
                            max_points=max_points, seed=seed)
 
     @classmethod
-    def in_twin(cls, task: TaskSpec, twin: Any, segmenter: Any, q: F, poses_W: Mapping[str, F], *, max_points: int = 1024,
-                seed: int = 0) -> SkillScene:
-        """The scene as ``twin`` shows it now, the arm at ``q`` ``(J,)`` and the entities at
-        ``poses_W`` (``X_WO`` ``(4, 4)``): pictured and segmented as :meth:`of_task` does, the
-        robot's points dropped where it stands. ``q`` becomes ``q_start``."""
+    def in_twin(cls, task: TaskSpec, twin: Any, segmenter: Any, q: F, poses_W: Mapping[str, F], *, grip: float = 0.0,
+                max_points: int = 1024, seed: int = 0) -> SkillScene:
+        """The scene as ``twin`` shows it now, the arm at ``q`` ``(J,)`` with gripper command
+        ``grip`` and the entities at ``poses_W`` (``X_WO`` ``(4, 4)``): pictured and segmented
+        as :meth:`of_task` does, the robot's points dropped where it stands. ``q`` and ``grip``
+        become ``q_start`` and ``grip_start``."""
         scene = task.scene
         views = [twin.render(camera.name) for camera in scene.cameras]
         descriptions = task.object_descriptions()
@@ -124,7 +126,7 @@ class SkillScene:
         robot = _RobotFilter(spheres.centres_W(q[None], X_WB)[0], spheres.radii + ROBOT_FILTER_M)
         return cls(robot=scene.robot.name, X_WB=X_WB, q_start=q, poses_W=dict(poses_W),
                    fixed=frozenset(o.name for o in scene.objects if o.fixed), table_z=float(scene.table.height), points=points,
-                   attached={o.name: o.attached.parent for o in scene.objects if o.attached is not None})
+                   attached={o.name: o.attached.parent for o in scene.objects if o.attached is not None}, grip_start=float(grip))
 
     @property
     def entities(self) -> tuple[str, ...]:
@@ -132,10 +134,10 @@ class SkillScene:
 
     def start(self) -> PlanState:
         """The state before any skill: entities where they are, the arm at ``q_start``, the
-        gripper open."""
+        gripper command ``grip_start`` (open unless pictured mid-grasp)."""
         kinematics = RobotKinematics.load(self.robot)
         return PlanState(poses_W=_frozen_map(self.poses_W), motions_W=_frozen_map({}), q=np.asarray(self.q_start, float),
-                         X_WT=self.X_WB @ pose_to_matrix(kinematics.tcp_pose(self.q_start)), grip=0.0)
+                         X_WT=self.X_WB @ pose_to_matrix(kinematics.tcp_pose(self.q_start)), grip=float(self.grip_start))
 
 
 def look_alikes(scene: SceneSpec) -> dict[str, tuple[str, ...]]:

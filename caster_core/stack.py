@@ -24,35 +24,42 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
+from caster_core.errors import BadInputError
 from caster_core.planning import PlanningProblem, SymbolicDomain
 from caster_core.plots import save_png, search_tree_picture
 from caster_core.skill_execution import execute_plan
 from caster_core.skill_planning import REJECTED, SkillLibrary, SkillScene
 from caster_core.specs import TaskSpec
 
-__all__ = ["BENCH_FILE", "RESULT_FILE", "bench_summary", "bench_table", "run_bench", "run_trial", "wilson_interval"]
+__all__ = ["BENCH_FILE", "REPLAN_MODES", "RESULT_FILE", "bench_summary", "bench_table", "run_bench", "run_trial", "wilson_interval"]
 
 RESULT_FILE = "result.json"
+REPLAN_MODES = ("off", "hand_empty", "skill")
+"""How a plan runs: open loop, or replanned every time the hand is empty or after every skill."""
 BENCH_FILE = "bench.json"
 
 
 def run_trial(task: TaskSpec, goal: str, *, twin: Any, segmenter: Any, record: Mapping[str, Any], sampler: Any, effects: Any,
               planner: Any, proposer: Any, transit: Any, seed: int, out: Path, video: bool = False,
-              symbols: Callable[[TaskSpec, Mapping[str, Any]], SymbolicDomain] | None = None, replan: bool = False) -> dict[str, Any]:
+              symbols: Callable[[TaskSpec, Mapping[str, Any]], SymbolicDomain] | None = None, replan: str = "off") -> dict[str, Any]:
     """Plan ``goal`` in ``task``'s layout and judge the plan in the twin; the result is
     written to ``out`` (module docstring) and returned. ``symbols`` (a Domain's) gives the
-    problem its symbolic description from the entities' poses at the start; ``replan`` runs
-    the plan with replanning whenever the hand is empty (:func:`caster_core.replanning.run_replanning`)
-    instead of open loop."""
+    problem its symbolic description from the entities' poses at the start; ``replan``
+    (``hand_empty`` or ``skill``) runs the plan with replanning every time the hand is empty
+    or after every skill (:func:`caster_core.replanning.run_replanning`) instead of open loop
+    (``off``)."""
+    if replan not in REPLAN_MODES:
+        raise BadInputError(f"replan {replan!r} is not one of {', '.join(REPLAN_MODES)}", "off runs the plan open loop")
     out.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
     library = SkillLibrary.on(task.scene, sampler, effects, record["skills"])
-    if replan:
+    if replan != "off":
         from caster_core.replanning import run_replanning
 
         result = {"task": task.name, "goal": goal, "seed": seed}
         result.update(run_replanning(task, goal, twin=twin, segmenter=segmenter, library=library, planner=planner, proposer=proposer,
-                                     transit=transit, seed=seed, out=out, video=video, symbols=symbols))
+                                     transit=transit, seed=seed, out=out, video=video, symbols=symbols,
+                                     every=replan))
         result["wall_s"] = round(time.perf_counter() - started, 2)
         (out / RESULT_FILE).write_text(json.dumps(result, indent=1))
         return result

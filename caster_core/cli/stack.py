@@ -47,7 +47,7 @@ class _Kit:
         self.twin = registry.create(Kind.SIMULATOR, simulator)
         self.segmenter = registry.create(Kind.SEGMENTER, segmenter or self.record["plugins"]["segmenter"])
 
-    def trial(self, seed: int, variant: str, goal: str | None, out: Path, video: bool, replan: bool = False) -> dict[str, Any]:
+    def trial(self, seed: int, variant: str, goal: str | None, out: Path, video: bool, replan: str = "off") -> dict[str, Any]:
         from caster_core.stack import run_trial
 
         goal = goal or _trial_goal(self.domain, seed, variant)
@@ -55,6 +55,14 @@ class _Kit:
         return run_trial(task, goal, twin=self.twin, segmenter=self.segmenter, record=self.record, sampler=self.sampler,
                          effects=self.effects, planner=self.planner, proposer=self.proposer, transit=self.transit,
                          seed=seed, out=out, video=video, symbols=getattr(self.domain, "symbols", None), replan=replan)
+
+
+def _replan_mode(value: str) -> str:
+    from caster_core.stack import REPLAN_MODES
+
+    if value not in REPLAN_MODES:
+        raise BadInputError(f"--replan {value!r} is not one of {', '.join(REPLAN_MODES)}", "off runs the plan open loop")
+    return value
 
 
 def _settings(planner_set: list[str], proposer_set: list[str], transit_set: list[str]) -> dict[str, dict[str, Any]]:
@@ -67,8 +75,9 @@ _TRANSIT = typer.Option("ompl", "--transit", help="TransitPlanner plugin.")
 _PLANNER_SET = typer.Option([], "--planner-set", help="Planner setting key=value (repeatable).")
 _PROPOSER_SET = typer.Option([], "--proposer-set", help="Proposer setting key=value (repeatable).")
 _TRANSIT_SET = typer.Option([], "--transit-set", help="Transit planner setting key=value (repeatable).")
-_REPLAN = typer.Option(False, "--replan", help=(
-    "Run the plan up to the next time the hand is empty, look at the twin again and plan what is left (default: the whole plan open loop)."))
+_REPLAN = typer.Option("off", "--replan", help=(
+    "off: the whole plan open loop; hand_empty: run it up to the next time the hand is empty, look at the twin again and plan what is left; "
+    "skill: the same after every skill, the rest of the plan's skeleton planned again."))
 
 
 @app.command("plan")
@@ -84,9 +93,10 @@ def plan(
     planner_set: list[str] = _PLANNER_SET, proposer_set: list[str] = _PROPOSER_SET, transit_set: list[str] = _TRANSIT_SET,
     simulator: str = typer.Option("mujoco", "--simulator", help="Simulator plugin."),
     segmenter: str = typer.Option(None, "--segmenter", help="Segmenter (default: the one the skills were trained with)."),
-    replan: bool = _REPLAN,
+    replan: str = _REPLAN,
 ) -> None:
     """Plan one layout's goal with learned skills; judge the plan in the twin."""
+    replan = _replan_mode(replan)
     kit = _Kit(ctx, skills, domain, planner, proposer, transit, simulator, segmenter, _settings(planner_set, proposer_set, transit_set))
     variant = variant or kit.domain.variants()[0]
     result = kit.trial(seed, variant, goal, out, video=True, replan=replan)
@@ -109,16 +119,17 @@ def bench(
     planner_set: list[str] = _PLANNER_SET, proposer_set: list[str] = _PROPOSER_SET, transit_set: list[str] = _TRANSIT_SET,
     simulator: str = typer.Option("mujoco", "--simulator", help="Simulator plugin."),
     segmenter: str = typer.Option(None, "--segmenter", help="Segmenter (default: the one the skills were trained with)."),
-    replan: bool = _REPLAN,
+    replan: str = _REPLAN,
 ) -> None:
     """Run trials per variant and seed; count successes (95 % intervals) and partial success."""
     from caster_core.stack import run_bench
 
     settings = _settings(planner_set, proposer_set, transit_set)
+    replan = _replan_mode(replan)
     config = {"skills": str(skills), "domain": domain, "variants": [v.strip() for v in variants.split(",") if v.strip()],
               "seeds": parse_seeds(seeds), "method": method,
               "plugins": {"planner": planner, "proposer": proposer, "transit": transit, "simulator": simulator, "segmenter": segmenter},
-              "settings": settings, **({"replan": True} if replan else {})}
+              "settings": settings, **({"replan": replan} if replan != "off" else {})}
 
     def kit() -> Any:
         built = _Kit(ctx, skills, domain, planner, proposer, transit, simulator, segmenter, settings)

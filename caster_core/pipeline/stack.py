@@ -89,8 +89,9 @@ class BenchSpec(StrictModel):
     seeds: list[int] = Field(default_factory=lambda: list(range(5000, 5010)), min_length=1, description=(
         "Trial layouts' seeds, fixed before development; no demonstration may use them."))
     videos: int = Field(default=1, ge=0, description="Rollout videos for this many trials per variant.")
-    replan: bool = Field(default=False, description=(
-        "Run each plan up to the next time the hand is empty, look at the twin again and plan what is left; false: the whole plan open loop."))
+    replan: Literal["off", "hand_empty", "skill"] = Field(default="off", description=(
+        "off: each plan open loop; hand_empty: run it up to the next time the hand is empty, look at the twin again and plan what is left; "
+        "skill: the same after every skill."))
 
     _seeds = field_validator("seeds", mode="before")(_seed_list)
 
@@ -212,7 +213,7 @@ def run_stack_pipeline(resolved: ResolvedStackPipeline, registry: Registry, out:
     stage = {k: p.create(c) for k, (p, c) in resolved.stages.items()}
     config = {"skills": str(skills_dir), "domain": spec.domain, "variants": spec.bench.variants, "seeds": spec.bench.seeds,
               "method": spec.bench.method, "plugins": {k: p.name for k, (p, _) in resolved.stages.items()},
-              "settings": {k: c.model_dump(mode="json") for k, (_, c) in resolved.stages.items()}, **({"replan": True} if spec.bench.replan else {})}
+              "settings": {k: c.model_dump(mode="json") for k, (_, c) in resolved.stages.items()}, **({"replan": spec.bench.replan} if spec.bench.replan != "off" else {})}
 
     def make_trial() -> Callable[[int, str, Path, bool], dict[str, Any]]:
         record, sampler, effects = load_skills(registry, skills_dir)

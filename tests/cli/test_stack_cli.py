@@ -70,7 +70,7 @@ def test_replan_runs_the_same_first_plan_round_by_round(skills: Path, tmp_path: 
     # layout 2, the demonstration's own: the fake sampler replays what it was shown
     args = ["stack", "plan", str(skills), "--seed", "2", "--goal", "hang(mug_short, ?)", *SMALL]
     assert main([*args, "--out", str(tmp_path / "open")]) == 0
-    assert main([*args, "--out", str(tmp_path / "replan"), "--replan"]) == 0
+    assert main([*args, "--out", str(tmp_path / "replan"), "--replan", "hand_empty"]) == 0
     capsys.readouterr()
     open_loop = json.loads((tmp_path / "open" / "plan.json").read_text())
     first = json.loads((tmp_path / "replan" / "rounds" / "round_0" / "plan.json").read_text())
@@ -83,3 +83,16 @@ def test_replan_runs_the_same_first_plan_round_by_round(skills: Path, tmp_path: 
     assert [r["ran"] for r in result["rounds"]] == [[s["call"] for s in open_loop["steps"]]] == [["pick[mug_short]", "place[mug_short,peg_low_1]"]]
     assert result["duration_s"] > 0 and [e["skill"] for e in result["effect_errors"]] == result["rounds"][0]["ran"]
     assert result["success"] == json.loads((tmp_path / "open" / "result.json").read_text())["success"] is True
+
+
+def test_replan_after_every_skill_plans_the_rest_of_the_skeleton(skills: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                                                  monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("CASTER_PLUGINS", FAKES)
+    args = ["stack", "plan", str(skills), "--seed", "2", "--goal", "hang(mug_short, ?)", *SMALL]
+    assert main([*args, "--out", str(tmp_path / "skill"), "--replan", "skill"]) == 0
+    result = json.loads((tmp_path / "skill" / "result.json").read_text())
+    assert [r["ran"] for r in result["rounds"]] == [["pick[mug_short]"], ["place[mug_short,peg_low_1]"]]
+    second = json.loads((tmp_path / "skill" / "rounds" / "round_1" / "plan.json").read_text())
+    assert [s["skeleton"] for s in second["skeletons"]] == ["place[mug_short,peg_low_1]"]  # the rest of the first plan, no other
+    assert main([*args, "--out", str(tmp_path / "bad"), "--replan", "sometimes"]) == 2
+    assert "not one of off, hand_empty, skill" in capsys.readouterr().err
