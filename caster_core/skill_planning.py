@@ -74,7 +74,9 @@ class SkillScene:
     entities that never move; ``attached`` a hinged entity's parent (a handle's door);
     ``table_z`` the table top's height (m) in ``W``; ``points`` for
     a tuple of entities their points ``float32 (N, 3)`` in ``W`` in the first pictures,
-    segmented with just those entities' descriptions, and the entity index of each point."""
+    segmented with just those entities' descriptions, and the entity index of each point;
+    the arm at ``q_start`` ``(J,)`` with gripper command ``grip_start`` (home and open, unless
+    pictured mid-task: :meth:`in_twin`)."""
 
     robot: str
     X_WB: F
