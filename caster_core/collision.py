@@ -221,7 +221,7 @@ class _Grid:
 class CollisionWorld:
     """What the arm of ``robot`` (based at ``X_WB``, 4x4) must keep ``margin_m`` away from:
     the points ``points_W`` ``(P, 3)`` (m, in W; ``(0, 3)`` for none) and the table top, the
-    plane ``z = table_z`` in W (the arm stays above it). A negative ``margin_m`` lets each
+    plane ``z = table_z`` in W (the arm stays above it; None: no table). A negative ``margin_m`` lets each
     sphere sink that far into the points and below the plane (for points whose place is only
     predicted, off by about that much; the spheres are 1-2 cm larger than the links); it must
     stay above minus the smallest sphere's radius."""
@@ -229,7 +229,7 @@ class CollisionWorld:
     robot: str
     X_WB: F
     points_W: F
-    table_z: float
+    table_z: float | None
     margin_m: float = 0.01
     _grid: _Grid | None = field(init=False, repr=False, default=None)
 
@@ -242,13 +242,13 @@ class CollisionWorld:
             points = np.zeros((0, 3))
         if points.ndim != 2 or points.shape[1] != 3 or not np.all(np.isfinite(points)):
             raise BadInputError(f"points_W must be finite (P, 3) m, got shape {points.shape}", "obstacle points in W; (0, 3) for none")
-        if not (np.isfinite(self.table_z) and np.isfinite(self.margin_m)):
+        if not ((self.table_z is None or np.isfinite(self.table_z)) and np.isfinite(self.margin_m)):
             raise BadInputError(f"table_z {self.table_z} and margin_m {self.margin_m} must be finite", "metres")
         for array in (X_WB, points):
             array.setflags(write=False)
         object.__setattr__(self, "X_WB", X_WB)
         object.__setattr__(self, "points_W", points)
-        object.__setattr__(self, "table_z", float(self.table_z))
+        object.__setattr__(self, "table_z", None if self.table_z is None else float(self.table_z))
         object.__setattr__(self, "margin_m", float(self.margin_m))
         smallest = float(np.min(robot_spheres(self.robot).radii))  # an unknown robot is an error here, not at the first check
         if not self.margin_m > -smallest:
@@ -314,7 +314,7 @@ class CollisionWorld:
         spheres = self.spheres
         centres = spheres.centres_W(q, self.X_WB)  # (N, K, 3)
         reach = spheres.radii + self.margin_m
-        hit = np.any(centres[..., 2] - reach < self.table_z, axis=1)
+        hit = np.zeros(len(q), bool) if self.table_z is None else np.any(centres[..., 2] - reach < self.table_z, axis=1)
         if self._grid is None:
             return hit
         grid = self._grid

@@ -331,16 +331,17 @@ def _near(points: F, others: F, distance_m: float) -> NDArray[np.bool_]:
     return close
 
 
-def collision_world(scene: SkillScene, state: PlanState, margin_m: float, without: tuple[str, ...] = ()) -> CollisionWorld:
+def collision_world(scene: SkillScene, state: PlanState, margin_m: float, without: tuple[str, ...] = (), *,
+                    table: bool = True) -> CollisionWorld:
     """The arm's world in ``state``: every entity's predicted points but ``without``'s, and
-    the table. Points the arm overlaps where it stands (within ``margin_m`` +
+    the table (unless ``table`` is off). Points the arm overlaps where it stands (within ``margin_m`` +
     :data:`ROBOT_FILTER_M` of its spheres at ``state.q``) are left out: it is there already,
     its hand at what it holds or just let go of."""
     points, _ = state.points_W(scene, tuple(e for e in scene.entities if e not in without), whole=True)
     spheres = robot_spheres(scene.robot)
     here = _RobotFilter(spheres.centres_W(np.asarray(state.q, float)[None], scene.X_WB)[0], spheres.radii + margin_m + ROBOT_FILTER_M)
     return CollisionWorld(robot=scene.robot, X_WB=scene.X_WB, points_W=points[~here.covers(points)].astype(np.float64),
-                          table_z=scene.table_z, margin_m=margin_m)
+                          table_z=scene.table_z if table else None, margin_m=margin_m)
 
 
 def transit_request(scene: SkillScene, state: PlanState, q_to: F, margin_m: float) -> TransitRequest:
@@ -389,17 +390,20 @@ class SweepCheck:
 
 
 def sweep_check(scene: SkillScene, state: PlanState, call: SkillCall, margin_m: float, predicted_allowance_m: float = 0.0) -> SweepCheck:
-    """The entities ``call``'s arm may not touch in ``state`` (all but :func:`sweep_exempt`'s)
-    and the table, kept ``margin_m`` from; those among them that only a predicted effect put
+    """The entities ``call``'s arm may not touch in ``state`` (all but :func:`sweep_exempt`'s),
+    kept ``margin_m`` from; those among them that only a predicted effect put
     where they are (``state.motions_W``) ``predicted_allowance_m`` less: their points are the
     effect model's guess, off by a centimetre or more, so a sample that grazes them may well
-    clear them (the spheres are already 1-2 cm larger than the links)."""
+    clear them (the spheres are already 1-2 cm larger than the links). The table is exempt
+    as the fixed parts are (:func:`sweep_exempt`): every demonstration moved as close to it
+    as the skill's samples do, and the spheres round a fingertip at a block's foot to below
+    the top."""
     exempt = sweep_exempt(scene, call)
     predicted = tuple(e for e in scene.entities if e in state.motions_W and e not in exempt) if predicted_allowance_m > 0 else ()
-    worlds = [collision_world(scene, state, margin_m, without=exempt + predicted)]
+    worlds = [collision_world(scene, state, margin_m, without=exempt + predicted, table=False)]
     if predicted:
         rest = tuple(e for e in scene.entities if e not in predicted)
-        worlds.append(collision_world(scene, state, margin_m - predicted_allowance_m, without=rest))
+        worlds.append(collision_world(scene, state, margin_m - predicted_allowance_m, without=rest, table=False))
     return SweepCheck(tuple(worlds))
 
 

@@ -97,6 +97,12 @@ def test_margin_counts(spheres, home) -> None:  # noqa: ANN001
     assert CollisionWorld("panda", np.eye(4), near, 0.0, margin_m=0.0).in_collision(home[None]).tolist() == [False]
 
 
+def test_without_a_table_nothing_below_counts(home) -> None:  # noqa: ANN001
+    low = CollisionWorld("panda", np.eye(4), np.zeros((0, 3)), 2.0)  # a table top above the arm
+    assert low.in_collision(home[None]).tolist() == [True]
+    assert CollisionWorld("panda", np.eye(4), np.zeros((0, 3)), None).in_collision(home[None]).tolist() == [False]
+
+
 def test_a_negative_margin_lets_spheres_sink_that_far(spheres, home) -> None:  # noqa: ANN001
     centres = spheres.centres_W(home[None], np.eye(4))[0]
     points = np.random.default_rng(1).uniform([-0.3, -0.4, 0.2], [0.5, 0.4, 0.9], size=(20000, 3))

@@ -95,6 +95,7 @@ def test_the_sweep_asks_less_clearance_of_what_only_a_prediction_put_there():
     plain = sweep_check(scene, moved, call, 0.01)
     allowing = sweep_check(scene, moved, call, 0.01, predicted_allowance_m=0.02)
     assert len(plain.worlds) == 1 and [w.margin_m for w in allowing.worlds] == [0.01, pytest.approx(-0.01)]
+    assert all(w.table_z is None for w in allowing.worlds)  # the table is exempt, as the fixed parts are
     # the crate's points are in the second world only; the block (the call's own) in neither
     crate, _ = moved.points_W(scene, ("crate",), whole=True)
     assert len(allowing.worlds[1].points_W) <= len(crate) and len(allowing.worlds[0].points_W) < len(plain.worlds[0].points_W)
