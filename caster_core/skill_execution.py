@@ -35,6 +35,7 @@ from numpy.typing import NDArray
 
 from caster_core.errors import BadInputError
 from caster_core.geometry import (
+    IDENTITY_POSE,
     matrix_to_pose,
     matrix_to_quat,
     pose_to_matrix,
@@ -46,7 +47,7 @@ from caster_core.geometry import (
 from caster_core.kinematics import RobotKinematics
 from caster_core.planning import SkillCall, parse_goal
 from caster_core.predicates import evaluate_rollout
-from caster_core.skills import SkillExample, poses_from_actions
+from caster_core.skills import SkillExample, pose_from_9d, poses_from_actions
 from caster_core.specs import TaskSpec
 
 F = NDArray[np.float64]
@@ -164,6 +165,10 @@ def retimed(q_path: F, along: F, q_from: F, spacing_s: float, velocity_limits: F
     return np.cumsum(np.maximum(nominal, (steps / velocity_limits).max(axis=1)))
 
 
+STILL_EFFECT = (0.005, 0.05)
+"""Largest effect (m of translation, rad of rotation in the anchor frame) that counts as not
+moving an entity (:func:`skill_table`)."""
+
 START_AGREEMENT = (0.01, 0.05)
 """How close (m, rad) every example's start TCP must lie to their mean for a skill to have a
 demonstrated start (``start_W`` of :func:`skill_table`)."""
@@ -173,20 +178,27 @@ def skill_table(examples: Sequence[SkillExample]) -> dict[str, dict[str, Any]]:
     """Per skill key what execution needs of its examples: their count, the entities, the
     mean demonstrated duration (s) and ``start_W``, the TCP pose ``(7,)`` in ``W`` every
     example started from (within :data:`START_AGREEMENT` of their mean; ``None`` where the
-    starts differ, as a place starts wherever its pick ended); the ``skills`` entry of
-    ``skills.json``."""
+    starts differ, as a place starts wherever its pick ended), and ``moved``, per entity the
+    share of examples whose effect moved it by more than :data:`STILL_EFFECT` (a pick that ends
+    as the fingers close moves its mug in none or few); the ``skills`` entry of ``skills.json``."""
     table: dict[str, dict[str, Any]] = {}
     durations: dict[str, list[float]] = {}
     starts: dict[str, list[F]] = {}
+    moved: dict[str, list[np.ndarray]] = {}
     for example in examples:
         entry = table.setdefault(example.skill, {"examples": 0, "entities": list(example.entities)})
         entry["examples"] += 1
         durations.setdefault(example.skill, []).append(example.duration_s)
         X_AT, _ = poses_from_actions(example.start[None])
         starts.setdefault(example.skill, []).append(pose_to_matrix(example.X_WA) @ pose_to_matrix(X_AT[0]))
+        motions = [pose_to_matrix(pose_from_9d(row)) for row in example.effects]
+        here = np.array([np.linalg.norm(M[:3, 3]) > STILL_EFFECT[0] or quat_angle(matrix_to_quat(M[:3, :3]), IDENTITY_POSE[3:]) > STILL_EFFECT[1]
+                         for M in motions])
+        moved.setdefault(example.skill, []).append(here)
     for key, entry in table.items():
         entry["mean_duration_s"] = float(np.mean(durations[key]))
         entry["start_W"] = _common_pose(starts[key])
+        entry["moved"] = [round(float(m), 3) for m in np.mean(moved[key], axis=0)]
     return table
 
 

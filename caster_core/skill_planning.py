@@ -153,7 +153,7 @@ def look_alikes(scene: SceneSpec) -> dict[str, tuple[str, ...]]:
 class SkillLibrary:
     """Learned skills on a scene: ``sampler`` and ``effects`` (a SkillSampler and an
     EffectModel), ``skills`` the skill table (learned key -> ``examples``, ``entities``,
-    ``mean_duration_s``, ``start_W``), ``grounding`` scene call -> the learned key it runs."""
+    ``mean_duration_s``, ``start_W``, ``moved``: :func:`caster_core.skill_execution.skill_table`), ``grounding`` scene call -> the learned key it runs."""
 
     sampler: Any
     effects: Any

@@ -95,3 +95,20 @@ def test_retimed_keeps_the_spacing_unless_a_joint_would_be_too_fast():
     np.testing.assert_allclose(retimed(slow, along, q_from, 0.2, limits), [0.1, 0.2, 0.4])
     fast = np.array([[0.01, 0.0], [0.02, 0.0], [0.02, 1.0]])  # joint 2 moves 1 rad: 0.5 s at 2 rad/s
     np.testing.assert_allclose(retimed(fast, along, q_from, 0.2, limits), [0.1, 0.2, 0.7])
+
+
+def test_the_skill_table_counts_how_often_each_entity_moved():
+    from caster_core.skill_execution import skill_table
+    from caster_core.skills import SkillExample, actions_from_poses, pose_to_9d
+
+    still = pose_to_9d(np.array([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]))
+    nudged = pose_to_9d(np.array([0.03, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]))
+    start = actions_from_poses(np.array([[0.3, 0.0, 0.4, 0.0, 1.0, 0.0, 0.0]]), np.zeros(1))[0]
+
+    def example(effect: np.ndarray) -> SkillExample:
+        return SkillExample(skill="place[mug,peg]", entities=("mug", "peg"), points=np.zeros((1, 3), np.float32),
+                            point_entity=np.zeros(1, np.int64), X_WA=np.array([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]), start=start,
+                            actions=np.repeat(start[None], 4, axis=0), effects=np.stack([effect, still]), duration_s=2.0)
+
+    table = skill_table([example(nudged), example(still), example(still), example(still)])
+    assert table["place[mug,peg]"]["moved"] == [0.25, 0.0]  # the mug in one example of four, the peg never

@@ -192,6 +192,9 @@ class StackDfsConfig(PluginConfig):
     use_effects: bool = Field(default=True, description=(
         "Predict each skill's effect with the effect model; off (the ablation without effect model): entities stay where "
         "the first pictures show them."))
+    keep_unmoved: bool = Field(default=True, description=(
+        "An entity that most demonstrations of a skill left where it was (the skill table's 'moved' share under 0.5) is predicted "
+        "to stay, whatever the effect model says; off: the model's prediction for every entity."))
     sample_order: Literal["drawn", "consensus"] = Field(default="drawn", description=(
         "Which passing sample is tried first: in the order drawn, or the most typical (end pose and predicted effect closest "
         "to the other samples')."))

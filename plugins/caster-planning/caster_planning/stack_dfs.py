@@ -13,7 +13,11 @@ For each skeleton the proposer gives (one at a time, the failed prefixes so far 
       the TransitPlanner, clear of every entity's predicted points and the table. No path:
       the node fails;
    b. ``samples_per_skill`` (M) trajectories from the sampler and M effects from the effect
-      model, asked about the entities' predicted points in the anchor's predicted frame;
+      model, asked about the entities' predicted points in the anchor's predicted frame; an
+      entity that most demonstrations of the skill left where it was stays there
+      (``keep_unmoved``: the skill table's ``moved`` share under one half; a pick that ends as
+      the fingers close moves its mug in one demonstration of ten, and the model's few
+      centimetres of noise would misplace what the next skill is asked about);
    c. per sample, the **transition check**: its straight Cartesian path from the arm's
       state has IK within the limits (:func:`caster_core.skill_planning.follow`), and the arm
       along it stays clear of every entity the skill does not act on (``sweep_margin_m``;
@@ -228,6 +232,10 @@ class _Search:
         effects = library.effects.predict(query, c.samples_per_skill, seed) if c.use_effects else np.repeat(
             pose_to_9d(np.array([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]))[None, None], c.samples_per_skill, axis=0
         ).repeat(len(call.entities), axis=1)
+        if c.use_effects and c.keep_unmoved and "moved" in entry:
+            still = [k for k, share in enumerate(entry["moved"]) if share < 0.5]
+            effects = np.array(effects)
+            effects[:, still] = pose_to_9d(np.array([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]))
         duration = float(entry["mean_duration_s"])
         children: list[_Child] = []
         reasons: list[str] = []

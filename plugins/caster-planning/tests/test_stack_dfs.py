@@ -68,3 +68,19 @@ def test_plan_json_and_tree_picture(tmp_path):
     assert '"found": true' in text and "place[block,pad_b]" in text
     picture = search_tree_picture(plan.tree, plan.solution, title="block world")
     assert picture.dtype.name == "uint8" and picture.ndim == 3 and picture.shape[1] >= 640
+
+
+def test_an_entity_the_demonstrations_left_still_is_predicted_to_stay():
+    from dataclasses import replace
+
+    scene, library = fake_block_world()
+    table = {key: {**entry, "moved": [0.0] * len(entry["entities"])} for key, entry in library.skills.items()}
+    still = replace(library, skills=table)
+    problem = block_problem("put(block, pad_b)")
+    moved = StackDfsPlanner(StackDfsConfig(samples_per_skill=2)).plan(problem, scene, library, EnumerateProposer(), FakeTransitPlanner(), 0)
+    kept = StackDfsPlanner(StackDfsConfig(samples_per_skill=2)).plan(problem, scene, still, EnumerateProposer(), FakeTransitPlanner(), 0)
+    assert moved.found and "block" in moved.steps[-1].predicted  # the fake effect model lands the block on the pad
+    assert kept.found and kept.steps[-1].predicted == {}  # nothing moves: every entity's share is 0
+    off = StackDfsPlanner(StackDfsConfig(samples_per_skill=2, keep_unmoved=False)).plan(problem, scene, still, EnumerateProposer(),
+                                                                                        FakeTransitPlanner(), 0)
+    assert "block" in off.steps[-1].predicted
