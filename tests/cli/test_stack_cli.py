@@ -81,7 +81,8 @@ def test_replan_runs_the_same_first_plan_round_by_round(skills: Path, tmp_path: 
     assert open_loop["found"]
     # one round: the pick and the place that lets go; then no atom is left
     assert [r["ran"] for r in result["rounds"]] == [[s["call"] for s in open_loop["steps"]]] == [["pick[mug_short]", "place[mug_short,peg_low_1]"]]
-    assert result["duration_s"] > 0 and [e["skill"] for e in result["effect_errors"]] == result["rounds"][0]["ran"]
+    # an error per predicted motion: the place's (the demonstrated pick left its mug still, so none is predicted for it)
+    assert result["duration_s"] > 0 and [e["skill"] for e in result["effect_errors"]] == ["place[mug_short,peg_low_1]"]
     assert result["success"] == json.loads((tmp_path / "open" / "result.json").read_text())["success"] is True
 
 
