@@ -21,13 +21,18 @@ import re
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from types import MappingProxyType
+from typing import Literal
 
 from caster_core.errors import BadInputError
 
-__all__ = ["GoalAtom", "PlanningProblem", "Skeleton", "SkillCall", "SymbolicDomain", "achieves", "format_skeleton", "goal_chains", "parse_goal", "starts_with"]
+__all__ = ["GoalAtom", "PlanningProblem", "ReplanMode", "Skeleton", "SkillCall", "SymbolicDomain", "achieves", "format_skeleton", "goal_chains", "parse_goal", "starts_with"]
 
 ANY = "?"
 """A goal atom's target left to the planner."""
+
+ReplanMode = Literal["off", "hand_empty", "skill"]
+"""How a plan runs (:mod:`caster_core.replanning`): open loop, or replanned every time the hand is
+empty or after every skill."""
 
 _NAME = r"[A-Za-z_][A-Za-z0-9_]*"
 _ATOM = re.compile(rf"\s*({_NAME})\(\s*({_NAME})\s*,\s*({_NAME}|\?)\s*\)\s*")

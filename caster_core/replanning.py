@@ -32,26 +32,25 @@ own.
 
 from __future__ import annotations
 
-import json
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 
 from caster_core.errors import BadInputError
 from caster_core.geometry import pose_to_matrix
 from caster_core.kinematics import RobotKinematics
-from caster_core.planning import PlanningProblem, Skeleton, SymbolicDomain, achieves
-from caster_core.plots import save_png, search_tree_picture
+from caster_core.planning import PlanningProblem, ReplanMode, Skeleton, SymbolicDomain, achieves, starts_with
 from caster_core.predicates import evaluate_rollout
 from caster_core.rollouts import join_pieces
 from caster_core.scene import initial_poses
 from caster_core.skill_execution import effect_errors, goal_parts, on_clock
 from caster_core.skill_planning import REJECTED, Plan, PlannedSkill, SkillLibrary, SkillScene
 from caster_core.specs import TaskSpec
+from caster_core.stack import write_plan
 from caster_core.types import RolloutBatch
 
 __all__ = ["RestOfPlan", "run_replanning", "until_hand_empty"]
@@ -76,7 +75,7 @@ class RestOfPlan:
     calls: Skeleton
 
     def propose(self, problem: PlanningProblem, failed_prefixes: Sequence[Skeleton] = (), limit: int = 8) -> tuple[Skeleton, ...]:
-        if any(tuple(self.calls[:len(prefix)]) == tuple(prefix) for prefix in failed_prefixes):
+        if any(starts_with(self.calls, prefix) for prefix in failed_prefixes):
             return ()
         return (tuple(self.calls),)
 
@@ -84,7 +83,7 @@ class RestOfPlan:
 def run_replanning(task: TaskSpec, goal: str, *, twin: Any, segmenter: Any, library: SkillLibrary, planner: Any, proposer: Any,
                    transit: Any, seed: int, out: Path, video: bool = False,
                    symbols: Callable[[TaskSpec, Mapping[str, Any]], SymbolicDomain] | None = None,
-                   every: Literal["hand_empty", "skill"] = "hand_empty", max_rounds: int | None = None) -> dict[str, Any]:
+                   every: ReplanMode = "hand_empty", max_rounds: int | None = None) -> dict[str, Any]:
     """Plan ``goal`` in ``task``'s twin and run it with replanning (module docstring), a round
     ``every`` time the hand is empty or after every skill. Writes
     each round's plan and tree picture to ``out/rounds/round_R/`` (the first round's also as
@@ -105,6 +104,7 @@ def run_replanning(task: TaskSpec, goal: str, *, twin: Any, segmenter: Any, libr
     q_command, grip_command = np.asarray(kinematics.home, float), 0.0
     q_now, poses = q_command.copy(), initial_poses(scene_spec)
     pieces: list[RolloutBatch] = []
+    frame = 0  # the frames advanced so far
     joints: list[np.ndarray] = []
     grips: list[np.ndarray] = []
     ran: list[tuple[PlannedSkill, int]] = []  # each step run and its last frame
@@ -116,7 +116,7 @@ def run_replanning(task: TaskSpec, goal: str, *, twin: Any, segmenter: Any, libr
         remaining = [atom for atom in atoms if not any(achieves(step.call, atom) for step, _ in ran)]
         if not remaining:
             break
-        if len(joints) and sum(len(j) for j in joints) >= T:
+        if frame >= T:
             stop = "the clock ran out"
             break
         started = time.perf_counter()
@@ -127,20 +127,20 @@ def run_replanning(task: TaskSpec, goal: str, *, twin: Any, segmenter: Any, libr
         plan_s = time.perf_counter() - started
         if first is None:
             first = plan
-        _write_round(out, r, goal_r, problem, plan, task.name)
+        write_plan(out / "rounds" / f"round_{r}", goal_r, problem, plan, f"{task.name}, round {r}: {goal_r}")
+        if r == 0:
+            write_plan(out, goal_r, problem, plan, f"{task.name}: {goal_r}")
         # what is left of the last plan runs as planned where it cannot be planned again from here
         steps = plan.steps or rest or plan.partial
         unit = tuple(steps[:1]) if every == "skill" else until_hand_empty(steps)
         rounds.append({"round": r, "goal": goal_r, "found": plan.found, "reason": plan.reason, "plan_s": round(plan_s, 2),
                        "skeletons_tried": len(plan.skeletons), "nodes": len(plan.tree),
-                       "rejected": {s: sum(1 for n in plan.tree if n.status == s) for s in REJECTED},
-                       "ran": [step.call.key for step in unit], "as_planned_before": bool(rest) and not plan.found})
+                       "rejected": plan.rejections(), "ran": [step.call.key for step in unit], "as_planned_before": bool(rest) and not plan.found})
         rest = tuple(steps[len(unit):]) if every == "skill" else ()
         if not unit:
             stop = f"round {r} found nothing to run ({plan.reason})"
             break
-        done = sum(len(j) for j in joints)
-        q, g, ends = on_clock(_step_pieces(unit), fps, T - done + 1, q_command, grip_command)
+        q, g, ends = on_clock(_step_pieces(unit), fps, T - frame + 1, q_command, grip_command)
         q, g = q[1:], g[1:]  # frame 0 is the last command, already sent
         q, g = q[:ends[-1]], g[:ends[-1]]
         if not len(q):
@@ -151,27 +151,28 @@ def run_replanning(task: TaskSpec, goal: str, *, twin: Any, segmenter: Any, libr
             stop = f"the twin diverged in round {r}"
             break
         for k, step in enumerate(unit):
-            ran.append((step, done + min(ends[2 * k + 1], len(q)) - 1))
+            ran.append((step, frame + min(ends[2 * k + 1], len(q)) - 1))
         pieces.append(piece)
         joints.append(q)
         grips.append(g)
+        frame += len(q)
         q_command, grip_command = q[-1], float(g[-1])
         q_now = np.asarray(piece.joint_positions[0, -1], float)[:kinematics.num_joints]
         poses = {**poses, **{name: pose_to_matrix(piece.object_poses[0, -1, i]) for i, name in enumerate(piece.object_names)}}
-    done = active = sum(len(j) for j in joints)
-    if done < T:
-        hold_q, hold_g = np.repeat(q_command[None], T - done, axis=0), np.full(T - done, grip_command)
+    active = frame
+    if frame < T:
+        hold_q, hold_g = np.repeat(q_command[None], T - frame, axis=0), np.full(T - frame, grip_command)
         piece = twin.advance(hold_q, hold_g, fps)
         if not bool(piece.unstable[0]):
             pieces.append(piece)
             joints.append(hold_q)
             grips.append(hold_g)
     result = _summary(first, rounds)
-    if not pieces or bool(join_pieces(pieces).unstable[0]):
+    rollout = join_pieces(pieces) if pieces else None
+    if rollout is None or bool(rollout.unstable[0]):
         result.update({"success": False, "reason": stop or "nothing ran", "partial": 0.0, "parts": [], "duration_s": 0.0,
                        "effect_errors": []})
         return result
-    rollout = join_pieces(pieces)
     report = evaluate_rollout(task.success, task, rollout)
     verdicts = [(part.label(), bool(evaluate_rollout(part, task, rollout).passed[0])) for part in parts]
     reason = report.explain(0)
@@ -198,18 +199,6 @@ def _step_pieces(steps: Sequence[PlannedSkill]) -> list[tuple[np.ndarray, np.nda
             pieces.append((np.zeros(0), np.zeros((0, step.q.shape[1])), np.zeros(0)))
         pieces.append((step.times_s, step.q, step.grip))
     return pieces
-
-
-def _write_round(out: Path, r: int, goal: str, problem: PlanningProblem, plan: Plan, name: str) -> None:
-    folder = out / "rounds" / f"round_{r}"
-    folder.mkdir(parents=True, exist_ok=True)
-    text = json.dumps({"goal": goal, "facts": list(problem.symbols.facts) if problem.symbols else None, **plan.to_json()}, indent=1)
-    picture = search_tree_picture(plan.tree, plan.solution or plan.partial_solution, title=f"{name}, round {r}: {goal}")
-    (folder / "plan.json").write_text(text)
-    save_png(folder / "tree.png", picture)
-    if r == 0:
-        (out / "plan.json").write_text(text)
-        save_png(out / "tree.png", picture)
 
 
 def _summary(first: Plan | None, rounds: Sequence[Mapping[str, Any]]) -> dict[str, Any]:

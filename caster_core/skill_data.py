@@ -134,9 +134,20 @@ def icp(source: F, target: F, init: F, iterations: int, trim: float = 0.8) -> tu
         T = step @ T
         if np.linalg.norm(step[:3, 3]) < 1e-5 and float(quat_angle(matrix_to_quat(R), IDENTITY_POSE[3:])) < 1e-4:
             break
-    moved = source @ T[:3, :3].T + T[:3, 3]
-    _, dist = _nearest(moved, target)
-    return T, float(np.sort(dist)[: max(3, int(trim * len(dist)))].mean())
+    return T, _trimmed_distance(source, target, T, trim)
+
+
+def _trimmed_distance(source: F, target: F, T: F, trim: float = 0.8) -> float:
+    """The mean distance (m) of the best ``trim`` share of ``source`` ``(N, 3)`` moved by ``T``
+    ``(4, 4)`` to its nearest ``target`` ``(M, 3)`` points."""
+    _, dist = _nearest(source @ T[:3, :3].T + T[:3, 3], target)
+    return float(np.sort(dist)[: max(3, int(trim * len(dist)))].mean())
+
+
+def _clearly_better(kept: float, best: float, min_gain_m: float) -> bool:
+    """Whether a fit's distance ``best`` beats the guess's ``kept`` (m) by ``min_gain_m`` and 30 %:
+    a symmetric object (a mug turned about its axis) fits nearly as well turned."""
+    return kept - best >= max(min_gain_m, 0.3 * kept)
 
 
 def _turned(init: F, axis_W: F, angle: float, about: F) -> F:
@@ -307,17 +318,11 @@ def fit_hinge(start_points: F, end_points: F, axis_W: F, about_W: F, guess_rad: 
         return guess, float("nan")
     source, target = np.asarray(start_points, float), np.asarray(end_points, float)
 
-    def residual(T: F) -> float:
-        _, dist = _nearest(source @ T[:3, :3].T + T[:3, 3], target)
-        return float(np.sort(dist)[: max(3, int(0.8 * len(dist)))].mean())
-
     turns = [_turned(np.eye(4), axis_W, guess_rad + np.radians(d), about_W) for d in range(-20, 21)]
-    scores = [residual(T) for T in turns]
+    scores = [_trimmed_distance(source, target, T) for T in turns]
     best = int(np.argmin(scores))
-    kept = residual(guess)
-    if kept - scores[best] < max(min_gain_m, 0.3 * kept):
-        return guess, kept
-    return turns[best], scores[best]
+    kept = _trimmed_distance(source, target, guess)
+    return (turns[best], scores[best]) if _clearly_better(kept, scores[best], min_gain_m) else (guess, kept)
 
 
 def _fit_motion(start_points: F, views: Sequence[Observation], end_views: Sequence[Observation],
@@ -338,10 +343,5 @@ def _fit_motion(start_points: F, views: Sequence[Observation], end_views: Sequen
         turn = np.degrees(float(quat_angle(matrix_to_quat(T[:3, :3]), matrix_to_quat(guess[:3, :3]))))
         if residual < best_residual and (max_turn_deg is None or turn <= max_turn_deg):
             best, best_residual = T, residual
-    # A symmetric object (a mug turned about its axis) fits nearly as well turned; keep the
-    # guess unless a fit explains the end clearly better.
-    _, dist = _nearest(source @ guess[:3, :3].T + guess[:3, 3], target)
-    kept = float(np.sort(dist)[: max(3, int(0.8 * len(dist)))].mean())
-    if kept - best_residual < max(settings.icp_min_gain_m, 0.3 * kept):
-        return guess, kept
-    return best, best_residual
+    kept = _trimmed_distance(source, target, guess)
+    return (best, best_residual) if _clearly_better(kept, best_residual, settings.icp_min_gain_m) else (guess, kept)

@@ -490,6 +490,10 @@ class Plan:
     def found(self) -> bool:
         return bool(self.steps)
 
+    def rejections(self) -> dict[str, int]:
+        """How many search nodes each cause of :data:`REJECTED` rejected."""
+        return {status: sum(1 for n in self.tree if n.status == status) for status in REJECTED}
+
     def to_json(self) -> dict[str, Any]:
         return {"found": self.found, "reason": self.reason, "wall_s": self.wall_s,
                 "skeleton": format_skeleton([s.call for s in self.steps]) if self.steps else None,

@@ -22,26 +22,25 @@ import math
 import time
 from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, get_args
 
 from caster_core.errors import BadInputError
-from caster_core.planning import PlanningProblem, SymbolicDomain
+from caster_core.planning import PlanningProblem, ReplanMode, SymbolicDomain
 from caster_core.plots import save_png, search_tree_picture
 from caster_core.skill_execution import execute_plan
 from caster_core.skill_planning import REJECTED, SkillLibrary, SkillScene
 from caster_core.specs import TaskSpec
 
-__all__ = ["BENCH_FILE", "REPLAN_MODES", "RESULT_FILE", "bench_summary", "bench_table", "run_bench", "run_trial", "wilson_interval"]
+__all__ = ["BENCH_FILE", "REPLAN_MODES", "RESULT_FILE", "write_plan", "bench_summary", "bench_table", "run_bench", "run_trial", "wilson_interval"]
 
 RESULT_FILE = "result.json"
-REPLAN_MODES = ("off", "hand_empty", "skill")
-"""How a plan runs: open loop, or replanned every time the hand is empty or after every skill."""
+REPLAN_MODES: tuple[str, ...] = get_args(ReplanMode)
 BENCH_FILE = "bench.json"
 
 
 def run_trial(task: TaskSpec, goal: str, *, twin: Any, segmenter: Any, record: Mapping[str, Any], sampler: Any, effects: Any,
               planner: Any, proposer: Any, transit: Any, seed: int, out: Path, video: bool = False,
-              symbols: Callable[[TaskSpec, Mapping[str, Any]], SymbolicDomain] | None = None, replan: str = "off") -> dict[str, Any]:
+              symbols: Callable[[TaskSpec, Mapping[str, Any]], SymbolicDomain] | None = None, replan: ReplanMode = "off") -> dict[str, Any]:
     """Plan ``goal`` in ``task``'s layout and judge the plan in the twin; the result is
     written to ``out`` (module docstring) and returned. ``symbols`` (a Domain's) gives the
     problem its symbolic description from the entities' poses at the start; ``replan``
@@ -67,12 +66,10 @@ def run_trial(task: TaskSpec, goal: str, *, twin: Any, segmenter: Any, record: M
     problem = PlanningProblem(goal, library.calls, task.object_descriptions(), symbols(task, scene.poses_W) if symbols else None)
     plan = planner.plan(problem, scene, library, proposer, transit, seed)
     plan_s = time.perf_counter() - started
-    (out / "plan.json").write_text(json.dumps({"goal": goal, "facts": list(problem.symbols.facts) if problem.symbols else None,
-                                               **plan.to_json()}, indent=1))
-    save_png(out / "tree.png", search_tree_picture(plan.tree, plan.solution or plan.partial_solution, title=f"{task.name}: {goal}"))
+    write_plan(out, goal, problem, plan, f"{task.name}: {goal}")
     result: dict[str, Any] = {"task": task.name, "goal": goal, "seed": seed, "found": plan.found, "plan_reason": plan.reason,
                               "plan_s": round(plan_s, 2), "skeletons_tried": len(plan.skeletons), "nodes": len(plan.tree),
-                              "rejected": {s: sum(1 for n in plan.tree if n.status == s) for s in REJECTED},
+                              "rejected": plan.rejections(),
                               "backtracked": len(plan.skeletons) > 1 or any(n.status in REJECTED for n in plan.tree)}
     run = plan.steps or plan.partial
     if run:
@@ -86,6 +83,16 @@ def run_trial(task: TaskSpec, goal: str, *, twin: Any, segmenter: Any, record: M
     result["wall_s"] = round(time.perf_counter() - started, 2)
     (out / RESULT_FILE).write_text(json.dumps(result, indent=1))
     return result
+
+
+def write_plan(folder: Path, goal: str, problem: PlanningProblem, plan: Any, title: str) -> None:
+    """``folder/plan.json`` (the goal, the problem's symbolic facts, :meth:`Plan.to_json
+    <caster_core.skill_planning.Plan.to_json>`) and ``folder/tree.png`` (the search tree, the
+    solution or best partial path thick)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "plan.json").write_text(json.dumps({"goal": goal, "facts": list(problem.symbols.facts) if problem.symbols else None,
+                                                  **plan.to_json()}, indent=1))
+    save_png(folder / "tree.png", search_tree_picture(plan.tree, plan.solution or plan.partial_solution, title=title))
 
 
 def wilson_interval(successes: int, trials: int, z: float = 1.96) -> tuple[float, float]:

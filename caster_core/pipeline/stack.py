@@ -28,6 +28,7 @@ import yaml
 from pydantic import Field, field_validator
 
 from caster_core.errors import BadInputError, SpecError, UnknownPluginError
+from caster_core.planning import ReplanMode
 from caster_core.plugin import Kind, PluginSpec
 from caster_core.registry import Registry
 from caster_core.specbase import FORMAT_VERSION, StrictModel
@@ -89,7 +90,7 @@ class BenchSpec(StrictModel):
     seeds: list[int] = Field(default_factory=lambda: list(range(5000, 5010)), min_length=1, description=(
         "Trial layouts' seeds, fixed before development; no demonstration may use them."))
     videos: int = Field(default=1, ge=0, description="Rollout videos for this many trials per variant.")
-    replan: Literal["off", "hand_empty", "skill"] = Field(default="off", description=(
+    replan: ReplanMode = Field(default="off", description=(
         "off: each plan open loop; hand_empty: run it up to the next time the hand is empty, look at the twin again and plan what is left; "
         "skill: the same after every skill."))
 
