@@ -9,7 +9,7 @@ from pathlib import Path
 import typer
 
 from caster_core.cli.main import state
-from caster_core.errors import MissingFileError
+from caster_core.errors import BadInputError, MissingFileError
 from caster_core.pipeline.rundir import json_dumps, write_text
 from caster_core.pipeline.spec import load_pipeline
 from caster_core.pipeline.stack import is_stack_spec, load_stack_pipeline, read_spec, run_stack_pipeline
@@ -46,6 +46,8 @@ def run(
     overrides: list[str] = SET,
     out: Path | None = typer.Option(None, "--out", help="Run directory (default: runs/<pipeline name>)."),
     resume: bool = typer.Option(False, "--resume", help="Continue a run directory: redo only what did not finish."),
+    rerun: Path | None = typer.Option(
+        None, "--rerun", help="Also write a rerun recording (.rrd) of the finished run: twin rollouts, tracks, reference."),
 ) -> None:
     """Run a pipeline, writing every artifact to the run directory."""
     from caster_core.pipeline.progress import NoProgress, RichProgress
@@ -53,6 +55,14 @@ def run(
 
     registry = state(ctx).registry
     data = read_spec(spec, overrides)
+    if rerun is not None:  # before the long run
+        from caster_core.rerun_recording import check_recording_path, require_rerun
+
+        if is_stack_spec(data):
+            raise BadInputError(f"--rerun: {spec} is a stack spec; recordings are made of transfer pipelines",
+                                "drop --rerun for stack specs")
+        check_recording_path(rerun)
+        require_rerun()
     if is_stack_spec(data):
         stack = load_stack_pipeline(data, registry, str(spec), spec.resolve().parent)
         run_dir = out or Path("runs") / stack.spec.name
@@ -64,6 +74,13 @@ def run(
     progress = RichProgress() if sys.stderr.isatty() else NoProgress()
     result = run_pipeline(resolved, registry, out or default_run_dir(resolved), resume=resume, progress=progress)
     typer.echo(f"run directory: {result.run_dir}")
+    if rerun is not None:
+        from caster_core.rerun_recording import write_recording
+
+        sim_plan = resolved.stage("simulator")
+        new_simulator = (lambda: sim_plan.spec.create(sim_plan.config)) if sim_plan is not None else None
+        entities = write_recording(result.run_dir, rerun, new_simulator)
+        typer.echo(f"rerun recording: {rerun} ({len(entities)} entities)")
     typer.echo(json.dumps(result.summary))
 
 
