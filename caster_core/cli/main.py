@@ -48,7 +48,7 @@ def _version_option(value: bool) -> None:
 
 
 def build_app() -> typer.Typer:
-    from caster_core.cli import bench, demos, pipeline, plugins, policy, scene, skills, stack, tasks, videos
+    from caster_core.cli import bench, demos, pipeline, plugins, policy, report, scene, skills, stack, tasks, videos
     from caster_core.hooks import plugin_manager
 
     app = typer.Typer(
@@ -84,6 +84,7 @@ def build_app() -> typer.Typer:
     app.add_typer(stack.app, name="stack")
     app.add_typer(policy.app, name="policy")
     app.command("bench")(bench.bench)
+    app.command("report")(report.report)
     plugin_manager().hook.caster_cli_commands(app=app)
     return app
 
