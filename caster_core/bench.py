@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import csv
 import difflib
+import functools
 import gc
 import io
 import json
@@ -29,7 +30,7 @@ import os
 import shutil
 import time
 from collections import Counter
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -407,6 +408,14 @@ def _shared_plans(plans: dict[tuple[str, str], ResolvedPipeline], task: str,
     return {m: _shared_stages(first, plans[(task, m)], (methods[0], m)) for m in methods[1:]}
 
 
+@functools.cache
+def _worker_registry(log_settings: tuple[str, bool | None] | None) -> Registry:
+    """A worker process's plugins, discovered (and its logging configured) once per process."""
+    if log_settings is not None:
+        logs.configure(*log_settings)
+    return Registry.discover()
+
+
 def _run_task(job: _TaskJob, registry: Registry | None = None, progress: Progress | None = None,
               plans: dict[tuple[str, str], ResolvedPipeline] | None = None) -> list[MethodResult]:
     """Every method of ``job.task`` in order; in a worker process (no ``registry``) the plugins
@@ -414,9 +423,7 @@ def _run_task(job: _TaskJob, registry: Registry | None = None, progress: Progres
     from caster_core.pipeline.runner import run_pipeline
 
     if registry is None:
-        if job.log_settings is not None:
-            logs.configure(*job.log_settings)
-        registry = Registry.discover()
+        registry = _worker_registry(job.log_settings)
     if plans is None:
         plans = {(job.task, m): _load(job.pipelines_dir, m, job.task, registry, job.profile, job.quick) for m in job.methods}
     shared = _shared_plans(plans, job.task, job.methods)
@@ -477,7 +484,9 @@ def run_bench(
     registry: Registry,
     progress: Progress | None = None,
     pipelines_dir: Path = Path("pipelines"),
-    jobs: int = 1,
+    jobs: int | None = None,
+    executor: str = "local",
+    executor_settings: Mapping[str, Any] | None = None,
 ) -> BenchResult:
     """Run every method on every task into ``out/<task>/<method>/`` (module docstring) and write
     ``out/results.json/.csv/.md/.png``. ``tasks`` empty: :func:`default_tasks`. With
@@ -485,13 +494,23 @@ def run_bench(
     continued. A stage that fails counts every run of that method on that task as a run without
     trajectory; bad input and Ctrl-C stop the bench.
 
-    ``jobs`` > 1 (0: one per CPU core) runs that many tasks at once, each in a worker process of the ``local``
-    executor (a task's methods stay in order: they share its videos). Workers find their
-    plugins as ``caster`` does (:meth:`Registry.discover`), log as this process is configured
-    to, and show no progress bars. Every task's result is the same as with ``jobs=1``."""
-    if jobs < 0:
+    The tasks are the work items of the Executor plugin ``executor`` (configured by
+    ``executor_settings``; ``jobs`` sets its ``max_workers``, 0 = its default), a task's
+    methods in order in one item (they share its videos). With ``local`` and ``jobs`` unset or
+    1 the tasks run in this process; otherwise in worker processes, which find their plugins
+    as ``caster`` does (:meth:`Registry.discover`, once per worker process), log as this
+    process is configured to and show no progress bars. An item started again (its worker
+    died) reads back the cells it had finished. Every task's result is the same as in this
+    process."""
+    if jobs is not None and jobs < 0:
         raise BadInputError(f"--jobs {jobs} is not a number of worker processes", "use 1 (in this process), more, or 0 for one per CPU core")
-    jobs = jobs or os.cpu_count() or 1
+    settings = dict(executor_settings or {})
+    if jobs:
+        settings["max_workers"] = jobs
+    elif executor == "local":
+        settings.setdefault("max_workers", 1 if jobs is None else os.cpu_count() or 1)
+    pool = registry.create(Kind.EXECUTOR, executor, settings)
+    in_process = executor == "local" and pool.max_workers <= 1
     methods, tasks, pipelines_dir = _inputs(methods, tasks, pipelines_dir, registry)
     out = Path(out)
     _check_out(out, tasks, methods, resume)
@@ -501,16 +520,17 @@ def run_bench(
         _shared_plans(plans, t, methods)
 
     progress = progress or NoProgress()
-    jobs_list = [_TaskJob(task, methods, out, pipelines_dir, profile, quick, resume, t_index * len(methods), len(tasks) * len(methods),
-                          logs.current_settings())
+    # _check_out left every run directory empty unless resuming, so a worker's item may always
+    # resume: one started again after its worker died then reads back what it finished.
+    jobs_list = [_TaskJob(task, methods, out, pipelines_dir, profile, quick, resume or not in_process, t_index * len(methods),
+                          len(tasks) * len(methods), logs.current_settings())
                  for t_index, task in enumerate(tasks)]
     started = time.perf_counter()
-    if jobs <= 1:
+    if in_process:
         per_task = [_run_task(job, registry, progress, {k: v for k, v in plans.items() if k[0] == job.task}) for job in jobs_list]
     else:
-        executor = registry.create(Kind.EXECUTOR, "local", {"max_workers": jobs})
-        per_task = executor.map(_run_task, jobs_list)
-    piece = {"wall_s": round(time.perf_counter() - started, 3), "jobs": jobs,
+        per_task = pool.map(_run_task, jobs_list)
+    piece = {"wall_s": round(time.perf_counter() - started, 3), "jobs": pool.max_workers, "executor": executor,
              "runs": sum(c.status != "read back" for cells_ in per_task for c in cells_)}
     cells = {(c.task, c.method): c for task_cells in per_task for c in task_cells}
     pieces = (*_earlier_pieces(out), piece) if piece["runs"] else _earlier_pieces(out)
@@ -550,8 +570,8 @@ def _time_table(bench: BenchResult) -> list[str]:
     stages = [k for k in ("video_generator", "validator", "depth_estimator", "tracker", "feature_extractor", "optimizer")
               if any((c.stage_s or {}).get(k) for c in bench.cells.values())]
     total = sum(c.duration_s for c in bench.cells.values())
-    pieces = ", ".join(f"{p['wall_s'] / 60:.1f} min ({p['runs']} runs, {p['jobs']} job{'s' if p['jobs'] > 1 else ''})"
-                       for p in bench.pieces)
+    pieces = ", ".join(f"{p['wall_s'] / 60:.1f} min ({p['runs']} runs, {p['jobs']} job{'s' if p['jobs'] > 1 else ''}"
+                       f"{'' if p.get('executor', 'local') == 'local' else ' on ' + p['executor']})" for p in bench.pieces)
     lines = [f"Wall clock: {bench.wall_s / 60:.1f} min, the sum of the invocations that ran something here"
              + (f": {pieces}." if pieces else " (none recorded)."), "",
              f"Run time: {total / 60:.1f} min in all. Each run's own time, so with several jobs the runs overlap and "
@@ -641,9 +661,11 @@ def run_profiles(
     registry: Registry,
     progress: Progress | None = None,
     pipelines_dir: Path = Path("pipelines"),
-    jobs: int = 1,
+    jobs: int | None = None,
+    executor: str = "local",
+    executor_settings: Mapping[str, Any] | None = None,
 ) -> ProfileStudy:
-    """The Table II analog: :func:`run_bench` (with ``jobs``) once per video-generator profile, into
+    """The Table II analog: :func:`run_bench` (with ``jobs`` and the executor) once per video-generator profile, into
     ``out/profiles/<profile>/``, then ``out/profiles.json/.csv/.md``: per profile the videos the
     validator kept out of those generated, and each method's success over the tasks."""
     profiles = tuple(dict.fromkeys(profiles))
@@ -655,7 +677,8 @@ def run_profiles(
         for m in methods:
             _load(pipelines_dir, m, tasks[0], registry, p, quick)
     benches = {p: run_bench(methods, tasks, Path(out) / "profiles" / p, profile=p, quick=quick, resume=resume,
-                            registry=registry, progress=progress, pipelines_dir=pipelines_dir, jobs=jobs) for p in profiles}
+                            registry=registry, progress=progress, pipelines_dir=pipelines_dir, jobs=jobs,
+                            executor=executor, executor_settings=executor_settings) for p in profiles}
     study = ProfileStudy(Path(out), profiles, benches)
     files = write_profiles(study)
     return ProfileStudy(Path(out), profiles, benches, tuple(files))

@@ -30,8 +30,13 @@ def bench(
     resume: bool = typer.Option(False, "--resume", help="Read back finished runs and continue interrupted ones."),
     out: Path = typer.Option(Path("bench"), "--out", help="Bench folder: <task>/<method>/ run directories and results.*."),
     pipelines: Path | None = typer.Option(None, "--pipelines", help="Folder of the method files (default: ./pipelines)."),
-    jobs: int = typer.Option(1, "--jobs", help="Tasks run at once (0 = one per CPU core), each in its own worker process (its "
-                             "methods in order), with the same results; up to about 2 GB of memory per job."),
+    jobs: int | None = typer.Option(None, "--jobs", help="Tasks run at once (0 = one per CPU core, or the Ray cluster's CPUs), each in "
+                                    "its own worker process (its methods in order), with the same results; up to about 2 GB of memory "
+                                    "per job. Default: 1 with the local executor."),
+    executor: str = typer.Option("local", "--executor", help="Executor plugin that runs the tasks: local (processes of this "
+                                 "machine) or ray (a Ray cluster; docs/scaling.md)."),
+    executor_set: list[str] = typer.Option([], "--executor-set", help="KEY=VALUE for the executor's config (repeatable), "
+                                           "e.g. address=HOST:6379."),
     eval_world: str | None = typer.Option(
         None, "--eval-world",
         help="Also execute every trajectory in this simulator plugin (e.g. pybullet), in the same evaluation worlds; "
@@ -40,6 +45,7 @@ def bench(
 ) -> None:
     """Run every method on every task with the same videos; write the results table (Table I)."""
     from caster_core.bench import run_bench, run_profiles
+    from caster_core.cli.videos import parse_settings
     from caster_core.pipeline.progress import NoProgress, RichProgress
 
     if pipelines is None:
@@ -63,12 +69,14 @@ def bench(
     progress = RichProgress() if sys.stderr.isatty() else NoProgress()
     if profiles is not None:
         study = run_profiles(_names(profiles, "--profiles"), chosen_methods, chosen_tasks, out, quick=quick, resume=resume,
-                             registry=registry, progress=progress, pipelines_dir=pipelines, jobs=jobs)
+                             registry=registry, progress=progress, pipelines_dir=pipelines, jobs=jobs,
+                             executor=executor, executor_settings=parse_settings(executor_set))
         typer.echo((out / "profiles.md").read_text(encoding="utf-8"), nl=False)
         typer.echo(f"results: {', '.join(str(f) for f in study.files)}")
         return
     result = run_bench(chosen_methods, chosen_tasks, out, profile=profile, quick=quick, resume=resume,
-                       registry=registry, progress=progress, pipelines_dir=pipelines, jobs=jobs)
+                       registry=registry, progress=progress, pipelines_dir=pipelines, jobs=jobs,
+                             executor=executor, executor_settings=parse_settings(executor_set))
     typer.echo((out / "results.md").read_text(encoding="utf-8"), nl=False)
     typer.echo(f"results: {', '.join(str(f) for f in result.files)}")
     if eval_world is not None:

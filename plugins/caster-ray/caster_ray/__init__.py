@@ -1,0 +1,1 @@
+"""caster's Executor ``ray``."""
