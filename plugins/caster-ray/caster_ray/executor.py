@@ -9,6 +9,7 @@ reaches the caller as the exception ``fn`` raised.
 
 from __future__ import annotations
 
+import math
 import os
 import socket
 from collections.abc import Callable, Iterator, Sequence
@@ -49,49 +50,51 @@ class RayExecutor:
 
     @property
     def max_workers(self) -> int:
-        if self._config.max_workers is not None:
-            return self._config.max_workers
-        if self._config.address is None:
-            return os.cpu_count() or 1
+        if self._config.max_workers is not None or self._config.address is None:
+            return self._config.max_workers or os.cpu_count() or 1
         with self._cluster() as ray:
-            return max(1, int(ray.cluster_resources().get("CPU", 1) // self._config.cpus_per_item))
+            return self._capacity(ray)
 
     def map(self, fn: Callable[[T], R], items: Sequence[T]) -> list[R]:
         items = list(items)
         if not items:
             return []
         with self._cluster() as ray:
-            limit = self._config.max_workers or max(1, int(ray.cluster_resources().get("CPU", 1) // self._config.cpus_per_item))
+            limit = self._config.max_workers or self._capacity(ray)
             remote = ray.remote(num_cpus=self._config.cpus_per_item, max_retries=self._config.max_retries,
                                 retry_exceptions=False)(caster_item)
             fn_ref = ray.put(fn)
             pending: dict[Any, int] = {}
             results: dict[int, Any] = {}
-            queue = iter(enumerate(items))
-            for index, item in queue:  # at most ``limit`` items in flight, the next one as one finishes
+            for index, item in enumerate(items):  # at most ``limit`` in flight, the next one as one finishes
                 pending[remote.remote(fn_ref, item)] = index
                 if len(pending) >= limit:
-                    self._collect(ray, pending, results, wait_for=1)
+                    self._collect_one(ray, pending, results)
             while pending:
-                self._collect(ray, pending, results, wait_for=1)
+                self._collect_one(ray, pending, results)
             return [results[i] for i in range(len(items))]
 
+    def _capacity(self, ray: Any) -> int:
+        """Items the connected cluster's CPUs hold at once."""
+        return max(1, int(ray.cluster_resources().get("CPU", 1) // self._config.cpus_per_item))
+
     @staticmethod
-    def _collect(ray: Any, pending: dict[Any, int], results: dict[int, Any], wait_for: int) -> None:
+    def _collect_one(ray: Any, pending: dict[Any, int], results: dict[int, Any]) -> None:
+        """Wait for one of ``pending`` and move its result into ``results``; on an exception
+        raised by ``fn``, cancel the rest and raise it."""
         from ray.exceptions import RayTaskError
 
-        done, _ = ray.wait(list(pending), num_returns=wait_for)
-        for ref in done:
-            index = pending.pop(ref)
-            try:
-                results[index] = ray.get(ref)
-            except RayTaskError as exc:
-                for other in pending:
-                    ray.cancel(other, force=True)
-                cause = getattr(exc, "cause", None)
-                if isinstance(cause, BaseException):
-                    raise cause from exc
-                raise
+        (ref,), _ = ray.wait(list(pending), num_returns=1)
+        index = pending.pop(ref)
+        try:
+            results[index] = ray.get(ref)
+        except RayTaskError as exc:
+            for other in pending:
+                ray.cancel(other, force=True)
+            cause = getattr(exc, "cause", None)
+            if isinstance(cause, BaseException):
+                raise cause from exc
+            raise
 
     @contextmanager
     def _cluster(self) -> Iterator[Any]:
@@ -112,7 +115,8 @@ class RayExecutor:
         env = {} if local else {k: v for k, v in os.environ.items()
                                 if any(k == p or (p.endswith("_") and k.startswith(p)) for p in self._config.forward_env)}
         try:
-            ray.init(address=self._config.address, num_cpus=(self._config.max_workers or os.cpu_count()) if local else None,
+            cpus = math.ceil((self._config.max_workers or os.cpu_count() or 1) * self._config.cpus_per_item)
+            ray.init(address=self._config.address, num_cpus=cpus if local else None,
                      include_dashboard=False, log_to_driver=True, configure_logging=False,
                      runtime_env={"env_vars": env} if env else None)
         except (ConnectionError, RuntimeError, ValueError) as exc:
