@@ -118,3 +118,16 @@ def test_given_reports_play(browser: Any) -> None:
     for page_path in pages:
         videos = check_page(browser, page_path)
         print(f"{page_path}: {page_path.stat().st_size} bytes, {len(videos)} videos loaded and played")
+
+
+@pytest.mark.slow  # the README's main run: about 2.5 min on 2 cores
+def test_the_readme_main_run_report_plays(browser: Any, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from caster_core.cli.main import main
+
+    root = Path(__file__).resolve().parents[2]
+    monkeypatch.chdir(root)
+    run_dir = tmp_path / "caster-banana"
+    assert main(["pipeline", "run", "pipelines/caster.yaml", "--set", "task=banana_in_pan", "--out", str(run_dir)]) == 0
+    report = write_report(run_dir)
+    videos = check_page(browser, report.html)
+    assert len(videos) == sum(p.suffix == ".mp4" for p in report.files) > 1  # the kept videos and the best rollout
