@@ -22,6 +22,7 @@ from caster_core.errors import BadInputError, CasterError
 from caster_core.pipeline.rundir import file_hash, read_json
 from caster_core.registry import Registry
 from caster_core.testing.fakes import fake_specs
+from caster_core.testing.fixtures import tiny_pipeline_spec
 
 METHODS = ("retarget", "mimic", "caster")
 TASK = "tiny_block_in_bowl"
@@ -34,20 +35,8 @@ def registry(twin_registry: Registry) -> Registry:
 
 
 def method_spec(name: str) -> dict[str, Any]:
-    optimizer = {"plugin": "replay"} if name == "retarget" else {"plugin": "cem", "population": 4, "iterations": 1}
-    return {
-        "format": 1, "name": name, "seed": 0, "task": "banana_in_pan", "num_videos": 2,
-        "clock": {"num_frames": 72, "fps": 24},
-        "transfer": {"runs": 2, "executions": 2, "control_points": 6},
-        "stages": {
-            "simulator": {"plugin": "mujoco"},
-            "video_generator": {"plugin": "fake_video"},
-            "validator": {"plugin": "fake_validator"},
-            "tracker": {"plugin": "fake_tracker"},
-            "feature_extractor": {"plugin": "fake_features"},
-            "optimizer": optimizer,
-        },
-    }
+    optimizer = {"plugin": "replay"} if name == "retarget" else None
+    return tiny_pipeline_spec(name, optimizer, task="banana_in_pan")
 
 
 def write_pipelines(folder: Path, **changes: dict[str, Any]) -> Path:

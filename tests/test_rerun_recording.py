@@ -18,20 +18,10 @@ import yaml
 from caster_core.cli.main import main
 from caster_core.pipeline.rundir import TEMP_PREFIX, read_json
 from caster_core.registry import Registry
+from caster_core.testing.fixtures import tiny_pipeline_spec
 
 FRAMES, FPS = 72, 24.0
-SPEC = {
-    "format": 1, "name": "rerun", "seed": 0, "task": "tiny_block_in_bowl", "num_videos": 2,
-    "clock": {"num_frames": FRAMES, "fps": FPS},
-    "transfer": {"runs": 2, "executions": 2, "control_points": 6},
-    "stages": {
-        "simulator": {"plugin": "mujoco"},
-        "video_generator": {"plugin": "fake_video"},
-        "tracker": {"plugin": "fake_tracker"},
-        "feature_extractor": {"plugin": "fake_features"},
-        "optimizer": {"plugin": "cem", "population": 4, "iterations": 1},
-    },
-}
+SPEC = tiny_pipeline_spec("rerun", validator=False)
 JOINTS = [f"panda_joint{i}" for i in range(1, 8)]
 
 

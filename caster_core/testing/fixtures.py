@@ -72,3 +72,19 @@ def tiny_observation(width: int = 64, height: int = 48, seed: int = 0) -> Observ
         intrinsics=CameraIntrinsics.from_fov(width, height, np.deg2rad(45.0)),
         X_WC=X_WC,
     )
+
+
+def tiny_pipeline_spec(name: str, optimizer: dict[str, object] | None = None, *, task: str = "tiny_block_in_bowl",
+                       num_videos: int = 2, validator: bool = True) -> dict[str, object]:
+    """A pipeline spec (as YAML data) that runs in seconds: the fakes of
+    :mod:`caster_core.testing.fakes` for videos, validation, tracks and features, the real
+    ``mujoco`` twin, 72 frames at 24 fps, 2 runs of 2 executions. ``optimizer`` defaults to a
+    one-iteration ``cem`` of 4 candidates."""
+    stages: dict[str, object] = {"simulator": {"plugin": "mujoco"}, "video_generator": {"plugin": "fake_video"}}
+    if validator:
+        stages["validator"] = {"plugin": "fake_validator"}
+    stages |= {"tracker": {"plugin": "fake_tracker"}, "feature_extractor": {"plugin": "fake_features"},
+               "optimizer": optimizer or {"plugin": "cem", "population": 4, "iterations": 1}}
+    return {"format": 1, "name": name, "seed": 0, "task": task, "num_videos": num_videos,
+            "clock": {"num_frames": 72, "fps": 24}, "transfer": {"runs": 2, "executions": 2, "control_points": 6},
+            "stages": stages}

@@ -13,25 +13,14 @@ import pytest
 import yaml
 
 from caster_core.registry import Registry
+from caster_core.testing.fixtures import tiny_pipeline_spec
 
 TASK = "tiny_block_in_bowl"
 
 
 def method_spec(name: str) -> dict[str, Any]:
     optimizer = {"plugin": "replay"} if name == "retarget" else {"plugin": "cem", "population": 4, "iterations": 2}
-    return {
-        "format": 1, "name": name, "seed": 0, "task": TASK, "num_videos": 3,
-        "clock": {"num_frames": 72, "fps": 24},
-        "transfer": {"runs": 2, "executions": 2, "control_points": 6},
-        "stages": {
-            "simulator": {"plugin": "mujoco"},
-            "video_generator": {"plugin": "fake_video"},
-            "validator": {"plugin": "fake_validator"},
-            "tracker": {"plugin": "fake_tracker"},
-            "feature_extractor": {"plugin": "fake_features"},
-            "optimizer": optimizer,
-        },
-    }
+    return tiny_pipeline_spec(name, optimizer, num_videos=3)
 
 
 @pytest.fixture(scope="session")

@@ -19,6 +19,7 @@ from caster_core.errors import BadInputError
 from caster_core.pipeline.rundir import read_json
 from caster_core.registry import Registry
 from caster_core.testing import parametrize_with_contracts
+from caster_core.testing.fixtures import tiny_pipeline_spec
 from caster_ray.specs import RAY
 
 ray = pytest.importorskip("ray")
@@ -100,16 +101,8 @@ TASKS = ("tiny_block_in_bowl", "plate_orange")
 def write_pipelines(folder: Path) -> Path:
     """Two methods that share videos and tracks: the replay of the reference and a seeded cem."""
     folder.mkdir(parents=True, exist_ok=True)
-    for name, optimizer in (("retarget", {"plugin": "replay"}), ("caster", {"plugin": "cem", "population": 4, "iterations": 1})):
-        spec = {
-            "format": 1, "name": name, "seed": 0, "task": "banana_in_pan", "num_videos": 2,
-            "clock": {"num_frames": 72, "fps": 24},
-            "transfer": {"runs": 2, "executions": 2, "control_points": 6},
-            "stages": {"simulator": {"plugin": "mujoco"}, "video_generator": {"plugin": "fake_video"},
-                       "validator": {"plugin": "fake_validator"}, "tracker": {"plugin": "fake_tracker"},
-                       "feature_extractor": {"plugin": "fake_features"}, "optimizer": optimizer},
-        }
-        (folder / f"{name}.yaml").write_text(yaml.safe_dump(spec))
+    for name, optimizer in (("retarget", {"plugin": "replay"}), ("caster", None)):
+        (folder / f"{name}.yaml").write_text(yaml.safe_dump(tiny_pipeline_spec(name, optimizer, task="banana_in_pan")))
     return folder
 
 
