@@ -510,7 +510,8 @@ def run_bench(
     elif executor == "local":
         settings.setdefault("max_workers", 1 if jobs is None else os.cpu_count() or 1)
     pool = registry.create(Kind.EXECUTOR, executor, settings)
-    in_process = executor == "local" and pool.max_workers <= 1
+    workers = pool.max_workers  # a cluster given by address is reached here, before anything runs
+    in_process = executor == "local" and workers <= 1
     methods, tasks, pipelines_dir = _inputs(methods, tasks, pipelines_dir, registry)
     out = Path(out)
     _check_out(out, tasks, methods, resume)
@@ -530,7 +531,7 @@ def run_bench(
         per_task = [_run_task(job, registry, progress, {k: v for k, v in plans.items() if k[0] == job.task}) for job in jobs_list]
     else:
         per_task = pool.map(_run_task, jobs_list)
-    piece = {"wall_s": round(time.perf_counter() - started, 3), "jobs": pool.max_workers, "executor": executor,
+    piece = {"wall_s": round(time.perf_counter() - started, 3), "jobs": workers, "executor": executor,
              "runs": sum(c.status != "read back" for cells_ in per_task for c in cells_)}
     cells = {(c.task, c.method): c for task_cells in per_task for c in task_cells}
     pieces = (*_earlier_pieces(out), piece) if piece["runs"] else _earlier_pieces(out)
