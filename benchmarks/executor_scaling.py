@@ -42,6 +42,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")  # before numpy and torch load: on
 from caster_core.bench import run_bench  # noqa: E402
 from caster_core.pipeline.rundir import read_json  # noqa: E402
 from caster_core.registry import Registry  # noqa: E402
+from caster_core.testing.bench_results import comparable, trajectory_bytes  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -84,20 +85,6 @@ def one_thread_pipelines(folder: Path, methods: list[str]) -> Path:
         spec["stages"]["simulator"]["num_threads"] = 1
         (folder / f"{method}.yaml").write_text(yaml.safe_dump(spec, sort_keys=False))
     return folder
-
-
-def comparable(value: Any) -> Any:
-    """results.json without what may differ between executors: times, paths, how cells ran."""
-    drop = {"duration_s", "wall_s", "run_dir", "pieces", "out", "status", "stage_s"}
-    if isinstance(value, dict):
-        return {k: comparable(v) for k, v in value.items() if k not in drop}
-    if isinstance(value, list):
-        return [comparable(v) for v in value]
-    return value
-
-
-def trajectory_bytes(out: Path) -> dict[str, bytes]:
-    return {str(p.relative_to(out)): p.read_bytes() for p in sorted(out.glob("*/*/optimizer/*.npz"))}
 
 
 def timed_bench(label: str, registry: Registry, tasks: list[str], methods: list[str], pipelines: Path, out: Path,

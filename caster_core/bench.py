@@ -556,7 +556,8 @@ def _earlier_pieces(out: Path) -> tuple[dict[str, Any], ...]:
 # --- results ---------------------------------------------------------------------------------
 
 
-def _percent(mean: float, se: float) -> str:
+def percent(mean: float, se: float) -> str:
+    """A success rate as Table I writes it: ``mean ± se`` in percent, one decimal."""
     return f"{100 * mean:.1f} ± {100 * se:.1f}"
 
 
@@ -613,9 +614,9 @@ def write_results(bench: BenchResult) -> list[Path]:
     ]
     for task in bench.tasks:
         lines.append(f"| {task} | " + " | ".join(
-            _percent(bench.cell(task, m).summary.mean, bench.cell(task, m).summary.standard_error)
+            percent(bench.cell(task, m).summary.mean, bench.cell(task, m).summary.standard_error)
             + (" (failed)" if bench.cell(task, m).status == "failed" else "") for m in bench.methods) + " |")
-    lines.append("| overall | " + " | ".join(_percent(bench.overall[m].mean, bench.overall[m].standard_error) for m in bench.methods) + " |")
+    lines.append("| overall | " + " | ".join(percent(bench.overall[m].mean, bench.overall[m].standard_error) for m in bench.methods) + " |")
     lines += ["", "Overall: every run of every task pooled. Mean of the task means: "
               + ", ".join(f"{m} {100 * bench.overall[m].mean_of_task_means:.1f}" for m in bench.methods) + "."]
     pooled = {m: Counter() for m in bench.methods}
@@ -702,7 +703,7 @@ def write_profiles(study: ProfileStudy) -> list[Path]:
         valid, total = study.valid_videos(p)
         overall = study.benches[p].overall
         rows.append([p, valid, total, *(v for m in methods for v in (overall[m].mean, overall[m].standard_error))])
-        lines.append(f"| {p} | {valid}/{total} | " + " | ".join(_percent(overall[m].mean, overall[m].standard_error) for m in methods) + " |")
+        lines.append(f"| {p} | {valid}/{total} | " + " | ".join(percent(overall[m].mean, overall[m].standard_error) for m in methods) + " |")
     write_text(out / "profiles.csv", _csv(rows))
     write_text(out / "profiles.md", "\n".join(lines) + "\n")
     return [out / f"profiles.{ext}" for ext in ("json", "csv", "md")]

@@ -205,6 +205,13 @@ class WorldPerturbation:
             "table_friction_scale": self.table_friction_scale,
         }
 
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> WorldPerturbation:
+        """The perturbation :meth:`to_dict` wrote (a run record's ``world``)."""
+        return cls(objects={n: ObjectPerturbation(**p) for n, p in data["objects"].items()},
+                   particle_groups={n: ObjectPerturbation(**p) for n, p in data["particle_groups"].items()},
+                   table_friction_scale=data["table_friction_scale"])
+
 
 def _hinge_root(scene: SceneSpec, obj: ObjectSpec) -> ObjectSpec:
     """The object at the top of ``obj``'s hinge chain (``obj`` itself when it is not hinged)."""

@@ -212,33 +212,23 @@ def _log_references(log: _Logger, run_dir: Path) -> None:
 
 
 def best_executions(folder: Path) -> dict[int, Path]:
-    """Run -> the stem of its best execution's trajectory (a success first, then the lowest cost)."""
+    """Run -> the stem of its best execution's trajectory (:func:`~caster_core.pipeline.transfer.execution_rank`)."""
+    from caster_core.pipeline.transfer import execution_rank
+
     best: dict[int, Path] = {}
     for path in sorted(folder.glob("run_[0-9][0-9][0-9].json")) if folder.is_dir() else []:
         record = read_json(path)
         if record.get("status") != "executed" or not record.get("executions"):
             continue
-        chosen = min(record["executions"], key=lambda x: (not x["success"], x["cost"]))
+        chosen = min(record["executions"], key=execution_rank)
         best[int(record["run"])] = folder / f"{path.stem}_exec_{chosen['execution']}"
     return best
-
-
-def _evaluation_world(task: TaskSpec, record: Mapping[str, Any]) -> Any:
-    """The evaluation world of an execution from the perturbation its record holds (``world``)."""
-    from caster_core.evaluation import ObjectPerturbation, WorldPerturbation, apply_perturbation
-
-    world = record["world"]
-    perturbation = WorldPerturbation(
-        objects={n: ObjectPerturbation(**p) for n, p in world["objects"].items()},
-        particle_groups={n: ObjectPerturbation(**p) for n, p in world["particle_groups"].items()},
-        table_friction_scale=world["table_friction_scale"],
-    )
-    return apply_perturbation(task.scene, perturbation)
 
 
 def replay_execution(task: TaskSpec, stem: Path, new_simulator: Callable[[], Simulator]) -> tuple[RobotTrajectory, RolloutBatch]:
     """The trajectory ``<stem>.npz/.json`` (``<run>_exec_<e>``) and its rollout in that
     execution's evaluation world of ``task`` (the run directory's ``task.yaml``)."""
+    from caster_core.evaluation import WorldPerturbation, apply_perturbation
     from caster_core.pipeline.transfer import execute_in_world
     from caster_core.trajectoryfile import read_trajectory
 
@@ -246,7 +236,8 @@ def replay_execution(task: TaskSpec, stem: Path, new_simulator: Callable[[], Sim
     execution = int(stem.name.rsplit("_", 1)[1])
     run = stem.name.rsplit("_exec_", 1)[0]
     record = next(x for x in read_json(stem.parent / f"{run}.json")["executions"] if x["execution"] == execution)
-    rollout = execute_in_world(new_simulator, _evaluation_world(task, record), trajectory.joint_positions[None],
+    world = apply_perturbation(task.scene, WorldPerturbation.from_dict(record["world"]))
+    rollout = execute_in_world(new_simulator, world, trajectory.joint_positions[None],
                                trajectory.gripper_commands[None], trajectory.fps)
     return trajectory, rollout
 

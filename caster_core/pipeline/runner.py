@@ -559,7 +559,7 @@ class _Run:
         if not (executed and self.spec.transfer.render and sim_plan is not None and "render" in sim_plan.spec.capabilities
                 and task.scene.cameras):
             return
-        r, best = min(executed, key=lambda rx: (not rx[1]["success"], rx[1]["cost"]))
+        r, best = min(executed, key=lambda rx: tr.execution_rank(rx[1]))
         stem = self.run_dir / stage / f"run_{r:03d}_exec_{best['execution']}"
         provenance = {"run": r, "execution": best["execution"], "success": best["success"], "cost": best["cost"],
                       "world": "evaluation world of that execution", "trajectory_sha256": file_hash(stem.with_suffix(".npz"))}

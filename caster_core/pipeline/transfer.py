@@ -62,6 +62,12 @@ def run_item(index: int) -> str:
     return f"run_{index:03d}"
 
 
+def execution_rank(execution: Mapping[str, Any]) -> tuple[bool, float]:
+    """Sort key of an execution record (``run_XXX.json``'s ``executions``): the best comes first,
+    a success before a failure, then the lower cost (the one ``best_rollout.mp4`` shows)."""
+    return not execution["success"], float(execution["cost"])
+
+
 def evaluation_world_seed(seed: int, run: int, execution: int) -> np.random.Generator:
     """The generator of execution ``execution`` of run ``run``'s evaluation world: it depends on
     the pipeline seed, the run and the execution only, so every method meets the same worlds."""

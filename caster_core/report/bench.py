@@ -14,20 +14,20 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from caster_core.bench import percent
 from caster_core.failures import CATEGORIES
+from caster_core.pipeline.rundir import read_json
 from caster_core.report.h264 import Transcoder
 from caster_core.report.html import Html, el, link, page, table
 from caster_core.report.output import HTML_NAME, Report, relative
-from caster_core.report.run import is_run_dir, percent, write_run_report
+from caster_core.report.run import is_run_dir, write_run_report
 
 __all__ = ["is_bench_dir", "write_bench_report"]
 
 
 def _results(bench_dir: Path) -> dict[str, Any] | None:
-    import json
-
     try:
-        data = json.loads((Path(bench_dir) / "results.json").read_text(encoding="utf-8"))
+        data = read_json(Path(bench_dir) / "results.json")
     except (OSError, ValueError):
         return None
     ok = isinstance(data, dict) and all(k in data for k in ("tasks", "methods", "results"))

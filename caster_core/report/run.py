@@ -10,6 +10,7 @@ H.264 (:mod:`.h264`) into ``report/``; pictures are inline (:mod:`.output`).
 
 from __future__ import annotations
 
+import functools
 import math
 import re
 import warnings
@@ -20,7 +21,9 @@ from typing import Any
 import numpy as np
 import yaml
 
+from caster_core.bench import percent
 from caster_core.failures import CATEGORIES
+from caster_core.pipeline.rundir import read_json
 from caster_core.pipeline.spec import STAGE_KEYS
 from caster_core.report.h264 import Transcoder
 from caster_core.report.html import Html, data_uri, el, link, page, table
@@ -39,10 +42,9 @@ def is_run_dir(path: Path) -> bool:
 
 
 def _json(path: Path) -> Any:
-    import json
-
+    """``path``'s JSON, or None for a file that is missing or unreadable (the page says so)."""
     try:
-        return json.loads(path.read_text(encoding="utf-8"))
+        return read_json(path)
     except (OSError, ValueError):
         return None
 
@@ -65,11 +67,6 @@ def _num(value: Any, digits: int = 3) -> str:
     if not math.isfinite(value):
         return str(value)
     return f"{value:.{digits}g}" if abs(value) < 1e-3 and value != 0 else f"{value:.{digits}f}"
-
-
-def percent(mean: float, se: float) -> str:
-    """``mean ± se`` in percent, as ``results.md`` writes it."""
-    return f"{100 * mean:.1f} ± {100 * se:.1f}"
 
 
 def _verdict(passed: Any) -> Html:
@@ -171,7 +168,7 @@ class _Page:
 
     def success_section(self) -> Html | None:
         transfer = self.summary.get("transfer")
-        runs = self._runs()
+        runs = self._runs
         if not transfer and not runs:
             return None
         parts: list[Any] = []
@@ -333,7 +330,7 @@ class _Page:
         return _image_inline(plots.reference_plot(ref, np.arange(reference.shape[0]) / fps), "feature reference")
 
     def optimization_section(self) -> Html | None:
-        runs = self._runs()
+        runs = self._runs
         png = _png_inline(self.dir / "plots" / "cost.png", "cost per iteration")
         if not runs and png is None:
             return None
@@ -345,7 +342,9 @@ class _Page:
                   table(("run", "video", "status", "best cost", "best violation", "evaluations", "success", "why not"), rows,
                         numeric=(0, 1, 3, 4, 5, 6)) if rows else None)
 
+    @functools.cached_property
     def _runs(self) -> list[dict[str, Any]]:
+        """The optimizer stage's run records, read once for the sections that show them."""
         folder = self.dir / "optimizer"
         records = [_json(p) for p in sorted(folder.glob("run_[0-9][0-9][0-9].json"))] if folder.is_dir() else []
         return [r for r in records if isinstance(r, dict)]

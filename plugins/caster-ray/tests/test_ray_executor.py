@@ -19,6 +19,7 @@ from caster_core.errors import BadInputError
 from caster_core.pipeline.rundir import read_json
 from caster_core.registry import Registry
 from caster_core.testing import parametrize_with_contracts
+from caster_core.testing.bench_results import comparable, trajectory_bytes
 from caster_core.testing.fixtures import tiny_pipeline_spec
 from caster_ray.specs import RAY
 
@@ -106,23 +107,6 @@ def write_pipelines(folder: Path) -> Path:
     return folder
 
 
-def comparable(results: dict[str, Any]) -> dict[str, Any]:
-    """results.json without what may differ between executors: times, paths, how cells ran."""
-    drop = {"duration_s", "wall_s", "run_dir", "pieces", "out", "status", "stage_s"}
-
-    def clean(value: Any) -> Any:
-        if isinstance(value, dict):
-            return {k: clean(v) for k, v in value.items() if k not in drop}
-        if isinstance(value, list):
-            return [clean(v) for v in value]
-        return value
-    return clean(results)
-
-
-def trajectories(out: Path) -> dict[str, bytes]:
-    return {str(p.relative_to(out)): p.read_bytes() for p in sorted(out.glob("*/*/optimizer/*.npz"))}
-
-
 @pytest.fixture(scope="module")
 def fake_plugins() -> Any:
     """Workers find the fakes as any process would: through CASTER_PLUGINS."""
@@ -147,7 +131,7 @@ def test_bench_on_ray_equals_local_with_a_worker_killed_mid_task(tmp_path: Path,
     assert on_ray.cell(TASKS[1], "retarget").status == "read back"  # finished before the kill: not run again
     assert all(on_ray.cell(t, "caster").status == "finished" for t in TASKS)
     assert comparable(read_json(tmp_path / "on_ray" / "results.json")) == comparable(read_json(tmp_path / "local" / "results.json"))
-    assert trajectories(tmp_path / "on_ray") == trajectories(tmp_path / "local") != {}
+    assert trajectory_bytes(tmp_path / "on_ray") == trajectory_bytes(tmp_path / "local") != {}
     assert read_json(tmp_path / "on_ray" / "results.json")["pieces"][0]["executor"] == "ray"
     for task in TASKS:  # the second method reused the first one's videos and tracks
         stages = read_json(tmp_path / "on_ray" / task / "caster" / "manifest.json")["stages"]
